@@ -1,0 +1,38 @@
+# The two quickstart commands: `make run` (main job) and `make test` (tests).
+# Both create .venv inside the repo and install what they need on first use.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+
+.PHONY: run test lint bench clean
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+
+# core only: no torch needed for the simulator
+$(VENV)/.core: pyproject.toml | $(VENV)/bin/python
+	$(PIP) install --quiet -e .
+	touch $@
+
+# CPU torch first (these machines keep torch 2.13.0 on disk), then the dev extras
+$(VENV)/.dev: pyproject.toml | $(VENV)/bin/python
+	$(PIP) install --quiet torch==2.13.0
+	$(PIP) install --quiet -e ".[dev]"
+	touch $(VENV)/.core $@
+
+run: $(VENV)/.core
+	$(PY) -m crl_sb3 simulate
+
+test: $(VENV)/.dev
+	$(PY) -m ruff check crl_sb3 tests benchmarks experiments
+	$(PY) -m ruff format --check crl_sb3 tests benchmarks experiments
+	$(PY) -m mypy
+	$(PY) -m pytest -n 2
+
+bench: $(VENV)/.core
+	$(PY) benchmarks/env_step_speed.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build dist *.egg-info

@@ -1,0 +1,140 @@
+"""The ``crl-sb3`` command line.
+
+Subcommands so far:
+
+* ``simulate``: run the reference policies through the env (Monte Carlo) and print the
+  paper's metrics beside the exact expected values (the quickstart's main job);
+* ``reference``: exact reference values per persona, safety rule on and off;
+* ``calibration``: the default persona's calibration figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+from crl_sb3.envs.calibration import calibration_report, random_policy
+from crl_sb3.envs.patient import PERSONAS, make_patient
+from crl_sb3.envs.reference import (
+    REFERENCE_POLICIES,
+    dp_policy,
+    easy_policy,
+    reference_values,
+    session_model,
+    simulate,
+    table_policy,
+)
+from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
+from crl_sb3.envs.rule import GiveChoiceRule
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    model = session_model(args.persona, rule=not args.no_rule)
+    solution = model.optimal()
+    policies = {
+        "random": (table_policy(random_policy()), model.evaluate(random_policy())),
+        "easy": (table_policy(easy_policy()), model.evaluate(easy_policy())),
+        "optimal": (dp_policy(solution), model.evaluate(model.policy_array(solution))),
+    }
+    rule = None if args.no_rule else GiveChoiceRule()
+    rows = {}
+    for name in REFERENCE_POLICIES:
+        env = ReminiscenceTherapyEnv(persona=args.persona)
+        policy, exact = policies[name]
+        summary = simulate(env, policy, args.episodes, args.seed, rule).summary()
+        summary["exact_return"] = exact.expected_return
+        summary["exact_length"] = exact.expected_length
+        rows[name] = summary
+    if args.json:
+        print(json.dumps({"persona": args.persona, "rule": not args.no_rule, "seed": args.seed, "policies": rows}, indent=1))
+        return 0
+    print(
+        f"ReminiscenceTherapy-v0 | persona {args.persona} | GiveChoice rule {'off' if args.no_rule else 'on'} | "
+        f"{args.episodes} episodes per policy, seed {args.seed}"
+    )
+    header = f"{'policy':<8} {'mean return (±95%)':>20} {'exact':>8} {'>150':>6} {'<50':>6} {'length':>7} {'exact':>6} {'>=40':>6} {'stops':>6}"
+    print(header)
+    print("-" * len(header))
+    for name, r in rows.items():
+        half = 1.96 * r["std_return"] / math.sqrt(r["episodes"])
+        print(
+            f"{name:<8} {r['mean_return']:>11.1f} ± {half:<6.1f} {r['exact_return']:>8.1f} "
+            f"{r['share_return_gt_150']:>6.1%} {r['share_return_lt_50']:>6.1%} {r['mean_length']:>7.1f} "
+            f"{r['exact_length']:>6.1f} {r['share_length_ge_40']:>6.1%} {r['early_stop_rate']:>6.1%}"
+        )
+    print("\nrandom: uniform over actions 0-5; easy: always EasyPrompt; optimal: dynamic programming on the")
+    print("augmented state (round, picture, streaks). 'exact' columns come from the tabular model.")
+    return 0
+
+
+def _reference(args: argparse.Namespace) -> int:
+    personas = PERSONAS if args.persona == "all" else (args.persona,)
+    out = {p: [vars(v) for v in reference_values(p)] for p in personas}
+    if args.json:
+        print(json.dumps(out, indent=1, default=float))
+        return 0
+    print(f"{'persona':<9} {'rule':<4} {'policy':<8} {'E[return]':>10} {'E[length]':>10} {'P(stop)':>8}")
+    for persona, values in out.items():
+        for v in values:
+            print(
+                f"{persona:<9} {'on' if v['rule'] else 'off':<4} {v['policy']:<8} {v['expected_return']:>10.1f} "
+                f"{v['expected_length']:>10.1f} {v['p_stop']:>8.1%}"
+            )
+    return 0
+
+
+def _calibration(args: argparse.Namespace) -> int:
+    report = calibration_report(make_patient(args.persona))
+    print(json.dumps(report.as_dict(), indent=1, default=float))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for the docs and tests)."""
+    parser = argparse.ArgumentParser(prog="crl-sb3", description="Causal RL for reminiscence therapy.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def persona_arg(p: argparse.ArgumentParser, extra: tuple[str, ...] = ()) -> None:
+        p.add_argument(
+            "--persona",
+            default="default",
+            help=f"persona name ({', '.join(PERSONAS + extra)}) or a table file (.json/.npz)",
+        )
+
+    sim = sub.add_parser("simulate", help="run the reference policies through the env")
+    persona_arg(sim)
+    sim.add_argument("--episodes", type=int, default=1000, help="episodes per policy (default 1000)")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--no-rule", action="store_true", help="turn the GiveChoice safety rule off")
+    sim.add_argument("--json", action="store_true", help="print JSON")
+    sim.set_defaults(func=_simulate)
+
+    ref = sub.add_parser("reference", help="exact reference values, rule on and off")
+    persona_arg(ref, ("all",))
+    ref.add_argument("--json", action="store_true")
+    ref.set_defaults(func=_reference)
+
+    cal = sub.add_parser("calibration", help="calibration figures of a persona")
+    persona_arg(cal)
+    cal.set_defaults(func=_calibration)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``crl-sb3``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "episodes", 1) < 1:
+        parser.error("--episodes must be at least 1")
+    try:
+        return int(args.func(args))
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"crl-sb3: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

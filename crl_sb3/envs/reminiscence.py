@@ -1,0 +1,337 @@
+"""The ``ReminiscenceTherapy-v0`` Gymnasium environment."""
+
+from __future__ import annotations
+
+import os
+from bisect import bisect_right
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crl_sb3.envs.rule import next_streaks
+from crl_sb3.envs.patient import (
+    CONTINUE,
+    NEW_TRIGGER,
+    STOP,
+    PatientModel,
+    PatientParams,
+    compile_params,
+    make_patient,
+    perturbed,
+)
+from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.spaces import (
+    ACTION_NAMES,
+    N_ACTIONS,
+    N_ROBOT_ACTIONS,
+    N_STATES,
+    START_STATE,
+    STATE_C,
+    STATE_E,
+    STATE_LABELS,
+    STATE_RP,
+    validate_action,
+)
+
+_GIVE_CHOICE = N_ACTIONS - 1
+_RP = tuple(int(x) for x in STATE_RP)
+_E = tuple(int(x) for x in STATE_E)
+_C = tuple(int(x) for x in STATE_C)
+_RELEVANCE_TEXT = ("no response", "irrelevant response", "relevant response")
+_EMOTION_TEXT = ("negative", "neutral", "positive")
+
+
+class ReminiscenceTherapyEnv(gym.Env[Any, int]):
+    """A robot-led reminiscence-therapy session with a simulated person living with dementia.
+
+    ## Description
+    The robot shows a memory trigger (a picture) and talks with the patient about it. Each
+    round it picks one of seven conversational actions; the patient's response relevance,
+    emotion and confusion change in reply. The patient model is a reconstruction (see
+    ``docs/env.md``): a factored, parameterized model compiled into ``P[s, a, s']``, with a
+    default persona calibrated to the random-policy statistics of Zhao et al. (the CRL
+    paper), personas ``mild`` / ``moderate`` / ``severe``, or a user's own table.
+
+    ## Action Space
+    ``Discrete(7)``: 0 EasyPrompt, 1 ModeratePrompt, 2 DifficultPrompt, 3 Repeat, 4 Explain,
+    5 Comfort, 6 GiveChoice. GiveChoice lets the patient choose to stop (the episode ends),
+    to see a new picture (state back to ``[NR, Neu, No]``) or to continue (state unchanged).
+    The safety rule that forces GiveChoice after 2 turns of Neg emotion or confusion belongs
+    to the agent (``crl_sb3.envs.rule.GiveChoiceRule``; the CRL router applies it); the env executes the action it is given and
+    reports the streaks in ``info``.
+
+    ## Observation Space
+    ``Discrete(18)`` with index ``6*RP + 2*(E+1) + C`` (RP: 0 NR, 1 IR, 2 RR; E: -1 Neg,
+    0 Neu, 1 Pos; C: 0 No, 1 Yes), or ``MultiDiscrete([3, 3, 2])`` = ``[RP, E+1, C]`` with
+    ``observation_mode="factored"``.
+
+    ## Starting State
+    ``[NR, Neu, No]`` (index 2), round 0, the first of 15 pictures shown, streaks 0.
+
+    ## Rewards
+    Paper eq. 1-4 on the next state and the action: ``r_resp(RP', a) + r_emotion(E') +
+    r_conf(C') + eta + delta*NewTrigger + lambda_stop*EarlyStop + lambda_goal*GoalReached``,
+    every term configurable through ``reward``; the components are in ``info``.
+
+    ## Episode End
+    Terminated when the patient stops (EarlyStop), when all pictures are used (GoalReached),
+    or at the 50-round cap (GoalReached; ``round_cap="truncated"`` reports it as truncation
+    instead). Stepping after the end raises an error.
+
+    ## Information
+    ``info`` holds ``state`` (label), ``round``, ``triggers_used``, ``neg_streak``,
+    ``conf_streak``, ``action`` (name), the events ``new_trigger``, ``early_stop``,
+    ``goal_reached`` and ``reward_components`` (resp, emotion, confusion, eta, new_trigger,
+    early_stop, goal).
+
+    ## Arguments
+    :param persona: a persona name (``default``, ``mild``, ``moderate``, ``severe``), a table
+        file (``.json`` / ``.npz``), a :class:`PatientModel` or :class:`PatientParams`.
+    :param params: overrides of the persona's model parameters (``PARAM_SPECS`` names).
+    :param reward: a :class:`RewardConfig` or a mapping of reward-term overrides.
+    :param n_triggers: pictures available (15).
+    :param max_rounds: the round cap (50).
+    :param param_noise: std of per-episode Gaussian noise on every model parameter (logit
+        scale), redrawn at each reset from the env's seeded generator; 0 disables it.
+    :param observation_mode: ``"discrete"`` or ``"factored"``.
+    :param round_cap: ``"terminated"`` (default) or ``"truncated"``: how the cap is reported.
+    :param render_mode: ``"ansi"`` or ``"human"``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["ansi", "human"], "render_fps": 4}
+
+    def __init__(
+        self,
+        persona: str | os.PathLike[str] | PatientModel | PatientParams = "default",
+        params: Mapping[str, float] | None = None,
+        reward: RewardConfig | Mapping[str, float] | None = None,
+        n_triggers: int = 15,
+        max_rounds: int = 50,
+        param_noise: float = 0.0,
+        observation_mode: Literal["discrete", "factored"] = "discrete",
+        round_cap: Literal["terminated", "truncated"] = "terminated",
+        render_mode: str | None = None,
+    ) -> None:
+        for name, value in (("n_triggers", n_triggers), ("max_rounds", max_rounds)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if isinstance(param_noise, bool) or not isinstance(param_noise, (int, float)) or not (
+            np.isfinite(param_noise) and param_noise >= 0
+        ):
+            raise ValueError(f"param_noise must be a finite number >= 0, got {param_noise!r}")
+        if observation_mode not in ("discrete", "factored"):
+            raise ValueError(f"observation_mode must be 'discrete' or 'factored', got {observation_mode!r}")
+        if round_cap not in ("terminated", "truncated"):
+            raise ValueError(f"round_cap must be 'terminated' or 'truncated', got {round_cap!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.patient: PatientModel = make_patient(persona, params)
+        if param_noise and self.patient.params is None:
+            raise ValueError("param_noise needs a parametric persona; a loaded table has no parameters")
+        self.reward_config = RewardConfig.from_any(reward)
+        self.n_triggers = n_triggers
+        self.max_rounds = max_rounds
+        self.param_noise = float(param_noise)
+        self.observation_mode = observation_mode
+        self.round_cap = round_cap
+        self.render_mode = render_mode
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        self.observation_space: spaces.Space[Any] = (
+            spaces.Discrete(N_STATES) if observation_mode == "discrete" else spaces.MultiDiscrete([3, 3, 2])
+        )
+        self._rewards = self.reward_config.state_table().tolist()
+        self._episode_patient = self.patient
+        self._load_sampler(self.patient)
+        self._state = START_STATE
+        self._round = 0
+        self._triggers = 1
+        self._neg = 0
+        self._conf = 0
+        self._done = True
+        self._last_action: int | None = None
+        self._last_reward = 0.0
+
+    # -- the tabular model ---------------------------------------------------------------
+    def _load_sampler(self, patient: PatientModel) -> None:
+        # cumulative rows as Python lists: bisect on them is the fastest sampler here
+        cum = np.cumsum(patient.transitions, axis=-1)
+        cum[..., -1] = 1.0
+        self._cum = cum.tolist()
+        choice = np.cumsum(patient.give_choice, axis=-1)
+        choice[:, -1] = 1.0
+        self._choice_cum = choice.tolist()
+        self._episode_patient = patient
+
+    @property
+    def dynamics(self) -> PatientModel:
+        """The compiled patient of the current episode (the persona's unless noise is on)."""
+        return self._episode_patient
+
+    @property
+    def P(self) -> dict[int, dict[int, list[tuple[float, int, float, bool]]]]:
+        """Gymnasium's toy-text convention: ``P[s][a] = [(prob, next_state, reward, terminated)]``.
+
+        Per round, without the round cap and the trigger count (which need the augmented
+        state of :class:`~crl_sb3.envs.session.SessionModel`). For GiveChoice the three
+        outcomes appear as separate entries (stop, new trigger, continue).
+        """
+        pm = self._episode_patient
+        r = self.reward_config
+        table = self._rewards
+        out: dict[int, dict[int, list[tuple[float, int, float, bool]]]] = {}
+        for s in range(N_STATES):
+            out[s] = {}
+            for a in range(N_ROBOT_ACTIONS):
+                out[s][a] = [
+                    (float(p), sp, table[sp][a], False) for sp, p in enumerate(pm.transitions[s, a]) if p > 0
+                ]
+            stop, new, cont = (float(x) for x in pm.give_choice[s])
+            out[s][_GIVE_CHOICE] = [
+                (stop, s, table[s][_GIVE_CHOICE] + r.lambda_stop, True),
+                (new, START_STATE, table[START_STATE][_GIVE_CHOICE] + r.delta, False),
+                (cont, s, table[s][_GIVE_CHOICE], False),
+            ]
+        return out
+
+    def causal_graph(self) -> Any:
+        """The ground-truth causal graph of the current patient model.
+
+        :return: a :class:`~crl_sb3.envs.truth.GroundTruthGraph` over RP_t, E_t, C_t, A_t,
+            RP_t1, E_t1, C_t1 and Reward.
+        """
+        from crl_sb3.envs.truth import ground_truth_graph
+
+        return ground_truth_graph(self._episode_patient, self.reward_config)
+
+    # -- Gymnasium API -------------------------------------------------------------------
+    def _observation(self) -> Any:
+        s = self._state
+        if self.observation_mode == "discrete":
+            return s
+        return np.array([_RP[s], _E[s] + 1, _C[s]], dtype=np.int64)
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "state": STATE_LABELS[self._state],
+            "round": self._round,
+            "triggers_used": self._triggers,
+            "neg_streak": self._neg,
+            "conf_streak": self._conf,
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Start a session at ``[NR, Neu, No]`` with the first picture.
+
+        :param seed: seeds the env's generator (the only source of randomness).
+        :param options: unused; accepted for API compatibility.
+        """
+        super().reset(seed=seed)
+        if self.param_noise:
+            assert self.patient.params is not None
+            noisy = perturbed(self.patient.params, self.param_noise, self.np_random)
+            self._load_sampler(compile_params(noisy, name=f"{self.patient.name}+noise"))
+        self._state = START_STATE
+        self._round = 0
+        self._triggers = 1
+        self._neg = 0
+        self._conf = 0
+        self._done = False
+        self._last_action = None
+        self._last_reward = 0.0
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), self._info()
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Execute one robot action.
+
+        :param action: an integer in ``[0, 7)``.
+        """
+        if self._done:
+            raise RuntimeError(
+                "step() called on a finished episode (or before reset()); call reset() first"
+            )
+        a = action if type(action) is int and 0 <= action < N_ACTIONS else validate_action(action)
+        s = self._state
+        r = self.reward_config
+        u = self.np_random.random()
+        new_trigger = early_stop = goal = all_used = False
+        if a != _GIVE_CHOICE:
+            row = self._cum[s][a]
+            s_next = bisect_right(row, u)
+            if s_next >= N_STATES:  # u can equal the last cumulative value only through rounding
+                s_next = N_STATES - 1
+        else:
+            outcome = bisect_right(self._choice_cum[s], u)
+            s_next = s
+            if outcome == STOP:
+                early_stop = True
+            elif outcome == NEW_TRIGGER:
+                if self._triggers < self.n_triggers:
+                    self._triggers += 1
+                    s_next = START_STATE
+                    new_trigger = True
+                else:
+                    goal = all_used = True  # all pictures used: the session is complete
+            # CONTINUE: state unchanged
+        self._round += 1
+        self._neg, self._conf = next_streaks(self._neg, self._conf, a, s_next)
+        at_cap = self._round >= self.max_rounds and not early_stop
+        if at_cap:
+            goal = True
+        rp, e, c = _RP[s_next], _E[s_next], _C[s_next]
+        resp = r.response(rp, a)
+        emo = r.emotion(e)
+        conf = r.confusion(c)
+        ev_new = r.delta if new_trigger else 0.0
+        ev_stop = r.lambda_stop if early_stop else 0.0
+        ev_goal = r.lambda_goal if goal else 0.0
+        reward = resp + emo + conf + r.eta + ev_new + ev_stop + ev_goal
+        self._state = s_next
+        # the cap is the only end that round_cap="truncated" reports as truncation
+        truncated = at_cap and not all_used and self.round_cap == "truncated"
+        terminated = (early_stop or goal) and not truncated
+        self._done = terminated or truncated
+        self._last_action = a
+        self._last_reward = reward
+        info = self._info()
+        info["action"] = ACTION_NAMES[a]
+        info["new_trigger"] = new_trigger
+        info["early_stop"] = early_stop
+        info["goal_reached"] = goal
+        info["reward_components"] = {
+            "resp": resp,
+            "emotion": emo,
+            "confusion": conf,
+            "eta": r.eta,
+            "new_trigger": ev_new,
+            "early_stop": ev_stop,
+            "goal": ev_goal,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, truncated, info
+
+    def render(self) -> str | None:
+        """A one-line text view of the session (``ansi`` returns it, ``human`` prints it)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'human'")
+            return None
+        s = self._state
+        last = "-" if self._last_action is None else ACTION_NAMES[self._last_action]
+        text = (
+            f"round {self._round:2d}/{self.max_rounds} | picture {self._triggers}/{self.n_triggers} | "
+            f"{STATE_LABELS[s]:<10} ({_RELEVANCE_TEXT[_RP[s]]}, {_EMOTION_TEXT[_E[s] + 1]}, "
+            f"{'confused' if _C[s] else 'not confused'}) | last action {last} | "
+            f"reward {self._last_reward:+.2f} | streaks neg {self._neg} conf {self._conf}"
+        )
+        if self.render_mode == "ansi":
+            return text + "\n"
+        print(text)
+        return None

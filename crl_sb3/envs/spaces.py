@@ -1,0 +1,162 @@
+"""State and action encoding of the reminiscence-therapy MDP.
+
+The state is the triple (response relevance RP, emotion E, confusion C) of the paper's
+"State and Action Space" section. Its flat index follows the original simulator's order,
+``6 * RP + 2 * (E + 1) + C``, so index 0 is ``NR_Neg_No`` and index 17 is ``RR_Pos_Yes``.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+
+N_STATES = 18
+N_ACTIONS = 7
+#: Actions the robot chooses freely; GiveChoice (6) is the safety action.
+N_ROBOT_ACTIONS = 6
+
+
+class Relevance(IntEnum):
+    """Relevance of the patient's response to the robot's prompt."""
+
+    NR = 0  #: no response
+    IR = 1  #: irrelevant response
+    RR = 2  #: relevant response
+
+
+class Emotion(IntEnum):
+    """Detected emotion (pleasure) level."""
+
+    Neg = -1
+    Neu = 0
+    Pos = 1
+
+
+class Confusion(IntEnum):
+    """Whether the patient is confused."""
+
+    No = 0
+    Yes = 1
+
+
+class Action(IntEnum):
+    """The robot's actions (``Discrete(7)``)."""
+
+    EasyPrompt = 0
+    ModeratePrompt = 1
+    DifficultPrompt = 2
+    Repeat = 3
+    Explain = 4
+    Comfort = 5
+    GiveChoice = 6
+
+
+class PatientState(NamedTuple):
+    """A decoded state."""
+
+    relevance: Relevance
+    emotion: Emotion
+    confusion: Confusion
+
+    @property
+    def index(self) -> int:
+        """Flat index in ``Discrete(18)``."""
+        return encode(self.relevance, self.emotion, self.confusion)
+
+    @property
+    def label(self) -> str:
+        """Paper-style label such as ``"NR_Neu_No"``."""
+        return f"{self.relevance.name}_{self.emotion.name}_{self.confusion.name}"
+
+
+def encode(relevance: int, emotion: int, confusion: int) -> int:
+    """Flat state index of ``(RP, E, C)`` with ``E`` in {-1, 0, 1}.
+
+    :param relevance: 0 NR, 1 IR, 2 RR.
+    :param emotion: -1 Neg, 0 Neu, 1 Pos.
+    :param confusion: 0 No, 1 Yes.
+    :return: the index ``6 * RP + 2 * (E + 1) + C``.
+    """
+    if relevance not in (0, 1, 2) or emotion not in (-1, 0, 1) or confusion not in (0, 1):
+        raise ValueError(
+            f"invalid state components (RP={relevance!r}, E={emotion!r}, C={confusion!r}); "
+            "expected RP in {0,1,2}, E in {-1,0,1}, C in {0,1}"
+        )
+    return 6 * int(relevance) + 2 * (int(emotion) + 1) + int(confusion)
+
+
+def decode(index: int) -> PatientState:
+    """Decode a flat state index into ``(RP, E, C)``.
+
+    :param index: an integer in ``[0, 18)``.
+    """
+    i = int(index)
+    if i != index or not 0 <= i < N_STATES:
+        raise ValueError(f"state index must be an integer in [0, {N_STATES}), got {index!r}")
+    return PatientState(Relevance(i // 6), Emotion((i % 6) // 2 - 1), Confusion(i % 2))
+
+
+#: Labels in index order, e.g. ``STATE_LABELS[2] == "NR_Neu_No"``.
+STATE_LABELS: tuple[str, ...] = tuple(decode(i).label for i in range(N_STATES))
+#: Action names in index order.
+ACTION_NAMES: tuple[str, ...] = tuple(a.name for a in Action)
+#: The reset state ``[NR, Neu, No]``.
+START_STATE: int = encode(Relevance.NR, Emotion.Neu, Confusion.No)
+
+#: Component arrays indexed by state: RP in {0,1,2}, E in {-1,0,1}, C in {0,1}.
+STATE_RP: np.ndarray = np.array([i // 6 for i in range(N_STATES)], dtype=np.int64)
+STATE_E: np.ndarray = np.array([(i % 6) // 2 - 1 for i in range(N_STATES)], dtype=np.int64)
+STATE_C: np.ndarray = np.array([i % 2 for i in range(N_STATES)], dtype=np.int64)
+for _a in (STATE_RP, STATE_E, STATE_C):
+    _a.setflags(write=False)
+
+
+def state_index(label: str) -> int:
+    """Index of a paper-style label such as ``"IR_Neu_Yes"``."""
+    try:
+        return STATE_LABELS.index(label)
+    except ValueError:
+        raise ValueError(f"unknown state label {label!r}; expected one of {STATE_LABELS}") from None
+
+
+def action_index(name: str | int) -> int:
+    """Index of an action given by name (``"Explain"``) or index."""
+    if isinstance(name, str):
+        try:
+            return int(Action[name])
+        except KeyError:
+            raise ValueError(f"unknown action {name!r}; expected one of {ACTION_NAMES}") from None
+    return validate_action(name)
+
+
+def validate_action(action: object) -> int:
+    """Return ``action`` as an int in ``[0, 7)`` or raise a clear error.
+
+    Accepts Python and NumPy integers and 0-d / size-1 integer arrays (what SB3 and vector
+    envs pass); refuses floats, strings, booleans and wrong shapes.
+
+    :param action: the action the caller passed to ``step``.
+    """
+    value = action
+    if isinstance(value, np.ndarray):
+        if value.size != 1:
+            raise ValueError(
+                f"action must be a single integer in [0, {N_ACTIONS}), got an array of shape "
+                f"{value.shape}"
+            )
+        if not np.issubdtype(value.dtype, np.integer):
+            raise TypeError(
+                f"action must be an integer in [0, {N_ACTIONS}), got an array of dtype {value.dtype}"
+            )
+        value = int(value.reshape(()).item())
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(
+            f"action must be an integer in [0, {N_ACTIONS}) "
+            f"({', '.join(f'{a.value} {a.name}' for a in Action)}), got {action!r} "
+            f"of type {type(action).__name__}"
+        )
+    if not 0 <= int(value) < N_ACTIONS:
+        raise ValueError(f"action must be in [0, {N_ACTIONS}), got {int(value)}")
+    return int(value)
