@@ -132,6 +132,8 @@ class CalibrationTargets:
     :param cap_comfort_pos_drop: max extra P(E' != Pos | E = Pos) from Comfort vs EasyPrompt.
     :param cap_stay_confused: max P(C' = Yes | C = Yes) for any action.
     :param cap_get_confused: max P(C' = Yes | C = No) for any action.
+    :param cap_clear_confusion: max P(C' = No | C = Yes) for any action (no action is a
+        near-certain cure for confusion).
     """
 
     sign_margin: float = 0.3
@@ -144,6 +146,7 @@ class CalibrationTargets:
     cap_comfort_pos_drop: float = 0.3
     cap_stay_confused: float = 0.85
     cap_get_confused: float = 0.6
+    cap_clear_confusion: float = 0.9
 
 
 def plausibility_violations(params: PatientParams, patient: PatientModel, t: CalibrationTargets) -> np.ndarray:
@@ -164,5 +167,6 @@ def plausibility_violations(params: PatientParams, patient: PatientModel, t: Cal
         comfort_drop - t.cap_comfort_pos_drop,
         f.confusion[1, :, 1] - t.cap_stay_confused,
         f.confusion[0, :, 1] - t.cap_get_confused,
+        f.confusion[1, :, 0] - t.cap_clear_confusion,
     ]
     return np.maximum(np.concatenate(parts), 0.0)

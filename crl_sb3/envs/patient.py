@@ -64,9 +64,9 @@ PARAM_SPECS: dict[str, ParamSpec] = {
     "conf_base_confused": ParamSpec(-2.0, 3.0, "logit P(C'=Yes | C=Yes, EasyPrompt)"),
     "conf_act_Moderate": ParamSpec(0.0, 2.0, "ModeratePrompt: added confusion"),
     "conf_act_Difficult": ParamSpec(0.0, 3.0, "DifficultPrompt: added confusion"),
-    "conf_act_Repeat": ParamSpec(-0.5, 0.5, "Repeat: confusion effect on a clear patient"),
-    "conf_act_Explain": ParamSpec(-0.5, 0.5, "Explain: confusion effect on a clear patient"),
-    "conf_act_Comfort": ParamSpec(-1.0, 1.0, "Comfort: confusion effect on a clear patient"),
+    "conf_act_Repeat": ParamSpec(-0.5, 0.2, "Repeat: confusion effect on a clear patient"),
+    "conf_act_Explain": ParamSpec(-0.5, 0.2, "Explain: confusion effect on a clear patient"),
+    "conf_act_Comfort": ParamSpec(-1.0, 0.3, "Comfort: confusion effect on a clear patient"),
     "conf_fix_Repeat": ParamSpec(-4.0, 0.0, "Repeat: extra effect when confused (clarifies)"),
     "conf_fix_Explain": ParamSpec(-5.0, 0.0, "Explain: extra effect when confused (clarifies)"),
     "conf_fix_Comfort": ParamSpec(-2.0, 0.0, "Comfort: extra effect when confused (calms)"),
@@ -449,12 +449,16 @@ def load_table(path: str | os.PathLike[str]) -> PatientModel:
     if path.suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as data:
-                missing = {"transitions", "give_choice"} - set(data.files)
-                if missing:
-                    raise ValueError(f"{path}: missing arrays {sorted(missing)}")
-                return PatientModel(data["transitions"], data["give_choice"], name=path.stem)
-        except (OSError, EOFError) as exc:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, EOFError, ValueError) as exc:
             raise ValueError(f"{path}: not a readable .npz file ({exc})") from None
+        missing = sorted({"transitions", "give_choice"} - set(arrays))
+        if missing:
+            raise ValueError(f"{path}: missing arrays {missing}")
+        try:
+            return PatientModel(arrays["transitions"], arrays["give_choice"], name=path.stem)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
     if path.suffix != ".json":
         raise ValueError(f"table files end in .json or .npz, got {path.name!r}")
     try:

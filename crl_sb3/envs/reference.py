@@ -172,12 +172,14 @@ def simulate(
     :param env: the environment (unwrapped or wrapped; discrete observations).
     :param policy: see :data:`Policy`.
     :param episodes: number of sessions (>= 1).
-    :param seed: seeds the env at the first reset and the policy's generator.
+    :param seed: seeds the env at the first reset and (as a distinct stream) the policy.
     :param rule: the GiveChoice rule, or ``None``.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
-    rng = np.random.default_rng(seed)
+    # The policy's stream must differ from the env's: reset(seed=seed) seeds the env with
+    # SeedSequence(seed), and default_rng(seed) would replay the very same numbers.
+    rng = np.random.default_rng([seed, 1])
     returns = np.zeros(episodes)
     lengths = np.zeros(episodes, dtype=int)
     stops = np.zeros(episodes, dtype=bool)
