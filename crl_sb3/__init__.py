@@ -6,7 +6,6 @@
 
 from gymnasium.envs.registration import register, registry
 
-from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs import (
     ACTION_NAMES,
     PERSONAS,
@@ -20,6 +19,7 @@ from crl_sb3.envs import (
     SessionRules,
     make_patient,
 )
+from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.version import __version__
 
 ENV_ID = "ReminiscenceTherapy-v0"

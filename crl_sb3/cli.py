@@ -49,13 +49,20 @@ def _simulate(args: argparse.Namespace) -> int:
         summary["exact_length"] = exact.expected_length
         rows[name] = summary
     if args.json:
-        print(json.dumps({"persona": args.persona, "rule": not args.no_rule, "seed": args.seed, "policies": rows}, indent=1))
+        print(
+            json.dumps(
+                {"persona": args.persona, "rule": not args.no_rule, "seed": args.seed, "policies": rows}, indent=1
+            )
+        )
         return 0
     print(
         f"ReminiscenceTherapy-v0 | persona {args.persona} | GiveChoice rule {'off' if args.no_rule else 'on'} | "
         f"{args.episodes} episodes per policy, seed {args.seed}"
     )
-    header = f"{'policy':<8} {'mean return (±95%)':>20} {'exact':>8} {'>150':>6} {'<50':>6} {'length':>7} {'exact':>6} {'>=40':>6} {'stops':>6}"
+    header = (
+        f"{'policy':<8} {'mean return (±95%)':>20} {'exact':>8} {'>150':>6} {'<50':>6} "
+        f"{'length':>7} {'exact':>6} {'>=40':>6} {'stops':>6}"
+    )
     print(header)
     print("-" * len(header))
     for name, r in rows.items():

@@ -68,7 +68,10 @@ def objective(x: np.ndarray) -> float:
     q = ev.unforced_visits / ev.unforced_visits.sum()
     kl = float(np.sum(TARGET_VISITATION * np.log(TARGET_VISITATION / np.maximum(q, 1e-12))))
     effects = model.robot_reward - model.robot_reward[:, :1]
-    sign = sum(float(np.sum(np.maximum(TARGETS.sign_margin - EXPECTED_SIGNS[a] * effects[:, a], 0) ** 2)) for a in EXPECTED_SIGNS)
+    sign = sum(
+        float(np.sum(np.maximum(TARGETS.sign_margin - EXPECTED_SIGNS[a] * effects[:, a], 0) ** 2))
+        for a in EXPECTED_SIGNS
+    )
     opt = model.optimal().value
     lo, hi = TARGETS.length_range
     scale = (
@@ -126,7 +129,10 @@ def main() -> None:
         "figures": report_.as_dict(),
     }  # fmt: skip
     Path(args.out).write_text(json.dumps(doc, indent=1, default=float) + "\n")
-    print(json.dumps(doc["fit"]), json.dumps({k: v for k, v in doc["figures"].items() if k != "visitation"}, default=float))
+    print(
+        json.dumps(doc["fit"]),
+        json.dumps({k: v for k, v in doc["figures"].items() if k != "visitation"}, default=float),
+    )
 
 
 if __name__ == "__main__":

@@ -106,8 +106,8 @@ PARAM_NAMES: tuple[str, ...] = tuple(PARAM_SPECS)
 
 
 @dataclass(frozen=True)
-class PatientParams(Mapping[str, float]):
-    """A full, named parameter vector of the factored model (read-only mapping).
+class PatientParams:
+    """A full, named parameter vector of the factored model (read-only).
 
     :param values: one float per name in :data:`PARAM_NAMES`.
     """
@@ -119,8 +119,7 @@ class PatientParams(Mapping[str, float]):
         unknown = sorted(set(self.values) - set(PARAM_NAMES))
         if missing or unknown:
             raise ValueError(
-                f"patient parameters: missing {missing}, unknown {unknown}; "
-                f"see crl_sb3.envs.patient.PARAM_SPECS"
+                f"patient parameters: missing {missing}, unknown {unknown}; see crl_sb3.envs.patient.PARAM_SPECS"
             )
         clean: dict[str, float] = {}
         for n in PARAM_NAMES:
@@ -138,6 +137,10 @@ class PatientParams(Mapping[str, float]):
 
     def __len__(self) -> int:
         return len(PARAM_NAMES)
+
+    def items(self) -> list[tuple[str, float]]:
+        """``(name, value)`` pairs in :data:`PARAM_NAMES` order."""
+        return [(n, self.values[n]) for n in PARAM_NAMES]
 
     def vector(self) -> np.ndarray:
         """The values in :data:`PARAM_NAMES` order."""
@@ -175,9 +178,7 @@ class PatientModel:
     params: PatientParams | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        transitions = _checked_distribution(
-            self.transitions, (N_STATES, N_ROBOT_ACTIONS, N_STATES), "transitions"
-        )
+        transitions = _checked_distribution(self.transitions, (N_STATES, N_ROBOT_ACTIONS, N_STATES), "transitions")
         give_choice = _checked_distribution(self.give_choice, (N_STATES, 3), "give_choice")
         object.__setattr__(self, "transitions", transitions)
         object.__setattr__(self, "give_choice", give_choice)
@@ -239,9 +240,7 @@ def _checked_distribution(array: Any, shape: tuple[int, ...], what: str) -> np.n
     off = np.abs(sums - 1.0) > _ROW_TOLERANCE
     if np.any(off):
         bad = tuple(int(i) for i in np.argwhere(off)[0])
-        raise ValueError(
-            f"{what} rows must sum to 1 (tolerance {_ROW_TOLERANCE}); row {bad} sums to {sums[bad]:.6f}"
-        )
+        raise ValueError(f"{what} rows must sum to 1 (tolerance {_ROW_TOLERANCE}); row {bad} sums to {sums[bad]:.6f}")
     arr = arr / sums[..., None]  # remove the residual rounding error
     arr.setflags(write=False)
     return arr
@@ -258,7 +257,7 @@ def _ordered_logit(z: np.ndarray, cut1: float, gap: float) -> np.ndarray:
     return np.stack([1.0 - above1, above1 - above2, above2], axis=-1)
 
 
-def _action_effects(p: Mapping[str, float], prefix: str) -> np.ndarray:
+def _action_effects(p: PatientParams, prefix: str) -> np.ndarray:
     return np.array([0.0] + [p[f"{prefix}_{a}"] for a in _ACTS])
 
 
@@ -281,9 +280,7 @@ def factor_tables(params: PatientParams) -> Factors:
     # C' | C, a
     conf_act = _action_effects(p, "conf_act")
     conf_fix = np.array([0.0, 0.0, 0.0, p["conf_fix_Repeat"], p["conf_fix_Explain"], p["conf_fix_Comfort"]])
-    logit_c = np.stack(
-        [p["conf_base_clear"] + conf_act, p["conf_base_confused"] + conf_act + conf_fix]
-    )  # (c, a)
+    logit_c = np.stack([p["conf_base_clear"] + conf_act, p["conf_base_confused"] + conf_act + conf_fix])  # (c, a)
     pc1 = _sigmoid(logit_c)
     confusion = np.stack([1.0 - pc1, pc1], axis=-1)  # (c, a, c')
 
@@ -403,9 +400,7 @@ def make_patient(
         return persona
     if isinstance(persona, PatientParams):
         return compile_params(persona.replace(**(params or {})))
-    if isinstance(persona, os.PathLike) or (
-        isinstance(persona, str) and persona.endswith((".json", ".npz"))
-    ):
+    if isinstance(persona, os.PathLike) or (isinstance(persona, str) and persona.endswith((".json", ".npz"))):
         if params:
             raise ValueError("params overrides need a parametric persona, not a table file")
         return load_table(persona)

@@ -24,7 +24,7 @@ from crl_sb3.envs.calibration import random_policy
 from crl_sb3.envs.patient import PatientModel, PatientParams, make_patient
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.envs.rule import GiveChoiceRule
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.session import OptimalSolution, SessionModel, SessionRules
 from crl_sb3.envs.spaces import N_ACTIONS, N_STATES, Action
 
@@ -146,7 +146,7 @@ def table_policy(policy: np.ndarray) -> Policy:
     cum = np.cumsum(np.asarray(policy, dtype=float), axis=1)
 
     def act(obs: int, info: Mapping[str, Any], rng: np.random.Generator) -> int:
-        return int(min(np.searchsorted(cum[obs], rng.random(), side="right"), N_ACTIONS - 1))
+        return min(int(np.searchsorted(cum[obs], rng.random(), side="right")), N_ACTIONS - 1)
 
     return act
 
@@ -165,7 +165,7 @@ def simulate(
     policy: Policy,
     episodes: int,
     seed: int,
-    rule: GiveChoiceRule | None = GiveChoiceRule(),
+    rule: GiveChoiceRule | None = DEFAULT_RULE,
 ) -> SimulationResult:
     """Run ``episodes`` sessions of ``policy`` (with the safety rule applied on top).
 

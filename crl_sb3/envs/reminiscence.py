@@ -11,9 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crl_sb3.envs.rule import next_streaks
 from crl_sb3.envs.patient import (
-    CONTINUE,
     NEW_TRIGGER,
     STOP,
     PatientModel,
@@ -23,6 +21,7 @@ from crl_sb3.envs.patient import (
     perturbed,
 )
 from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.rule import next_streaks
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     N_ACTIONS,
@@ -60,8 +59,8 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     5 Comfort, 6 GiveChoice. GiveChoice lets the patient choose to stop (the episode ends),
     to see a new picture (state back to ``[NR, Neu, No]``) or to continue (state unchanged).
     The safety rule that forces GiveChoice after 2 turns of Neg emotion or confusion belongs
-    to the agent (``crl_sb3.envs.rule.GiveChoiceRule``; the CRL router applies it); the env executes the action it is given and
-    reports the streaks in ``info``.
+    to the agent (:class:`~crl_sb3.envs.rule.GiveChoiceRule`, applied by the CRL router):
+    the env executes the action it is given and reports the streaks in ``info``.
 
     ## Observation Space
     ``Discrete(18)`` with index ``6*RP + 2*(E+1) + C`` (RP: 0 NR, 1 IR, 2 RR; E: -1 Neg,
@@ -104,7 +103,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["ansi", "human"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "human"], "render_fps": 4}  # noqa: RUF012  (Gymnasium's convention)
 
     def __init__(
         self,
@@ -121,8 +120,10 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         for name, value in (("n_triggers", n_triggers), ("max_rounds", max_rounds)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(param_noise, bool) or not isinstance(param_noise, (int, float)) or not (
-            np.isfinite(param_noise) and param_noise >= 0
+        if (
+            isinstance(param_noise, bool)
+            or not isinstance(param_noise, (int, float))
+            or not (np.isfinite(param_noise) and param_noise >= 0)
         ):
             raise ValueError(f"param_noise must be a finite number >= 0, got {param_noise!r}")
         if observation_mode not in ("discrete", "factored"):
@@ -141,7 +142,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         self.observation_mode = observation_mode
         self.round_cap = round_cap
         self.render_mode = render_mode
-        self.action_space = spaces.Discrete(N_ACTIONS)
+        self.action_space: spaces.Space[int] = spaces.Discrete(N_ACTIONS)  # type: ignore[assignment]
         self.observation_space: spaces.Space[Any] = (
             spaces.Discrete(N_STATES) if observation_mode == "discrete" else spaces.MultiDiscrete([3, 3, 2])
         )
@@ -188,9 +189,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         for s in range(N_STATES):
             out[s] = {}
             for a in range(N_ROBOT_ACTIONS):
-                out[s][a] = [
-                    (float(p), sp, table[sp][a], False) for sp, p in enumerate(pm.transitions[s, a]) if p > 0
-                ]
+                out[s][a] = [(float(p), sp, table[sp][a], False) for sp, p in enumerate(pm.transitions[s, a]) if p > 0]
             stop, new, cont = (float(x) for x in pm.give_choice[s])
             out[s][_GIVE_CHOICE] = [
                 (stop, s, table[s][_GIVE_CHOICE] + r.lambda_stop, True),
@@ -254,9 +253,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         :param action: an integer in ``[0, 7)``.
         """
         if self._done:
-            raise RuntimeError(
-                "step() called on a finished episode (or before reset()); call reset() first"
-            )
+            raise RuntimeError("step() called on a finished episode (or before reset()); call reset() first")
         a = action if type(action) is int and 0 <= action < N_ACTIONS else validate_action(action)
         s = self._state
         r = self.reward_config

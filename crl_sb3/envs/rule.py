@@ -50,6 +50,8 @@ class GiveChoiceRule:
 
     def fires(self, neg: int, conf: int) -> bool:
         """Whether GiveChoice must be executed given the current streaks."""
-        return (self.k_neg is not None and neg >= self.k_neg) or (
-            self.k_conf is not None and conf >= self.k_conf
-        )
+        return (self.k_neg is not None and neg >= self.k_neg) or (self.k_conf is not None and conf >= self.k_conf)
+
+
+#: The original simulator's rule: k = 2 for both streaks.
+DEFAULT_RULE = GiveChoiceRule()

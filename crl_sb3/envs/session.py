@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel
 from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE, STATE_C, STATE_E
 
 GIVE_CHOICE = N_ACTIONS - 1
@@ -35,7 +35,7 @@ class SessionRules:
 
     n_triggers: int = 15
     max_rounds: int = 50
-    rule: GiveChoiceRule | None = GiveChoiceRule()
+    rule: GiveChoiceRule | None = DEFAULT_RULE
 
     def __post_init__(self) -> None:
         for name in ("n_triggers", "max_rounds"):
@@ -176,7 +176,6 @@ class SessionModel:
         """
         pi = self._policy_rounds(policy)
         r = self.reward
-        T = self.rules.n_triggers
         mu = np.zeros(self.shape)
         mu[0, 0, 0, START_STATE] = 1.0
         ret = p_stop = p_goal = 0.0
@@ -246,10 +245,10 @@ class SessionModel:
         gc = self.patient.give_choice
         allowed = np.full(N_ACTIONS, -np.inf)
         allowed[list(actions)] = 0.0
-        policy = np.zeros((H, *self.shape), dtype=np.int8)
+        policy: np.ndarray = np.zeros((H, *self.shape), dtype=np.int8)
         s_idx = np.arange(N_STATES)
         stay_r = self.table[:, GIVE_CHOICE]
-        v_next = np.full(self.shape, r.lambda_goal)  # after the last round: the goal bonus
+        v_next: np.ndarray = np.full(self.shape, r.lambda_goal)  # after the last round: the goal bonus
         q = np.zeros((*self.shape, N_ACTIONS))
         for h in range(H):  # h + 1 rounds left
             # robot actions: continuation indexed by the streaks reached in s'

@@ -61,7 +61,7 @@ class PatientState(NamedTuple):
     confusion: Confusion
 
     @property
-    def index(self) -> int:
+    def flat_index(self) -> int:
         """Flat index in ``Discrete(18)``."""
         return encode(self.relevance, self.emotion, self.confusion)
 
@@ -143,13 +143,10 @@ def validate_action(action: object) -> int:
     if isinstance(value, np.ndarray):
         if value.size != 1:
             raise ValueError(
-                f"action must be a single integer in [0, {N_ACTIONS}), got an array of shape "
-                f"{value.shape}"
+                f"action must be a single integer in [0, {N_ACTIONS}), got an array of shape {value.shape}"
             )
         if not np.issubdtype(value.dtype, np.integer):
-            raise TypeError(
-                f"action must be an integer in [0, {N_ACTIONS}), got an array of dtype {value.dtype}"
-            )
+            raise TypeError(f"action must be an integer in [0, {N_ACTIONS}), got an array of dtype {value.dtype}")
         value = int(value.reshape(()).item())
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise TypeError(

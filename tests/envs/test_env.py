@@ -91,9 +91,9 @@ def test_same_seed_same_trajectory_and_different_seeds_differ():
 def test_randomness_only_from_reset_seed():
     # global NumPy / random state must not matter
     actions = [0, 1, 2, 3, 4, 5] * 8
-    np.random.seed(1)
+    np.random.seed(1)  # noqa: NPY002  (the legacy global state must not matter)
     a = rollout(ReminiscenceTherapyEnv(), 5, actions)
-    np.random.seed(2)
+    np.random.seed(2)  # noqa: NPY002
     b = rollout(ReminiscenceTherapyEnv(), 5, actions)
     assert a == b
 

@@ -142,15 +142,15 @@ def test_unreadable_table_files(tmp_path):
         load_table(bad)
     npz = tmp_path / "broken.npz"
     npz.write_bytes(b"garbage")
-    with pytest.raises(ValueError, match="not a readable .npz"):
+    with pytest.raises(ValueError, match=r"not a readable \.npz"):
         load_table(npz)
     with pytest.raises(FileNotFoundError, match="not found"):
         load_table(tmp_path / "missing.json")
-    with pytest.raises(ValueError, match=r"end in .json or .npz"):
-        (tmp_path / "t.csv").write_text("x")
+    (tmp_path / "t.csv").write_text("x")
+    with pytest.raises(ValueError, match=r"end in \.json or \.npz"):
         load_table(tmp_path / "t.csv")
+    (tmp_path / "k.json").write_text(json.dumps({"transitions": []}))
     with pytest.raises(ValueError, match="missing keys"):
-        (tmp_path / "k.json").write_text(json.dumps({"transitions": []}))
         load_table(tmp_path / "k.json")
 
 

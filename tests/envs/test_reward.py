@@ -47,7 +47,7 @@ def test_env_reward_on_scripted_transition(rp, e, c, action):
 def test_eta_is_added_every_round():
     env = ReminiscenceTherapyEnv(persona=scripted_patient(START_STATE), reward={"eta": 0.25})
     env.reset(seed=0)
-    _, reward, *_ , info = env.step(0)
+    _, reward, *_, info = env.step(0)
     assert reward == pytest.approx(-2 + 1 + 2 + 0.25)
     assert info["reward_components"]["eta"] == 0.25
 

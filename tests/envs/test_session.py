@@ -42,7 +42,10 @@ def test_exact_values_agree_with_monte_carlo(rule, policy_name):
     assert abs(result.returns.mean() - exact.expected_return) <= Z * se_return + 1e-9
     se_length = result.lengths.std(ddof=1) / math.sqrt(EPISODES)
     assert abs(result.lengths.mean() - exact.expected_length) <= Z * se_length + 1e-9
-    assert abs(result.early_stops.mean() - exact.p_stop) <= Z * math.sqrt(exact.p_stop * (1 - exact.p_stop) / EPISODES) + 1e-9
+    assert (
+        abs(result.early_stops.mean() - exact.p_stop)
+        <= Z * math.sqrt(exact.p_stop * (1 - exact.p_stop) / EPISODES) + 1e-9
+    )
 
 
 def test_dp_value_is_the_value_of_its_policy_and_beats_others():
@@ -58,7 +61,9 @@ def test_dp_value_is_the_value_of_its_policy_and_beats_others():
 
 def test_one_round_dp_by_hand():
     # With a single round, V = max_a E[r(s', a)] + lambda_goal (unless the patient stops).
-    model = SessionModel(scripted_patient(14, give_choice=(0.5, 0.25, 0.25)), rules=SessionRules(max_rounds=1, rule=None))
+    model = SessionModel(
+        scripted_patient(14, give_choice=(0.5, 0.25, 0.25)), rules=SessionRules(max_rounds=1, rule=None)
+    )
     solution = model.optimal()
     rr_neu_no_difficult = 3 + 1 + 2
     give_choice = 0.5 * (1 - 200) + 0.25 * (1 + 0.5 + 15) + 0.25 * (1 + 15)
@@ -76,7 +81,9 @@ def test_rule_forces_give_choice_in_the_dp_policy():
 
 def test_reference_values_cover_both_rule_settings():
     values = reference_values("default")
-    assert {(v.policy, v.rule) for v in values} == {(p, r) for p in ("random", "easy", "optimal") for r in (True, False)}
+    assert {(v.policy, v.rule) for v in values} == {
+        (p, r) for p in ("random", "easy", "optimal") for r in (True, False)
+    }
     by = {(v.policy, v.rule): v for v in values}
     for rule in (True, False):
         assert by[("optimal", rule)].expected_return >= by[("random", rule)].expected_return

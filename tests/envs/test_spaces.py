@@ -28,7 +28,7 @@ def test_index_order_matches_the_original_simulator():
 @pytest.mark.parametrize("index", range(18))
 def test_encode_decode_roundtrip(index):
     st = decode(index)
-    assert encode(st.relevance, st.emotion, st.confusion) == index == st.index
+    assert encode(st.relevance, st.emotion, st.confusion) == index == st.flat_index
     assert state_index(st.label) == index
 
 

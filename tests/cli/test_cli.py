@@ -1,0 +1,43 @@
+import json
+import subprocess
+import sys
+
+from crl_sb3.cli import main
+
+
+def test_simulate_prints_the_reference_policies(capsys):
+    assert main(["simulate", "--episodes", "50", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    for word in ("random", "easy", "optimal", "persona default", "GiveChoice rule on"):
+        assert word in out
+
+
+def test_simulate_json_is_seeded(capsys):
+    main(["simulate", "--episodes", "30", "--seed", "1", "--json", "--no-rule"])
+    first = json.loads(capsys.readouterr().out)
+    main(["simulate", "--episodes", "30", "--seed", "1", "--json", "--no-rule"])
+    second = json.loads(capsys.readouterr().out)
+    assert first == second
+    assert first["rule"] is False
+    assert first["policies"]["optimal"]["mean_return"] > first["policies"]["random"]["mean_return"]
+
+
+def test_reference_lists_both_rule_settings(capsys):
+    assert main(["reference", "--persona", "mild", "--json"]) == 0
+    values = json.loads(capsys.readouterr().out)["mild"]
+    assert {(v["policy"], v["rule"]) for v in values} == {
+        (p, r) for p in ("random", "easy", "optimal") for r in (True, False)
+    }
+
+
+def test_bad_persona_is_a_clear_error(capsys):
+    assert main(["simulate", "--persona", "grumpy", "--episodes", "5"]) == 2
+    assert "unknown persona 'grumpy'" in capsys.readouterr().err
+
+
+def test_bad_episode_count_is_refused():
+    out = subprocess.run(
+        [sys.executable, "-m", "crl_sb3", "simulate", "--episodes", "0"], capture_output=True, text=True
+    )
+    assert out.returncode == 2
+    assert "--episodes must be at least 1" in out.stderr
