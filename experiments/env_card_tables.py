@@ -1,6 +1,6 @@
 """Print the Markdown tables of docs/env.md (fitted probabilities, reference values).
 
-    python experiments/env_card_tables.py > /tmp/tables.md
+python experiments/env_card_tables.py > /tmp/tables.md
 """
 
 from __future__ import annotations

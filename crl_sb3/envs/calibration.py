@@ -129,6 +129,7 @@ class CalibrationTargets:
     :param cap_rr: max P(RP' = RR) for any state and action.
     :param cap_neg_persist: max P(E' = Neg | E = Neg) for any action.
     :param cap_sour_repeat: max P(E' = Neg | E = Neu, Repeat).
+    :param cap_sour_any: max P(E' = Neg | E = Neu) for any action.
     :param cap_comfort_pos_drop: max extra P(E' != Pos | E = Pos) from Comfort vs EasyPrompt.
     :param cap_stay_confused: max P(C' = Yes | C = Yes) for any action.
     :param cap_get_confused: max P(C' = Yes | C = No) for any action.
@@ -143,6 +144,7 @@ class CalibrationTargets:
     cap_rr: float = 0.8
     cap_neg_persist: float = 0.75
     cap_sour_repeat: float = 0.25
+    cap_sour_any: float = 0.35
     cap_comfort_pos_drop: float = 0.3
     cap_stay_confused: float = 0.85
     cap_get_confused: float = 0.6
@@ -164,6 +166,7 @@ def plausibility_violations(params: PatientParams, patient: PatientModel, t: Cal
         rr_next.ravel() - t.cap_rr,
         neg_next[neg_states].ravel() - t.cap_neg_persist,
         neg_next[neu_states, Action.Repeat] - t.cap_sour_repeat,
+        neg_next[neu_states].ravel() - t.cap_sour_any,
         comfort_drop - t.cap_comfort_pos_drop,
         f.confusion[1, :, 1] - t.cap_stay_confused,
         f.confusion[0, :, 1] - t.cap_get_confused,

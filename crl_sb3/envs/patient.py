@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -62,7 +63,7 @@ _ACTS = ("Moderate", "Difficult", "Repeat", "Explain", "Comfort")
 PARAM_SPECS: dict[str, ParamSpec] = {
     "conf_base_clear": ParamSpec(-4.0, 0.0, "logit P(C'=Yes | C=No, EasyPrompt)"),
     "conf_base_confused": ParamSpec(-2.0, 3.0, "logit P(C'=Yes | C=Yes, EasyPrompt)"),
-    "conf_act_Moderate": ParamSpec(0.0, 2.0, "ModeratePrompt: added confusion"),
+    "conf_act_Moderate": ParamSpec(0.1, 2.0, "ModeratePrompt: added confusion"),
     "conf_act_Difficult": ParamSpec(0.0, 3.0, "DifficultPrompt: added confusion"),
     "conf_act_Repeat": ParamSpec(-0.5, 0.2, "Repeat: confusion effect on a clear patient"),
     "conf_act_Explain": ParamSpec(-0.5, 0.2, "Explain: confusion effect on a clear patient"),
@@ -77,7 +78,7 @@ PARAM_SPECS: dict[str, ParamSpec] = {
     "rel_neg": ParamSpec(-3.0, 0.0, "negative emotion: fewer relevant responses"),
     "rel_pos": ParamSpec(0.0, 3.0, "positive emotion: more relevant responses"),
     "rel_confused": ParamSpec(-4.0, 0.0, "confused after the action: fewer relevant responses"),
-    "rel_act_Moderate": ParamSpec(-2.0, 2.0, "ModeratePrompt: effect on relevance"),
+    "rel_act_Moderate": ParamSpec(-2.0, 1.5, "ModeratePrompt: effect on relevance"),
     "rel_act_Difficult": ParamSpec(-3.0, 2.0, "DifficultPrompt: effect on relevance"),
     "rel_act_Repeat": ParamSpec(-3.0, 0.0, "Repeat: effect on relevance (a wasted turn)"),
     "rel_act_Explain": ParamSpec(-2.0, 0.0, "Explain: effect on relevance"),
@@ -89,7 +90,7 @@ PARAM_SPECS: dict[str, ParamSpec] = {
     "emo_confused": ParamSpec(-3.0, 0.0, "confused after the action: mood drops"),
     "emo_rel_IR": ParamSpec(0.0, 2.0, "responded (IR): mood lifts"),
     "emo_rel_RR": ParamSpec(0.0, 3.0, "responded relevantly (RR): mood lifts"),
-    "emo_act_Moderate": ParamSpec(-1.0, 1.0, "ModeratePrompt: effect on mood"),
+    "emo_act_Moderate": ParamSpec(-1.0, 0.3, "ModeratePrompt: effect on mood"),
     "emo_act_Difficult": ParamSpec(-2.0, 1.0, "DifficultPrompt: effect on mood"),
     "emo_act_Repeat": ParamSpec(-1.5, 0.3, "Repeat: effect on mood (repetition can irritate)"),
     "emo_act_Explain": ParamSpec(-1.0, 0.5, "Explain: effect on mood"),
@@ -127,10 +128,17 @@ class PatientParams:
             if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
                 raise ValueError(f"patient parameter {n!r} must be a finite number, got {v!r}")
             clean[n] = float(v)
-        object.__setattr__(self, "values", clean)
+        for n in ("rel_gap_rr", "emo_gap_pos"):
+            if clean[n] <= 0:
+                raise ValueError(f"patient parameter {n!r} must be > 0 (it orders the categories), got {clean[n]}")
+        object.__setattr__(self, "values", MappingProxyType(clean))
 
     def __getitem__(self, key: str) -> float:
         return self.values[key]
+
+    def __reduce__(self) -> tuple[type[PatientParams], tuple[dict[str, float]]]:
+        # the read-only view itself does not pickle; rebuild it from a plain dict
+        return (PatientParams, (dict(self.values),))
 
     def __iter__(self) -> Iterator[str]:
         return iter(PARAM_NAMES)
@@ -159,10 +167,10 @@ class PatientParams:
         unknown = sorted(set(overrides) - set(PARAM_NAMES))
         if unknown:
             raise ValueError(f"unknown patient parameters {unknown}; known: {list(PARAM_NAMES)}")
-        return PatientParams({**self.values, **overrides})
+        return PatientParams({**dict(self.values), **overrides})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PatientModel:
     """The compiled patient: plain arrays every simulator path reads.
 

@@ -118,11 +118,11 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         render_mode: str | None = None,
     ) -> None:
         for name, value in (("n_triggers", n_triggers), ("max_rounds", max_rounds)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if (
             isinstance(param_noise, bool)
-            or not isinstance(param_noise, (int, float))
+            or not isinstance(param_noise, (int, float, np.integer, np.floating))
             or not (np.isfinite(param_noise) and param_noise >= 0)
         ):
             raise ValueError(f"param_noise must be a finite number >= 0, got {param_noise!r}")
@@ -136,8 +136,8 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         if param_noise and self.patient.params is None:
             raise ValueError("param_noise needs a parametric persona; a loaded table has no parameters")
         self.reward_config = RewardConfig.from_any(reward)
-        self.n_triggers = n_triggers
-        self.max_rounds = max_rounds
+        self.n_triggers = int(n_triggers)
+        self.max_rounds = int(max_rounds)
         self.param_noise = float(param_noise)
         self.observation_mode = observation_mode
         self.round_cap = round_cap
@@ -149,12 +149,16 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         self._rewards = self.reward_config.state_table().tolist()
         self._episode_patient = self.patient
         self._load_sampler(self.patient)
+        self._start_session()
+        self._done = True  # no episode until reset()
+
+    def _start_session(self) -> None:
         self._state = START_STATE
         self._round = 0
         self._triggers = 1
         self._neg = 0
         self._conf = 0
-        self._done = True
+        self._done = False
         self._last_action: int | None = None
         self._last_reward = 0.0
 
@@ -191,11 +195,12 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             for a in range(N_ROBOT_ACTIONS):
                 out[s][a] = [(float(p), sp, table[sp][a], False) for sp, p in enumerate(pm.transitions[s, a]) if p > 0]
             stop, new, cont = (float(x) for x in pm.give_choice[s])
-            out[s][_GIVE_CHOICE] = [
+            outcomes = [
                 (stop, s, table[s][_GIVE_CHOICE] + r.lambda_stop, True),
                 (new, START_STATE, table[START_STATE][_GIVE_CHOICE] + r.delta, False),
                 (cont, s, table[s][_GIVE_CHOICE], False),
             ]
+            out[s][_GIVE_CHOICE] = [o for o in outcomes if o[0] > 0]
         return out
 
     def causal_graph(self) -> Any:
@@ -235,14 +240,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             assert self.patient.params is not None
             noisy = perturbed(self.patient.params, self.param_noise, self.np_random)
             self._load_sampler(compile_params(noisy, name=f"{self.patient.name}+noise"))
-        self._state = START_STATE
-        self._round = 0
-        self._triggers = 1
-        self._neg = 0
-        self._conf = 0
-        self._done = False
-        self._last_action = None
-        self._last_reward = 0.0
+        self._start_session()
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info()

@@ -12,6 +12,7 @@ compiled arrays as the Gymnasium env, and gives
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE, STATE_C, STATE_E
+from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE, STATE_C, STATE_E, validate_action
 
 GIVE_CHOICE = N_ACTIONS - 1
 
@@ -40,8 +41,11 @@ class SessionRules:
     def __post_init__(self) -> None:
         for name in ("n_triggers", "max_rounds"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.rule is not None and not isinstance(self.rule, GiveChoiceRule):
+            raise TypeError(f"rule must be a GiveChoiceRule or None, got {self.rule!r}")
 
 
 @dataclass
@@ -102,11 +106,11 @@ class SessionModel:
     def __init__(
         self,
         patient: PatientModel,
-        reward: RewardConfig | None = None,
+        reward: RewardConfig | Mapping[str, float] | None = None,
         rules: SessionRules | None = None,
     ) -> None:
         self.patient = patient
-        self.reward = reward or RewardConfig()
+        self.reward = RewardConfig.from_any(reward)
         self.rules = rules or SessionRules()
         self.kernel = patient.kernel()  # (s, a, s')
         self.table = self.reward.state_table()  # (s', a)
@@ -148,7 +152,7 @@ class SessionModel:
         policy = np.asarray(policy, dtype=float)
         if policy.ndim not in (2, 6) or policy.shape[-2:] != (N_STATES, N_ACTIONS):
             raise ValueError(f"policy must have shape (18, 7) or (H, T, N, C, 18, 7), got {policy.shape}")
-        if np.any(policy < 0) or np.any(np.abs(policy.sum(axis=-1) - 1) > 1e-9):
+        if not np.all(np.isfinite(policy)) or np.any(policy < 0) or np.any(np.abs(policy.sum(axis=-1) - 1) > 1e-9):
             raise ValueError("policy rows must be probability distributions over the 7 actions")
         if policy.ndim == 2:
             full = np.broadcast_to(policy, (1, 1, *self.shape[1:], N_ACTIONS)).copy()
@@ -240,11 +244,14 @@ class SessionModel:
         :param actions: the actions the policy may choose where the rule does not force
             GiveChoice (all seven by default).
         """
+        chosen = [validate_action(a) for a in actions]
+        if not chosen:
+            raise ValueError("optimal() needs at least one allowed action")
         r = self.reward
         H, T = self.rules.max_rounds, self.rules.n_triggers
         gc = self.patient.give_choice
         allowed = np.full(N_ACTIONS, -np.inf)
-        allowed[list(actions)] = 0.0
+        allowed[chosen] = 0.0
         policy: np.ndarray = np.zeros((H, *self.shape), dtype=np.int8)
         s_idx = np.arange(N_STATES)
         stay_r = self.table[:, GIVE_CHOICE]

@@ -27,7 +27,7 @@ ORDER: tuple[str, ...] = ("RP_t", "E_t", "C_t", "A_t", "C_t1", "RP_t1", "E_t1", 
 _TOLERANCE = 1e-9
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GroundTruthGraph:
     """Directed edges with a strength each.
 

@@ -132,9 +132,11 @@ def test_invalid_actions_are_refused_and_lose_nothing(bad, error):
     env.reset(seed=0)
     env.step(0)
     before = env._info()
+    rng_state = env.np_random.bit_generator.state
     with pytest.raises(error):
         env.step(bad)
     assert env._info() == before  # the failed call changed nothing
+    assert env.np_random.bit_generator.state == rng_state
     env.step(1)  # the episode goes on
 
 
@@ -194,6 +196,17 @@ def test_tabular_model_is_exposed_in_both_conventions():
     assert stop[3] is True and stop[1] == 5
 
 
+@pytest.mark.parametrize("target", [0, 7, 14, 17])
+@pytest.mark.parametrize("action", range(6))
+def test_rewards_in_P_are_the_rewards_of_step(target, action):
+    env = ReminiscenceTherapyEnv(persona=scripted_patient(target), reward={"eta": 0.1})
+    env.reset(seed=0)
+    ((prob, next_state, reward, terminated),) = env.P[2][action]
+    _, step_reward, step_terminated, _, _ = env.step(action)
+    assert (prob, next_state, terminated) == (1.0, target, False)
+    assert reward == pytest.approx(step_reward) and not step_terminated
+
+
 def test_param_noise_redraws_the_patient_each_episode_reproducibly():
     env = ReminiscenceTherapyEnv(param_noise=0.3)
     env.reset(seed=1)
@@ -222,9 +235,15 @@ def test_param_noise_redraws_the_patient_each_episode_reproducibly():
         ({"render_mode": "rgb_array"}, "render_mode"),
     ],
 )
+@pytest.mark.filterwarnings("ignore:.*render_mode.*:UserWarning")
 def test_bad_constructor_arguments_are_named(kwargs, message):
     with pytest.raises(ValueError, match=message):
         gym.make("ReminiscenceTherapy-v0", **kwargs)
+
+
+def test_numpy_scalars_are_accepted_as_arguments():
+    env = ReminiscenceTherapyEnv(n_triggers=np.int64(3), max_rounds=np.int32(10), param_noise=np.float32(0.1))
+    assert (env.n_triggers, env.max_rounds) == (3, 10)
 
 
 def test_params_overrides_change_the_dynamics():

@@ -163,6 +163,14 @@ def test_tables_refuse_parameter_noise_and_overrides(tmp_path):
         make_patient(path, {"rel_neg": 0.0})
 
 
+def test_parameters_are_read_only_and_gaps_positive():
+    params = default_params()
+    with pytest.raises(TypeError):
+        params.values["rel_neg"] = 0.0  # type: ignore[index]
+    with pytest.raises(ValueError, match="'emo_gap_pos' must be > 0"):
+        make_patient("default", {"emo_gap_pos": -0.5})
+
+
 def test_param_vectors_validate():
     with pytest.raises(ValueError, match="missing"):
         PatientParams({"rel_neg": 0.0})

@@ -72,11 +72,50 @@ def test_one_round_dp_by_hand():
     assert solution.value == pytest.approx(rr_neu_no_difficult + 15)
 
 
-def test_rule_forces_give_choice_in_the_dp_policy():
+def test_dp_policy_read_from_env_info_respects_the_rule():
+    # run the DP policy with no external rule: indexed by the env's info, it must itself
+    # choose GiveChoice exactly when a streak has reached k = 2
     model = session_model("default", rule=True)
-    solution = model.optimal()
-    assert np.all(solution.policy[:, :, 2, :, :] == 6)
-    assert np.all(solution.policy[:, :, :, 2, :] == 6)
+    policy = dp_policy(model.optimal())
+    env = ReminiscenceTherapyEnv()
+    rng = np.random.default_rng(0)
+    forced_seen = 0
+    for episode in range(200):
+        obs, info = env.reset(seed=episode)
+        done = False
+        while not done:
+            action = policy(obs, info, rng)
+            if info["neg_streak"] >= 2 or info["conf_streak"] >= 2:
+                assert action == 6
+                forced_seen += 1
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+    assert forced_seen > 0
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_few_triggers_short_sessions_agree_with_monte_carlo(rule):
+    # 2 pictures and 6 rounds with a policy that often gives a choice: the all-pictures-used
+    # goal, new pictures on the last round and stops are all frequent here
+    rules = SessionRules(n_triggers=2, max_rounds=6, rule=GiveChoiceRule() if rule else None)
+    patient = ReminiscenceTherapyEnv().dynamics
+    model = SessionModel(patient, rules=rules)
+    policy = np.full((18, 7), 1 / 7)
+    exact = model.evaluate(policy)
+    env = ReminiscenceTherapyEnv(n_triggers=2, max_rounds=6)
+    result = simulate(env, table_policy(policy), 4000, seed=5, rule=rules.rule)
+    se = result.returns.std(ddof=1) / math.sqrt(4000)
+    assert abs(result.returns.mean() - exact.expected_return) <= Z * se
+    assert exact.p_goal + exact.p_stop == pytest.approx(1.0)
+    all_used = 0
+    for i in range(300):
+        env.reset(seed=10_000 + i)
+        done = False
+        while not done:
+            *_, terminated, truncated, info = env.step(6)
+            done = terminated or truncated
+        all_used += info["goal_reached"] and info["round"] < 6
+    assert all_used > 0  # the all-pictures-used branch was exercised
 
 
 def test_reference_values_cover_both_rule_settings():
@@ -105,5 +144,13 @@ def test_bad_policies_are_refused():
         model.evaluate(np.ones((18, 6)) / 6)
     with pytest.raises(ValueError, match="probability distributions"):
         model.evaluate(np.ones((18, 7)))
+    with pytest.raises(ValueError, match="probability distributions"):
+        model.evaluate(np.full((18, 7), np.nan))
+    with pytest.raises(ValueError, match="at least one allowed action"):
+        model.optimal(actions=())
+    with pytest.raises(ValueError, match=r"must be in \[0, 7\)"):
+        model.optimal(actions=(-1,))
+    with pytest.raises(TypeError, match="GiveChoiceRule"):
+        SessionRules(rule=True)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="episodes must be a positive integer"):
         simulate(ReminiscenceTherapyEnv(), table_policy(random_policy()), 0, seed=0)
