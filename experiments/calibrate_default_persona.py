@@ -102,22 +102,28 @@ def main() -> None:
     x0 = np.clip(_PRIOR_VEC, [b[0] for b in bounds], [b[1] for b in bounds])
     h = 1e-5
     start = time.time()
-    with ProcessPoolExecutor(args.workers) as pool:
+    # one process: plain map (also what works when the script is imported by path)
+    pool = ProcessPoolExecutor(args.workers) if args.workers > 1 else None
+    mapper = pool.map if pool is not None else map
 
-        def fun_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
-            f0 = objective(x)
-            shifted = list(pool.map(_shifted, [(x, i, h) for i in range(len(x))], chunksize=4))
-            return f0, (np.array(shifted) - f0) / h
+    def fun_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
+        f0 = objective(x)
+        shifted = list(mapper(_shifted, [(x, i, h) for i in range(len(x))]))
+        return f0, (np.array(shifted) - f0) / h
 
-        iteration = [0]
+    iteration = [0]
 
-        def report(xk: np.ndarray) -> None:
-            iteration[0] += 1
-            if iteration[0] % 10 == 0:
-                print(f"iter {iteration[0]:4d}  loss {objective(xk):.5f}  ({time.time() - start:.0f} s)", flush=True)
+    def report(xk: np.ndarray) -> None:
+        iteration[0] += 1
+        if iteration[0] % 10 == 0:
+            print(f"iter {iteration[0]:4d}  loss {objective(xk):.5f}  ({time.time() - start:.0f} s)", flush=True)
 
+    try:
         result = minimize(fun_and_grad, x0, jac=True, method="L-BFGS-B", bounds=bounds,
                           callback=report, options={"maxiter": args.maxiter})  # fmt: skip
+    finally:
+        if pool is not None:
+            pool.shutdown()
     params = PatientParams.from_vector(result.x)
     report_ = calibration_report(compile_params(params, name="default"))
     doc = {
