@@ -5,7 +5,9 @@ Subcommands so far:
 * ``simulate``: run the reference policies through the env (Monte Carlo) and print the
   paper's metrics beside the exact expected values (the quickstart's main job);
 * ``reference``: exact reference values per persona, safety rule on and off;
-* ``calibration``: the default persona's calibration figures.
+* ``calibration``: the default persona's calibration figures;
+* ``discover``: the causal pipeline (data, PC, LiNGAM, CATE table, prior) into a review folder;
+* ``override``: apply a clinician-overrides file to a saved prior.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 
@@ -99,6 +102,31 @@ def _calibration(args: argparse.Namespace) -> int:
     return 0
 
 
+def _discover(args: argparse.Namespace) -> int:
+    from crl_sb3.causal.pipeline import run_discovery
+
+    summary = run_discovery(
+        args.out, persona=args.persona, steps=args.steps, seed=args.seed, data=args.data, alpha=args.alpha,
+        min_count=args.min_count, refute_simulations=args.refute_simulations, identify_with=args.graph,
+        overrides=args.overrides, n_jobs=args.jobs, progress=not args.quiet,
+    )  # fmt: skip
+    print(f"review folder written to {args.out}: open {args.out}/report.md")
+    for name, score in summary["scores"].items():
+        print(f"  {name}: recall {score['recall']:.2f}, precision {score['precision']:.2f}, SHD {score['shd']}")
+    print(f"  {summary['masked_cells']} masked CATE cells; timings (s): {summary['timings_s']}")
+    return 0
+
+
+def _override(args: argparse.Namespace) -> int:
+    from crl_sb3.causal.prior import CausalPrior
+
+    prior = CausalPrior.load(args.prior).with_overrides(args.overrides)
+    prior.save(args.out or args.prior)
+    changed = dict(prior.overrides)
+    print(f"{len(changed)} override(s) applied, written to {args.out or args.prior}: {changed}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and tests)."""
     parser = argparse.ArgumentParser(prog="crl-sb3", description="Causal RL for reminiscence therapy.")
@@ -127,6 +155,27 @@ def build_parser() -> argparse.ArgumentParser:
     cal = sub.add_parser("calibration", help="calibration figures of a persona")
     persona_arg(cal)
     cal.set_defaults(func=_calibration)
+
+    disc = sub.add_parser("discover", help="causal pipeline: data, graphs, CATE table, prior, review folder")
+    persona_arg(disc)
+    disc.add_argument("--out", default="results/discover", help="review folder (default results/discover)")
+    disc.add_argument("--steps", type=int, default=20_000, help="transitions to collect (default 20000)")
+    disc.add_argument("--seed", type=int, default=0)
+    disc.add_argument("--data", default=None, help="use this dataset (.parquet/.csv) instead of collecting")
+    disc.add_argument("--alpha", type=float, default=0.01, help="PC significance level (default 0.01)")
+    disc.add_argument("--min-count", type=int, default=15, help="smallest CATE cell that gets an estimate")
+    disc.add_argument("--refute-simulations", type=int, default=5, help="per refuter and action; 0 skips them")
+    disc.add_argument("--graph", choices=("pc", "lingam"), default="pc", help="graph DoWhy identifies on")
+    disc.add_argument("--overrides", default=None, help="clinician overrides JSON applied to the prior")
+    disc.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel jobs for the refuters")
+    disc.add_argument("--quiet", action="store_true", help="no progress bar")
+    disc.set_defaults(func=_discover)
+
+    ovr = sub.add_parser("override", help="apply clinician overrides to a prior")
+    ovr.add_argument("--prior", required=True, help="prior.json to update")
+    ovr.add_argument("--overrides", required=True, help='JSON file such as {"NR_Neg_Yes": "Comfort"}')
+    ovr.add_argument("--out", default=None, help="write here instead of replacing --prior")
+    ovr.set_defaults(func=_override)
     return parser
 
 
@@ -136,9 +185,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "episodes", 1) < 1:
         parser.error("--episodes must be at least 1")
+    if getattr(args, "steps", 1) < 1:
+        parser.error("--steps must be at least 1")
     try:
         return int(args.func(args))
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses
         print(f"crl-sb3: error: {exc}", file=sys.stderr)
         return 2
 

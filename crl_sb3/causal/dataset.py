@@ -1,0 +1,199 @@
+"""Transition datasets: collect random-policy records from the env, save, load, validate.
+
+One row per step, the paper's record ``RP_t, E_t, C_t, A_t, RP_t1, E_t1, C_t1, A_t1, Reward``
+plus ``episode``, ``step`` and ``forced`` (the GiveChoice rule chose the action). ``A_t1`` is
+the action taken at the next step of the same episode and is missing (``<NA>``) on an
+episode's last step. E is coded -1 Neg, 0 Neu, 1 Pos as in the paper.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP
+
+STATE_COLUMNS_T = ("RP_t", "E_t", "C_t")
+STATE_COLUMNS_T1 = ("RP_t1", "E_t1", "C_t1")
+#: Column -> allowed values (``None``: any finite number).
+SCHEMA: dict[str, tuple[int, ...] | None] = {
+    "RP_t": (0, 1, 2),
+    "E_t": (-1, 0, 1),
+    "C_t": (0, 1),
+    "A_t": tuple(range(7)),
+    "RP_t1": (0, 1, 2),
+    "E_t1": (-1, 0, 1),
+    "C_t1": (0, 1),
+    "A_t1": tuple(range(7)),
+    "Reward": None,
+    "episode": None,
+    "step": None,
+    "forced": (0, 1),
+}
+COLUMNS: tuple[str, ...] = tuple(SCHEMA)
+
+
+class DatasetError(ValueError):
+    """A dataset that does not follow :data:`SCHEMA`."""
+
+
+def collect_transitions(
+    steps: int,
+    seed: int,
+    rule: GiveChoiceRule | None = DEFAULT_RULE,
+    **env_kwargs: Any,
+) -> pd.DataFrame:
+    """Run the uniform-random policy over actions 0-5 (with the safety rule) and record it.
+
+    :param steps: number of transitions (rows) to record, >= 1; the last episode may be cut.
+    :param seed: seeds the env (first reset) and, as a separate stream, the policy.
+    :param rule: the GiveChoice rule (``None``: never forced).
+    :param env_kwargs: passed to :class:`ReminiscenceTherapyEnv` (persona, reward, ...).
+    """
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    env = ReminiscenceTherapyEnv(**env_kwargs)
+    rng = np.random.default_rng([seed, 1])  # not the env's own stream
+    s = np.empty(steps, dtype=np.int64)
+    a = np.empty(steps, dtype=np.int64)
+    s1 = np.empty(steps, dtype=np.int64)
+    reward = np.empty(steps)
+    episode = np.empty(steps, dtype=np.int64)
+    step = np.empty(steps, dtype=np.int64)
+    forced = np.zeros(steps, dtype=bool)
+    last = np.zeros(steps, dtype=bool)
+    obs, info = env.reset(seed=seed)
+    ep = t = 0
+    for i in range(steps):
+        if rule is not None and rule.fires(info["neg_streak"], info["conf_streak"]):
+            action = N_ROBOT_ACTIONS  # GiveChoice
+            forced[i] = True
+        else:
+            action = int(rng.integers(0, N_ROBOT_ACTIONS))
+        nxt, r, terminated, truncated, info = env.step(action)
+        s[i], a[i], s1[i], reward[i], episode[i], step[i] = obs, action, nxt, r, ep, t
+        obs, t = nxt, t + 1
+        if terminated or truncated:
+            last[i] = True
+            obs, info = env.reset()
+            ep, t = ep + 1, 0
+    a_next = pd.array(np.append(a[1:], 0), dtype="Int64")
+    a_next[last | (np.arange(steps) == steps - 1)] = pd.NA
+    return pd.DataFrame(
+        {
+            "RP_t": STATE_RP[s],
+            "E_t": STATE_E[s],
+            "C_t": STATE_C[s],
+            "A_t": a,
+            "RP_t1": STATE_RP[s1],
+            "E_t1": STATE_E[s1],
+            "C_t1": STATE_C[s1],
+            "A_t1": a_next,
+            "Reward": reward,
+            "episode": episode,
+            "step": step,
+            "forced": forced,
+        }
+    )
+
+
+def validate_dataset(df: Any) -> pd.DataFrame:
+    """Check a frame against :data:`SCHEMA` and return it with canonical dtypes.
+
+    :raises DatasetError: naming the first problem (missing / extra columns, NaN, values
+        outside their domain, an empty frame).
+    """
+    if not isinstance(df, pd.DataFrame):
+        raise DatasetError(f"expected a pandas DataFrame, got {type(df).__name__}")
+    missing = [c for c in COLUMNS if c not in df.columns]
+    extra = [c for c in df.columns if c not in SCHEMA]
+    if missing or extra:
+        raise DatasetError(f"dataset columns do not match the schema: missing {missing}, extra {extra}")
+    if len(df) == 0:
+        raise DatasetError("dataset is empty (0 rows)")
+    out = pd.DataFrame(index=pd.RangeIndex(len(df)))
+    for col in COLUMNS:
+        raw = df[col].reset_index(drop=True)
+        values = pd.to_numeric(raw, errors="coerce")
+        problems = (("missing (NaN)", raw.isna()), ("non-numeric", values.isna() & raw.notna()))
+        for what, mask in problems:
+            if col == "A_t1" and what.startswith("missing"):
+                continue  # no next action after an episode's last step
+            if mask.any():
+                row = int(np.flatnonzero(mask.to_numpy())[0])
+                raise DatasetError(f"column {col!r} has a {what} value at row {row}")
+        allowed = SCHEMA[col]
+        if allowed is not None:
+            present = values.dropna()
+            outside = ~present.isin(allowed)
+            if outside.any():
+                row = int(present.index[outside.to_numpy()][0])
+                raise DatasetError(f"column {col!r} has value {present[row]!r} at row {row}; allowed: {list(allowed)}")
+        elif not np.all(np.isfinite(values.to_numpy(dtype=float))):
+            row = int(np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float)))[0])
+            raise DatasetError(f"column {col!r} has a non-finite value at row {row}")
+        if col == "Reward":
+            out[col] = values.astype(float)
+        elif col == "forced":
+            out[col] = values.astype(bool)
+        elif col == "A_t1":
+            out[col] = values.astype("Int64")
+        else:
+            out[col] = values.astype(np.int64)
+    return out
+
+
+def state_index(df: pd.DataFrame, suffix: str = "t") -> np.ndarray:
+    """Flat state index ``6*RP + 2*(E+1) + C`` of the rows (``suffix`` ``"t"`` or ``"t1"``)."""
+    rp, e, c = (df[f"{v}_{suffix}"].to_numpy() for v in ("RP", "E", "C"))
+    return 6 * rp + 2 * (e + 1) + c  # the encoding of crl_sb3.envs.spaces.encode
+
+
+def dataset_hash(df: pd.DataFrame) -> str:
+    """SHA-256 of the dataset's canonical CSV text (for provenance)."""
+    canonical = validate_dataset(df).to_csv(index=False, lineterminator="\n").encode()
+    return hashlib.sha256(canonical).hexdigest()
+
+
+def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
+    """Validate and write a dataset as ``.parquet`` or ``.csv``, atomically."""
+    path = Path(path)
+    clean = validate_dataset(df)
+    tmp = path.with_name(path.name + ".tmp")
+    if path.suffix == ".parquet":
+        clean.to_parquet(tmp, index=False)
+    elif path.suffix == ".csv":
+        clean.to_csv(tmp, index=False)
+    else:
+        raise DatasetError(f"datasets are .parquet or .csv files, got {path.name!r}")
+    os.replace(tmp, path)
+    return path
+
+
+def load_dataset(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """Read and validate a dataset written by :func:`save_dataset` (or by hand)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"dataset not found: {path}")
+    try:
+        if path.suffix == ".parquet":
+            df = pd.read_parquet(path)
+        elif path.suffix == ".csv":
+            df = pd.read_csv(path)
+        else:
+            raise DatasetError(f"datasets are .parquet or .csv files, got {path.name!r}")
+    except DatasetError:
+        raise
+    except Exception as exc:  # pyarrow / the CSV parser raise many types
+        raise DatasetError(f"{path}: cannot be read as {path.suffix[1:]} ({exc})") from None
+    try:
+        return validate_dataset(df)
+    except DatasetError as exc:
+        raise DatasetError(f"{path}: {exc}") from None

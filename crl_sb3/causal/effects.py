@@ -1,0 +1,288 @@
+"""Conditional average treatment effects of the robot actions on Reward, per state.
+
+CATE(a, s) = E[Reward | do(A = a), S = s] - E[Reward | do(A = EasyPrompt), S = s] (paper eq. 5),
+identified with DoWhy on the discovered graph (backdoor) and estimated with EconML's
+``LinearDML`` (discrete treatment, the one-hot state as the effect modifier X, no controls: the
+t+1 variables are mediators of the action's effect and must not be adjusted for). Cells with
+fewer than ``min_count`` rows for the action or for EasyPrompt are masked, never filled.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from crl_sb3.causal.dataset import DatasetError, state_index, validate_dataset
+from crl_sb3.causal.graph import CausalGraph, _atomic_write
+from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
+
+ACTIONS = tuple(range(1, N_ROBOT_ACTIONS))  # contrasts vs EasyPrompt (0)
+#: Smallest cell that gets an estimate; the paper's appendix table reports cells down to 16.
+MIN_COUNT = 15
+# Within a tier, undirected edges are oriented in this order for identification.
+_WITHIN_TIER_ORDER = ("RP_t", "E_t", "C_t", "A_t", "C_t1", "RP_t1", "E_t1", "Reward")
+
+
+@dataclass
+class CateResult:
+    """A CATE table with its refutations.
+
+    :param table: one row per (state, action 1-5): ``state``, ``action``, ``effect``,
+        ``ci_low``, ``ci_high`` (95%), ``count``, ``baseline_count``, ``masked``,
+        ``dim_effect`` and ``dim_se`` (the stratified difference-in-means oracle).
+    :param refutations: per action, the placebo and data-subset refuters of its average effect.
+    :param identification: how DoWhy identified the effect.
+    :param unvisited: labels of the states with no row at all.
+    """
+
+    table: pd.DataFrame
+    refutations: list[dict[str, Any]] = field(default_factory=list)
+    identification: dict[str, Any] = field(default_factory=dict)
+    unvisited: list[str] = field(default_factory=list)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def cell(self, state: str, action: str) -> pd.Series:
+        rows = self.table[(self.table["state"] == state) & (self.table["action"] == action)]
+        return rows.iloc[0]
+
+    def effects(self) -> np.ndarray:
+        """Effects as an ``(18, 6)`` array (column 0 = EasyPrompt = 0); NaN where masked."""
+        out = np.full((N_STATES, N_ROBOT_ACTIONS), np.nan)
+        out[:, 0] = 0.0
+        for row in self.table.itertuples():
+            if not row.masked:
+                out[STATE_LABELS.index(row.state), ACTION_NAMES.index(row.action)] = row.effect
+        return out
+
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
+        tmp = Path(str(path) + ".tmp")
+        self.table.to_csv(tmp, index=False)
+        os.replace(tmp, path)
+
+    def to_markdown(self) -> str:
+        """The paper's appendix layout: a row per state, per action AvgEffect [95% CI] and Count."""
+        head = "| State | " + " | ".join(f"{ACTION_NAMES[a]} (A_{a})" for a in ACTIONS) + " |"
+        lines = [head, "|---|" + "---|" * len(ACTIONS)]
+        for label in STATE_LABELS:
+            cells = []
+            for a in ACTIONS:
+                c = self.cell(label, ACTION_NAMES[a])
+                if c["masked"]:
+                    cells.append(f"masked (n={int(c['count'])}/{int(c['baseline_count'])})")
+                else:
+                    cells.append(f"{c['effect']:+.2f} [{c['ci_low']:+.2f}, {c['ci_high']:+.2f}] n={int(c['count'])}")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        return "\n".join(lines) + "\n"
+
+    def save_markdown(self, path: str | os.PathLike[str]) -> None:
+        _atomic_write(Path(path), self.to_markdown())
+
+
+def effect_rows(df: pd.DataFrame) -> pd.DataFrame:
+    """Validated unforced rows with a robot action, ready for effect estimation."""
+    clean = validate_dataset(df)
+    data = clean[(~clean["forced"]) & (clean["A_t"] < N_ROBOT_ACTIONS)].reset_index(drop=True)
+    if len(data) == 0:
+        raise DatasetError("no unforced rows with a robot action (0-5): nothing to estimate effects from")
+    actions = sorted(int(a) for a in data["A_t"].unique())
+    if len(actions) < 2:
+        raise DatasetError(f"a single action ({ACTION_NAMES[actions[0]]}) in the data: effects need at least two")
+    if 0 not in actions:
+        raise DatasetError("no EasyPrompt (action 0) rows: the baseline of every effect is missing")
+    if data["Reward"].nunique() < 2:
+        raise DatasetError("Reward is constant: there is no effect to estimate")
+    return data
+
+
+def difference_in_means(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stratified difference-in-means oracle.
+
+    :return: ``effect[s, a]``, ``se[s, a]`` (vs EasyPrompt, NaN where a cell has < 2 rows) and
+        ``count[s, a]``, each ``(18, 6)``.
+    """
+    data = effect_rows(df)
+    s = state_index(data)
+    a = data["A_t"].to_numpy()
+    r = data["Reward"].to_numpy()
+    count = np.zeros((N_STATES, N_ROBOT_ACTIONS), dtype=int)
+    mean = np.full((N_STATES, N_ROBOT_ACTIONS), np.nan)
+    var = np.full((N_STATES, N_ROBOT_ACTIONS), np.nan)
+    for st in range(N_STATES):
+        for act in range(N_ROBOT_ACTIONS):
+            cell = r[(s == st) & (a == act)]
+            count[st, act] = len(cell)
+            if len(cell) >= 2:
+                mean[st, act] = cell.mean()
+                var[st, act] = cell.var(ddof=1) / len(cell)
+    effect = mean - mean[:, :1]
+    se = np.sqrt(var + var[:, :1])
+    return effect, se, count
+
+
+def _identification_graph(graph: CausalGraph, modifiers: list[str]) -> Any:
+    import networkx as nx
+
+    g = nx.DiGraph()
+    g.add_nodes_from(graph.nodes)
+    for e in graph.edges:
+        src, dst = e.source, e.target
+        if e.kind == "undirected" and _WITHIN_TIER_ORDER.index(src) > _WITHIN_TIER_ORDER.index(dst):
+            src, dst = dst, src
+        g.add_edge(src, dst)
+    for m in modifiers:  # the one-hot state is a function of (RP_t, E_t, C_t)
+        for v in ("RP_t", "E_t", "C_t"):
+            g.add_edge(v, m)
+    return g
+
+
+def estimate_cate(
+    df: pd.DataFrame,
+    graph: CausalGraph,
+    min_count: int = MIN_COUNT,
+    random_state: int = 0,
+    refute: bool = True,
+    refute_simulations: int = 5,
+    cv: int = 3,
+    propensity: Literal["auto", "randomized", "logistic"] = "auto",
+    n_jobs: int = 1,
+) -> CateResult:
+    """Estimate the CATE table (see the module docstring).
+
+    :param df: a transition dataset (unforced rows with actions 0-5 are used).
+    :param graph: the discovered graph DoWhy identifies the effect on.
+    :param min_count: rows needed for the action and for EasyPrompt in a state.
+    :param random_state: seed of the cross-fitting and of the refuters.
+    :param refute: run the placebo-treatment and data-subset refuters.
+    :param refute_simulations: simulations per refuter and action.
+    :param cv: cross-fitting folds of LinearDML.
+    :param propensity: the treatment model. ``"randomized"``: the action's observed
+        frequencies, exact when the logging policy ignores the state (the random policy's
+        unforced rows); ``"logistic"``: a multinomial logistic regression on the state;
+        ``"auto"``: randomized unless a chi-square test rejects state-action independence at 1%.
+    :param n_jobs: parallel jobs of the refuters.
+    """
+    from dowhy import CausalModel
+    from sklearn.dummy import DummyClassifier
+    from sklearn.linear_model import LinearRegression, LogisticRegression
+
+    if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
+        raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
+    data = effect_rows(df)
+    s = state_index(data)
+    visited = sorted(set(int(x) for x in s))
+    modifiers = [f"S_{STATE_LABELS[k]}" for k in visited]
+    frame = data[["RP_t", "E_t", "C_t", "A_t", "RP_t1", "E_t1", "C_t1", "Reward"]].copy()
+    for k, name in zip(visited, modifiers):
+        frame[name] = (s == k).astype(float)
+    propensity_used = _propensity_model(data, s, propensity)
+    model_t = (
+        DummyClassifier(strategy="prior") if propensity_used == "randomized" else LogisticRegression(max_iter=1000)
+    )
+    init = {
+        "model_y": LinearRegression(fit_intercept=False),  # E[Y | X] with a one-hot X is exact
+        "model_t": model_t,
+        "discrete_treatment": True,
+        "fit_cate_intercept": False,  # one coefficient per state
+        "cv": cv,
+        "random_state": random_state,
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # DoWhy and EconML warn at length about defaults
+        model = CausalModel(
+            data=frame, treatment="A_t", outcome="Reward",
+            graph=_identification_graph(graph, modifiers), effect_modifiers=modifiers,
+        )  # fmt: skip
+        estimand = model.identify_effect(proceed_when_unidentifiable=False)
+        estimates = {}
+        for a in ACTIONS:
+            estimates[a] = model.estimate_effect(
+                estimand, method_name="backdoor.econml.dml.LinearDML", control_value=0, treatment_value=a,
+                target_units="ate", effect_modifiers=modifiers,
+                method_params={"init_params": dict(init), "fit_params": {}},
+            )  # fmt: skip
+        econml = estimates[ACTIONS[0]].estimator.estimator  # one fit covers every treatment level
+        X = np.eye(len(visited))
+        dim_effect, dim_se, count = difference_in_means(data)
+        rows = []
+        for a in ACTIONS:
+            eff = np.asarray(econml.effect(X, T0=0, T1=a)).ravel()
+            lo, hi = (np.asarray(v).ravel() for v in econml.effect_interval(X, T0=0, T1=a, alpha=0.05))
+            for st in range(N_STATES):
+                n, n0 = int(count[st, a]), int(count[st, 0])
+                masked = n < min_count or n0 < min_count
+                if st in visited and not masked:
+                    i = visited.index(st)
+                    e, low, high = float(eff[i]), float(lo[i]), float(hi[i])
+                else:
+                    e = low = high = float("nan")
+                rows.append({
+                    "state": STATE_LABELS[st], "action": ACTION_NAMES[a], "effect": e, "ci_low": low, "ci_high": high,
+                    "count": n, "baseline_count": n0, "masked": masked,
+                    "dim_effect": float(dim_effect[st, a]), "dim_se": float(dim_se[st, a]),
+                })  # fmt: skip
+        refutations = []
+        if refute:
+            for a in ACTIONS:
+                for method, kwargs in (
+                    ("placebo_treatment_refuter", {"placebo_type": "permute"}),
+                    ("data_subset_refuter", {"subset_fraction": 0.8}),
+                ):
+                    ref = model.refute_estimate(
+                        estimand, estimates[a], method_name=method, num_simulations=refute_simulations,
+                        random_seed=random_state, n_jobs=n_jobs, **kwargs,
+                    )  # fmt: skip
+                    p = ref.refutation_result.get("p_value") if isinstance(ref.refutation_result, dict) else None
+                    refutations.append({
+                        "action": ACTION_NAMES[a], "refuter": method, "estimated_effect": float(ref.estimated_effect),
+                        "new_effect": float(ref.new_effect), "p_value": None if p is None else float(p),
+                        "simulations": refute_simulations,
+                    })  # fmt: skip
+    identification = {
+        "estimand": "backdoor",
+        "backdoor_set": sorted(estimand.get_backdoor_variables() or []),
+        "directed_path_A_to_Reward": _has_path(graph, "A_t", "Reward"),
+    }
+    unvisited = [STATE_LABELS[k] for k in range(N_STATES) if k not in visited]
+    settings = {
+        "propensity": propensity_used,
+        "min_count": min_count,
+        "random_state": random_state,
+        "cv": cv,
+        "refute_simulations": refute_simulations,
+        "estimator": "econml.dml.LinearDML via dowhy backdoor",
+        "rows": len(data),
+    }
+    return CateResult(pd.DataFrame(rows), refutations, identification, unvisited, settings)
+
+
+def _propensity_model(data: pd.DataFrame, s: np.ndarray, propensity: str) -> str:
+    if propensity not in ("auto", "randomized", "logistic"):
+        raise ValueError(f"propensity must be 'auto', 'randomized' or 'logistic', got {propensity!r}")
+    if propensity != "auto":
+        return propensity
+    from scipy.stats import chi2_contingency
+
+    table = pd.crosstab(s, data["A_t"].to_numpy()).to_numpy()
+    table = table[table.sum(axis=1) > 0]
+    p_value = chi2_contingency(table).pvalue if table.shape[0] > 1 else 1.0
+    return "randomized" if p_value >= 0.01 else "logistic"
+
+
+def _has_path(graph: CausalGraph, src: str, dst: str) -> bool:
+    frontier, seen = [src], {src}
+    while frontier:
+        node = frontier.pop()
+        for e in graph.edges:
+            nxt = e.target if e.source == node else e.source if (e.kind == "undirected" and e.target == node) else None
+            if nxt is not None and nxt not in seen:
+                if nxt == dst:
+                    return True
+                seen.add(nxt)
+                frontier.append(nxt)
+    return False
