@@ -135,7 +135,8 @@ def validate_dataset(df: Any) -> pd.DataFrame:
             outside = ~present.isin(allowed)
             if outside.any():
                 row = int(present.index[outside.to_numpy()][0])
-                raise DatasetError(f"column {col!r} has value {present[row]!r} at row {row}; allowed: {list(allowed)}")
+                value = present[row].item()
+                raise DatasetError(f"column {col!r} has value {value!r} at row {row}; allowed: {list(allowed)}")
         elif not np.all(np.isfinite(values.to_numpy(dtype=float))):
             row = int(np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float)))[0])
             raise DatasetError(f"column {col!r} has a non-finite value at row {row}")

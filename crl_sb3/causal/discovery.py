@@ -1,7 +1,8 @@
 """Causal discovery with temporal background knowledge: PC (causal-learn) and DirectLiNGAM (lingam).
 
 Both run on the *unforced* rows by default: there the action was drawn uniformly at random,
-so the data are a randomized experiment on the robot actions 0-5. On forced rows the action
+so the data are a randomized experiment on the robot actions 0-5, and the background knowledge
+says so: nothing causes the action. On forced rows the action
 is a deterministic function of the history (the GiveChoice rule), and GiveChoice's outcome
 mechanism is known by construction; including them (``rows="all"``) is possible and is
 scored against the full ground truth.
@@ -59,13 +60,17 @@ def discretize_reward(reward: pd.Series, bins: int = 5) -> np.ndarray:
     return codes
 
 
-def _tier_knowledge(names: list[str]) -> object:
+def _tier_knowledge(names: list[str], randomized: bool) -> object:
     from causallearn.graph.GraphNode import GraphNode
     from causallearn.utils.PCUtils.BackgroundKnowledge import BackgroundKnowledge
 
     bk = BackgroundKnowledge()
-    for n in names:
-        bk.add_node_to_tier(GraphNode(n), TIERS[n])
+    nodes = {n: GraphNode(n) for n in names}
+    for n, node in nodes.items():
+        bk.add_node_to_tier(node, TIERS[n])
+    if randomized:  # a randomized action has no causes
+        for n in ("RP_t", "E_t", "C_t"):
+            bk.add_forbidden_by_node(nodes[n], nodes["A_t"])
     return bk
 
 
@@ -98,7 +103,7 @@ def discover_pc(
         matrix.to_numpy(dtype=float),
         alpha,
         test,
-        background_knowledge=_tier_knowledge(names),
+        background_knowledge=_tier_knowledge(names, randomized=rows == "unforced"),
         node_names=names,
         show_progress=False,
     )
@@ -157,7 +162,8 @@ def discover_lingam(df: pd.DataFrame, random_state: int = 0, rows: Rows = "unfor
         for j in range(p):
             later = tier[j] > tier[i]
             both_actions = groups[cols[i]] == groups[cols[j]] == "A_t"
-            if i != j and (later or both_actions):
+            into_randomized_action = rows == "unforced" and groups[cols[i]] == "A_t"
+            if i != j and (later or both_actions or into_randomized_action):
                 knowledge[i, j] = 0
     model = lingam.DirectLiNGAM(random_state=random_state, prior_knowledge=knowledge)
     model.fit(design.to_numpy(dtype=float))

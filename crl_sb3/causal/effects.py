@@ -10,6 +10,7 @@ fewer than ``min_count`` rows for the action or for EasyPrompt are masked, never
 from __future__ import annotations
 
 import os
+import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,6 +193,8 @@ def estimate_cate(
         "cv": cv,
         "random_state": random_state,
     }
+    started = time.perf_counter()
+    refute_seconds = 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # DoWhy and EconML warn at length about defaults
         model = CausalModel(
@@ -227,6 +230,7 @@ def estimate_cate(
                     "dim_effect": float(dim_effect[st, a]), "dim_se": float(dim_se[st, a]),
                 })  # fmt: skip
         refutations = []
+        fit_seconds = time.perf_counter() - started
         if refute:
             for a in ACTIONS:
                 for method, kwargs in (
@@ -243,6 +247,7 @@ def estimate_cate(
                         "new_effect": float(ref.new_effect), "p_value": None if p is None else float(p),
                         "simulations": refute_simulations,
                     })  # fmt: skip
+            refute_seconds = time.perf_counter() - started - fit_seconds
     identification = {
         "estimand": "backdoor",
         "backdoor_set": sorted(estimand.get_backdoor_variables() or []),
@@ -257,6 +262,8 @@ def estimate_cate(
         "refute_simulations": refute_simulations,
         "estimator": "econml.dml.LinearDML via dowhy backdoor",
         "rows": len(data),
+        "fit_seconds": round(fit_seconds, 3),
+        "refute_seconds": round(refute_seconds, 3),
     }
     return CateResult(pd.DataFrame(rows), refutations, identification, unvisited, settings)
 

@@ -131,7 +131,8 @@ class CausalPrior:
 
     # -- files ---------------------------------------------------------------------------
     def to_json_dict(self) -> dict[str, Any]:
-        return {
+        """The file's content (a deep copy: editing it leaves the prior as it was)."""
+        doc = {
             "schema": PRIOR_SCHEMA,
             "schema_version": PRIOR_SCHEMA_VERSION,
             "suggestions": self.suggestions,
@@ -140,6 +141,8 @@ class CausalPrior:
             "effects": self.effects,
             "provenance": self.provenance,
         }
+        copied: dict[str, Any] = json.loads(json.dumps(doc))
+        return copied
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the prior as JSON, atomically."""

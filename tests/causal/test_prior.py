@@ -1,0 +1,89 @@
+import json
+
+import numpy as np
+import pytest
+
+from crl_sb3.causal.prior import CausalPrior, CausalPriorError, load_overrides
+from crl_sb3.envs.spaces import STATE_LABELS
+
+
+@pytest.fixture
+def prior(cate):
+    return CausalPrior.from_cate(cate, {"dataset_sha256": "abc", "seed": 0})
+
+
+def test_json_roundtrip_is_exact(tmp_path, prior):
+    path = tmp_path / "prior.json"
+    prior.save(path)
+    back = CausalPrior.load(path)
+    assert back.to_json_dict() == prior.to_json_dict()
+    assert np.array_equal(back.as_array(), prior.as_array())
+    doc = json.loads(path.read_text())
+    assert doc["schema"] == "crl_sb3.causal_prior" and doc["schema_version"] == 1
+    assert {"libraries", "dataset_sha256", "min_count", "estimator", "seed"} <= set(doc["provenance"])
+
+
+def test_suggestions_cover_every_state_and_skip_unsupported(prior, cate):
+    assert set(prior.suggestions) == set(STATE_LABELS)
+    masked_states = set(cate.table.loc[cate.table["masked"], "state"])
+    for label in STATE_LABELS:
+        assert (prior.estimated[label] is None) == (label in masked_states)
+    arr = prior.as_array()
+    assert arr.shape == (18,) and set(arr) <= set(range(-1, 6))
+
+
+def test_overrides_win_and_are_recorded(tmp_path, prior):
+    path = tmp_path / "overrides.json"
+    path.write_text(json.dumps({"NR_Neg_Yes": "Comfort", "RR_Pos_No": None}))
+    changed = prior.with_overrides(path)
+    assert changed.suggestions["NR_Neg_Yes"] == "Comfort"
+    assert changed.suggestions["RR_Pos_No"] is None
+    assert changed.action(STATE_LABELS.index("NR_Neg_Yes")) == 5
+    assert changed.estimated == prior.estimated  # the estimate is kept beside the override
+    changed.save(tmp_path / "p.json")
+    assert CausalPrior.load(tmp_path / "p.json").suggestions == changed.suggestions
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("{broken", "not valid JSON"),
+        ('{"schema": "something else"}', "not a causal prior"),
+        ('{"schema": "crl_sb3.causal_prior", "schema_version": 99}', "schema version 99"),
+    ],
+)
+def test_corrupt_or_mismatched_files_fail_clearly(tmp_path, content, message):
+    path = tmp_path / "prior.json"
+    path.write_text(content)
+    with pytest.raises(CausalPriorError, match=message):
+        CausalPrior.load(path)
+
+
+def test_edited_files_are_validated(tmp_path, prior):
+    doc = prior.to_json_dict()
+    doc["estimated"]["NR_Neu_No"] = "Dance"
+    (tmp_path / "a.json").write_text(json.dumps(doc))
+    with pytest.raises(CausalPriorError, match="'Dance' is not a robot action"):
+        CausalPrior.load(tmp_path / "a.json")
+    doc = prior.to_json_dict()
+    del doc["estimated"]["NR_Neu_No"]
+    (tmp_path / "b.json").write_text(json.dumps(doc))
+    with pytest.raises(CausalPriorError, match=r"missing \['NR_Neu_No'\]"):
+        CausalPrior.load(tmp_path / "b.json")
+    doc = prior.to_json_dict()
+    doc["suggestions"]["NR_Neu_No"] = "Comfort"  # hand-edited without recording an override
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    with pytest.raises(CausalPriorError, match="disagree"):
+        CausalPrior.load(tmp_path / "c.json")
+
+
+def test_bad_overrides_are_refused(tmp_path, prior):
+    (tmp_path / "o.json").write_text(json.dumps({"XX_Neu_No": "Comfort"}))
+    with pytest.raises(CausalPriorError, match="unknown state 'XX_Neu_No'"):
+        load_overrides(tmp_path / "o.json")
+    (tmp_path / "g.json").write_text(json.dumps({"NR_Neu_No": "GiveChoice"}))
+    with pytest.raises(CausalPriorError, match="not a robot action"):
+        prior.with_overrides(tmp_path / "g.json")
+    (tmp_path / "l.json").write_text(json.dumps(["NR_Neu_No"]))
+    with pytest.raises(CausalPriorError, match="expected a JSON object"):
+        load_overrides(tmp_path / "l.json")
