@@ -11,9 +11,9 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 
-# core only: no torch needed for the simulator
+# the core and the causal pipeline: no torch needed
 $(VENV)/.core: pyproject.toml | $(VENV)/bin/python
-	$(PIP) install --quiet -e .
+	$(PIP) install --quiet -e ".[causal]"
 	touch $@
 
 # CPU torch first (these machines keep torch 2.13.0 on disk), then the dev extras
@@ -22,8 +22,10 @@ $(VENV)/.dev: pyproject.toml | $(VENV)/bin/python
 	$(PIP) install --quiet -e ".[dev]"
 	touch $(VENV)/.core $@
 
+# the main job: reference policies on the default persona, then the causal review folder
 run: $(VENV)/.core
 	$(PY) -m crl_sb3 simulate
+	$(PY) -m crl_sb3 discover --out results/discover
 
 test: $(VENV)/.dev
 	$(PY) -m ruff check crl_sb3 tests benchmarks experiments
@@ -33,6 +35,7 @@ test: $(VENV)/.dev
 
 bench: $(VENV)/.core
 	$(PY) benchmarks/env_step_speed.py
+	$(PY) benchmarks/causal_pipeline.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build dist *.egg-info

@@ -27,7 +27,11 @@ def test_scores_by_hand():
     found = CausalGraph([Edge("A_t", "C_t1"), Edge("RP_t1", "C_t1"), Edge("E_t", "Reward")], "found")
     s = found.score(truth)
     # adjacencies: A-C1 (tp, oriented), C1-RP1 (tp, reversed), E-Reward (fp), RP1-Reward (fn)
-    assert (s.precision, s.recall, s.oriented_recall) == (pytest.approx(2 / 3), pytest.approx(2 / 3), pytest.approx(1 / 3))
+    assert (s.precision, s.recall, s.oriented_recall) == (
+        pytest.approx(2 / 3),
+        pytest.approx(2 / 3),
+        pytest.approx(1 / 3),
+    )
     assert s.shd == 1 + 1 + 1
     assert s.false_positives == [("E_t", "Reward")]
     assert s.false_negatives == [("RP_t1", "Reward")]
@@ -46,5 +50,5 @@ def test_exports(tmp_path, lingam_graph):
     lingam_graph.draw(png)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     (tmp_path / "bad.json").write_text('{"format": "other"}')
-    with pytest.raises(ValueError, match="not a crl_sb3.causal_graph"):
+    with pytest.raises(ValueError, match=r"not a crl_sb3\.causal_graph"):
         CausalGraph.load_json(tmp_path / "bad.json")

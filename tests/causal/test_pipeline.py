@@ -33,8 +33,15 @@ def test_review_folder_holds_everything(review):
     prior = CausalPrior.load(out / "prior.json")
     assert prior.provenance["dataset_sha256"] == summary["dataset_sha256"]
     report = (out / "report.md").read_text()
-    for heading in ("## 1. Which factors influence which", "## 2. What each action does", "## 3. What the data suggest",
-                    "## 4. Checks of the estimates", "## 5. How to change a suggestion", "![causal graph](graph_pc.png)"):  # fmt: skip
+    headings = (
+        "## 1. Which factors influence which",
+        "## 2. What each action does",
+        "## 3. What the data suggest",
+        "## 4. Checks of the estimates",
+        "## 5. How to change a suggestion",
+        "![causal graph](graph_pc.png)",
+    )
+    for heading in headings:
         assert heading in report
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk["timings_s"]) == {"collect", "pc", "lingam", "cate+refuters", "report"}
