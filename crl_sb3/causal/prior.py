@@ -156,12 +156,7 @@ class CausalPrior:
             or actions, or suggestions that disagree with the estimates and overrides.
         """
         path = Path(path)
-        try:
-            doc = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise CausalPriorError(f"{path}: not valid JSON ({exc})") from None
+        doc = _read_json(path)
         if not isinstance(doc, dict) or doc.get("schema") != PRIOR_SCHEMA:
             raise CausalPriorError(
                 f"{path}: not a causal prior (schema {doc.get('schema') if isinstance(doc, dict) else None!r})"
@@ -187,12 +182,15 @@ def load_overrides(path: str | os.PathLike[str]) -> dict[str, str | None]:
     """Read a clinician-overrides file: a JSON object mapping state labels to action names
     (or ``null`` to withdraw the suggestion), e.g. ``{"NR_Neg_Yes": "Comfort"}``."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CausalPriorError(f"{path}: not valid JSON ({exc})") from None
+    doc = _read_json(path)
     if not isinstance(doc, dict):
         raise CausalPriorError(f"{path}: expected a JSON object mapping states to actions")
     return {_state(s, f"{path}"): _action(a, f"{path}, {s}") for s, a in doc.items()}
+
+
+def _read_json(path: Path) -> Any:
+    """Parse a JSON file; a missing file stays FileNotFoundError, a corrupt one is our error."""
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CausalPriorError(f"{path}: not valid JSON ({exc})") from None
