@@ -28,8 +28,34 @@ if ENV_ID not in registry:
     # No max_episode_steps: the env ends sessions at its own round cap (see docs/env.md).
     register(id=ENV_ID, entry_point="crl_sb3.envs.reminiscence:ReminiscenceTherapyEnv")
 
+_LAZY = {  # need torch: imported on first use, so that the core stays torch-free
+    "QLearning": "crl_sb3.qlearning",
+    "CRLDQN": "crl_sb3.dqn",
+    "wrap": "crl_sb3.dqn",
+    "CRLCallback": "crl_sb3.common.callbacks",
+    "make_model": "crl_sb3.harness",
+    "train": "crl_sb3.harness",
+    "evaluate": "crl_sb3.common.evaluation",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'crl_sb3' has no attribute {name!r}")
+
+
 __all__ = [
+    "CRLDQN",
     "ACTION_NAMES",
+    "CRLCallback",
+    "QLearning",
+    "evaluate",
+    "make_model",
+    "train",
+    "wrap",
     "ENV_ID",
     "PERSONAS",
     "STATE_LABELS",

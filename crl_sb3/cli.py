@@ -7,7 +7,8 @@ Subcommands so far:
 * ``reference``: exact reference values per persona, safety rule on and off;
 * ``calibration``: the default persona's calibration figures;
 * ``discover``: the causal pipeline (data, PC, LiNGAM, CATE table, prior) into a review folder;
-* ``override``: apply a clinician-overrides file to a saved prior.
+* ``override``: apply a clinician-overrides file to a saved prior;
+* ``train``: train a method (rl, dag, crl_static, crl_dynamic) on the tabular or DQN backend.
 """
 
 from __future__ import annotations
@@ -127,6 +128,49 @@ def _override(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from crl_sb3.common.callbacks import CRLCallback
+    from crl_sb3.common.evaluation import evaluate
+    from crl_sb3.common.methods import get_method
+    from crl_sb3.harness import learned_prior, make_model, oracle_prior, train
+
+    preset = get_method(args.method)
+    prior = None
+    if preset.needs_prior:
+        if args.prior == "discover":
+            print("learning the causal prior (20,000 random-policy steps, PC, CATE) ...", file=sys.stderr)
+            prior = learned_prior(args.persona, seed=args.seed)
+        elif args.prior == "oracle":
+            prior = oracle_prior(args.persona)
+        else:
+            from crl_sb3.causal.prior import CausalPrior
+
+            prior = CausalPrior.load(args.prior)
+    env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
+    model = make_model(args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log)
+    callback = CRLCallback(gym.make("ReminiscenceTherapy-v0", persona=args.persona), eval_freq=args.eval_freq,
+                           n_eval_episodes=args.eval_episodes, seed=args.seed)  # fmt: skip
+    if args.epochs is not None:
+        train(model, episodes=args.epochs * args.episodes_per_epoch, callback=callback)
+    else:
+        train(model, timesteps=args.timesteps, callback=callback)
+    if args.save:
+        model.save(args.save)
+    eval_env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
+    for mode in ("rl_only", "strategy"):
+        m = evaluate(model, eval_env, 100, mode=mode, seed=args.seed + 1).metrics  # type: ignore[arg-type]
+        print(
+            f"{args.method} ({args.backend}), {mode:<8}: mean return {m['mean_return']:7.1f} | >150 "
+            f"{m['share_return_gt_150']:.0%} | <50 {m['share_return_lt_50']:.0%} | length {m['mean_length']:.1f} | "
+            f">=40 {m['share_length_ge_40']:.0%} | overrides {m['override_rate']:.1%}"
+        )
+    if args.tensorboard_log:
+        print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and tests)."""
     parser = argparse.ArgumentParser(prog="crl-sb3", description="Causal RL for reminiscence therapy.")
@@ -176,6 +220,25 @@ def build_parser() -> argparse.ArgumentParser:
     ovr.add_argument("--overrides", required=True, help='JSON file such as {"NR_Neg_Yes": "Comfort"}')
     ovr.add_argument("--out", default=None, help="write here instead of replacing --prior")
     ovr.set_defaults(func=_override)
+
+    from crl_sb3.common.methods import METHODS
+
+    trn = sub.add_parser("train", help="train a CRL method on the tabular or DQN backend")
+    trn.add_argument("--method", choices=list(METHODS), default="crl_dynamic")
+    trn.add_argument("--backend", choices=("tabular", "dqn"), default="tabular")
+    persona_arg(trn)
+    budget = trn.add_mutually_exclusive_group()
+    budget.add_argument("--timesteps", type=int, default=100_000, help="step budget (default 100000)")
+    budget.add_argument("--epochs", type=int, default=None, help="episode budget in epochs (paper: 1500)")
+    trn.add_argument("--episodes-per-epoch", type=int, default=30)
+    trn.add_argument("--prior", default="discover",
+                     help="'discover' (run the causal pipeline), 'oracle' (the tabular model's best action), or a prior.json")  # fmt: skip
+    trn.add_argument("--seed", type=int, default=0)
+    trn.add_argument("--tensorboard-log", default=None, help="TensorBoard log folder, e.g. runs/")
+    trn.add_argument("--eval-freq", type=int, default=10_000, help="steps between two-mode evaluations")
+    trn.add_argument("--eval-episodes", type=int, default=30)
+    trn.add_argument("--save", default=None, help="save the trained model (.zip)")
+    trn.set_defaults(func=_train)
     return parser
 
 
@@ -185,8 +248,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "episodes", 1) < 1:
         parser.error("--episodes must be at least 1")
-    if getattr(args, "steps", 1) < 1:
-        parser.error("--steps must be at least 1")
+    for name in ("steps", "timesteps", "epochs", "episodes_per_epoch", "eval_freq", "eval_episodes"):
+        value = getattr(args, name, None)
+        if value is not None and value < 1:
+            parser.error(f"--{name.replace('_', '-')} must be at least 1")
     try:
         return int(args.func(args))
     except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses

@@ -1,0 +1,1 @@
+"""Machinery shared by the CRL algorithms: safety rule, schedules, router, presets, evaluation."""

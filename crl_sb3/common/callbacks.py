@@ -1,0 +1,65 @@
+"""``CRLCallback``: the router's schedule and metrics, and periodic two-mode evaluation, to the logger."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from crl_sb3.common.evaluation import MODES, evaluate
+from crl_sb3.common.routing import BRANCHES
+
+
+class CRLCallback(BaseCallback):
+    """Logs, under namespaced ``crl/`` keys averaged over each logging interval:
+    ``crl/w_rl``, ``crl/w_dag``, ``crl/share_<branch>``, ``crl/override_rate``,
+    ``crl/episode_return`` and ``crl/episode_length``; and every ``eval_freq`` steps (with an
+    ``eval_env``) ``crl/eval/<mode>/<metric>`` for both evaluation modes.
+
+    :param eval_env: a single env for the periodic evaluation (``None``: no evaluation).
+    :param eval_freq: steps between evaluations.
+    :param n_eval_episodes: episodes per evaluation and mode.
+    :param seed: seed of the evaluations.
+    """
+
+    def __init__(self, eval_env: gym.Env[Any, Any] | None = None, eval_freq: int = 10_000, n_eval_episodes: int = 30,
+                 seed: int = 0, verbose: int = 0) -> None:  # fmt: skip
+        super().__init__(verbose)
+        if eval_freq < 1 or n_eval_episodes < 1:
+            raise ValueError("eval_freq and n_eval_episodes must be positive")
+        self.eval_env = eval_env
+        self.eval_freq = eval_freq
+        self.n_eval_episodes = n_eval_episodes
+        self.seed = seed
+        self.evaluations: list[dict[str, Any]] = []
+
+    def _on_training_start(self) -> None:
+        if not hasattr(self.model, "crl_schedule"):
+            raise TypeError(f"CRLCallback needs a CRL-routed model, got {type(self.model).__name__}")
+
+    def _on_step(self) -> bool:
+        model: Any = self.model
+        w_rl, w_dag = model.crl_weights()
+        self.logger.record_mean("crl/w_rl", w_rl)
+        self.logger.record_mean("crl/w_dag", w_dag)
+        branches = model._crl_last_branches
+        if branches is not None:
+            counts = np.bincount(branches, minlength=len(BRANCHES)) / len(branches)
+            for i, name in enumerate(BRANCHES):
+                self.logger.record_mean(f"crl/share_{name}", float(counts[i]))
+            self.logger.record_mean("crl/override_rate", float(counts[0]))
+        for info in self.locals.get("infos", []):
+            if "episode" in info:
+                self.logger.record_mean("crl/episode_return", float(info["episode"]["r"]))
+                self.logger.record_mean("crl/episode_length", float(info["episode"]["l"]))
+        if self.eval_env is not None and self.n_calls % self.eval_freq == 0:
+            row: dict[str, Any] = {"timesteps": self.num_timesteps}
+            for mode in MODES:
+                result = evaluate(model, self.eval_env, self.n_eval_episodes, mode=mode, seed=self.seed)  # type: ignore[arg-type]
+                for key, value in result.metrics.items():
+                    self.logger.record(f"crl/eval/{mode}/{key}", value)
+                row[mode] = result.metrics
+            self.evaluations.append(row)
+        return True

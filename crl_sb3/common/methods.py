@@ -1,0 +1,46 @@
+"""The paper's four methods as presets, with its hyperparameters as defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from crl_sb3.common.schedules import WeightSchedule
+
+
+@dataclass(frozen=True)
+class MethodPreset:
+    """A method of the paper (its weights table).
+
+    :param name: ``rl``, ``dag``, ``crl_static`` or ``crl_dynamic``.
+    :param schedule: the (w_RL, w_DAG) schedule; the rest (0.1) is the random branch.
+    :param description: one line for help texts.
+    """
+
+    name: str
+    schedule: WeightSchedule
+    description: str
+
+    @property
+    def needs_prior(self) -> bool:
+        return self.schedule.w_dag_start > 0 or bool(self.schedule.w_dag_end)
+
+
+METHODS: dict[str, MethodPreset] = {
+    "rl": MethodPreset("rl", WeightSchedule.static(0.9, 0.0), "model-free Q-learning (w_RL 0.9, random 0.1)"),
+    "dag": MethodPreset("dag", WeightSchedule.static(0.0, 0.9), "DAG-only: the prior's action (w_DAG 0.9, random 0.1)"),
+    "crl_static": MethodPreset("crl_static", WeightSchedule.static(0.45, 0.45), "CRL-Static: w_RL 0.45, w_DAG 0.45"),
+    "crl_dynamic": MethodPreset(
+        "crl_dynamic", WeightSchedule(0.2, 0.7, 0.7, 0.2), "CRL-Dynamic: w_RL 0.2 -> 0.7, w_DAG 0.7 -> 0.2"
+    ),
+}
+
+#: The paper's training details (shared by all methods).
+PAPER_HYPERPARAMETERS = {"learning_rate": 0.05, "gamma": 0.95, "exploration": 0.1, "epochs": 1500, "episodes_per_epoch": 30}
+
+
+def get_method(name: str) -> MethodPreset:
+    """The preset called ``name``, or a clear error."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; known methods are {list(METHODS)}") from None

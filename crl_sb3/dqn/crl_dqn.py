@@ -1,0 +1,117 @@
+"""SB3 DQN with CRL routing, and :func:`wrap` for existing off-policy models."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import DQN
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+
+from crl_sb3.common.routed import _ON_POLICY_REASON, RoutingMixin, check_env_spaces
+from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+
+
+class _TorchQValues:
+    """``q_values`` for algorithms whose policy has a ``q_net`` (DQN) or quantiles (QR-DQN)."""
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        policy = self.policy  # type: ignore[attr-defined]
+        obs_tensor, _ = policy.obs_to_tensor(observation)
+        net = policy.q_net if hasattr(policy, "q_net") else policy.quantile_net
+        with th.no_grad():
+            out = net(obs_tensor)
+            if out.ndim == 3:  # QR-DQN: (batch, quantiles, actions) -> mean over quantiles
+                out = out.mean(dim=1)
+        return out.cpu().numpy()
+
+
+class CRLDQN(_TorchQValues, RoutingMixin, DQN):
+    """DQN whose actions are routed as in the paper's Algorithm 1.
+
+    Every DQN argument works as in SB3. DQN's epsilon-greedy is replaced by the router's
+    random branch (the exploration arguments are accepted and ignored: ``exploration_rate``
+    stays at 0). The routed action -- GiveChoice overrides included -- is the executed action and
+    the action stored in the replay buffer, during the warm-up steps (``learning_starts``) too.
+    A saved model loads with ``CRLDQN.load``, and its weights with plain ``DQN.load``.
+
+    :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
+    :param prior: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
+    :param schedule: an explicit weight schedule (overrides ``method``).
+    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 1e-4,
+        *args: Any,
+        method: str | None = "rl",
+        prior: Any = None,
+        schedule: WeightSchedule | None = None,
+        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rl_epsilon: float = 0.0,
+        **kwargs: Any,
+    ) -> None:
+        setup = kwargs.pop("_init_setup_model", True)
+        super().__init__(policy, env, learning_rate, *args, _init_setup_model=False, **kwargs)
+        if env is not None:
+            check_env_spaces(self.observation_space, self.action_space)
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, kwargs.get("seed"))
+        if setup:
+            self._setup_model()
+
+    def _on_step(self) -> None:
+        super()._on_step()
+        self.exploration_rate = 0.0  # the router's random branch explores
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]
+
+
+def wrap(
+    model: BaseAlgorithm,
+    prior: Any = None,
+    method: str | None = "crl_dynamic",
+    schedule: WeightSchedule | None = None,
+    rule: GiveChoiceRule | None = DEFAULT_RULE,
+    rl_epsilon: float = 0.0,
+    seed: int | None = None,
+) -> BaseAlgorithm:
+    """Turn an existing SB3 off-policy model with discrete actions into a CRL-routed one.
+
+    ``model = crl_sb3.wrap(DQN("MlpPolicy", env), prior=prior, method="crl_dynamic")`` -- the
+    returned model takes over the given one's networks, hyperparameters, logger and env, as an
+    instance of a routed subclass of its class (``CRLDQN`` for a DQN), so ``learn``, ``save`` and
+    ``load`` work as before. Use the returned model, not the one passed in.
+
+    :raises TypeError: for on-policy algorithms (PPO, A2C, ...) and non-discrete action spaces.
+    """
+    if isinstance(model, RoutingMixin):
+        raise TypeError(f"{type(model).__name__} is already CRL-routed")
+    if not isinstance(model, OffPolicyAlgorithm):
+        raise TypeError(_ON_POLICY_REASON.format(name=type(model).__name__))
+    if not isinstance(model.action_space, spaces.Discrete):
+        raise TypeError(
+            f"CRL routing chooses among discrete actions; {type(model).__name__} here has action space "
+            f"{model.action_space} (continuous-action algorithms such as SAC or TD3 cannot take a routed action)"
+        )
+    check_env_spaces(model.observation_space, model.action_space)
+    base = type(model)
+    routed: type = CRLDQN if base is DQN else type(f"CRL{base.__name__}", (_TorchQValues, RoutingMixin, base), {})
+    # a new instance of the routed subclass that takes over the model's state (networks,
+    # buffers, logger, env): CPython cannot swap the class of an existing instance here
+    new = routed.__new__(routed)
+    new.__dict__.update(model.__dict__)
+    assert isinstance(new, RoutingMixin)
+    new._crl_configure(method, prior, schedule, rule, rl_epsilon, seed)
+    if isinstance(new, DQN):
+        new.exploration_rate = 0.0
+    return new

@@ -1,0 +1,118 @@
+"""Tabular Q-learning as a Stable-Baselines3 algorithm, with CRL routing."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+
+from crl_sb3.common.routed import RoutingMixin, check_env_spaces
+from crl_sb3.common.safety import GIVE_CHOICE, state_indices
+from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.spaces import N_ROBOT_ACTIONS
+from crl_sb3.qlearning.policies import QTablePolicy
+
+
+class QLearning(RoutingMixin, OffPolicyAlgorithm):
+    """Tabular Q-learning with the exact TD update, routed as in the paper's Algorithm 1.
+
+    ``Q(s, a) += alpha * (target - Q(s, a))`` after every step, in the order the envs stepped:
+    ``target = r`` when the episode terminated, else ``r + gamma * V(s')`` -- bootstrapping
+    through truncation (``TimeLimit.truncated``), never through termination. ``V(s')`` is
+    ``max over a in 0-5 of Q(s', a)``, except where the safety rule will fire in s' and
+    ``bootstrap="forced"`` (default): there the next action is GiveChoice for sure, so
+    ``V(s') = Q(s', GiveChoice)``. ``bootstrap="max"`` is plain Q-learning.
+
+    The learn / predict / save / load / callback / logger machinery is SB3's; the replay
+    buffer records every executed transition (it is not sampled: ``gradient_steps=0``).
+
+    :param policy: ``"TabularPolicy"`` (the only one).
+    :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its id.
+    :param learning_rate: alpha, a float or an SB3 schedule (paper: 0.05).
+    :param gamma: discount (paper: 0.95).
+    :param method: a preset of :data:`~crl_sb3.common.methods.METHODS` (ignored with ``schedule``).
+    :param prior: a ``CausalPrior`` or 18 action indices (-1 = none); needed when w_DAG > 0.
+    :param schedule: an explicit weight schedule.
+    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0: the router's random
+        branch is the exploration).
+    :param bootstrap: ``"forced"`` or ``"max"`` (see above).
+    :param buffer_size: transitions the replay buffer keeps (a record, not used for updates).
+    :param seed: seeds the env, SB3 and the router.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": QTablePolicy}  # type: ignore[misc]
+    policy: QTablePolicy
+
+    def __init__(
+        self,
+        policy: str | type[QTablePolicy] = "TabularPolicy",
+        env: GymEnv | str | None = None,
+        learning_rate: float | Schedule = 0.05,
+        gamma: float = 0.95,
+        method: str | None = "rl",
+        prior: Any = None,
+        schedule: WeightSchedule | None = None,
+        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rl_epsilon: float = 0.0,
+        bootstrap: Literal["forced", "max"] = "forced",
+        buffer_size: int = 100_000,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if bootstrap not in ("forced", "max"):
+            raise ValueError(f"bootstrap must be 'forced' or 'max', got {bootstrap!r}")
+        super().__init__(
+            policy, env, learning_rate, buffer_size=buffer_size, learning_starts=0, batch_size=1, tau=1.0,
+            gamma=gamma, train_freq=(1, "step"), gradient_steps=0, stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log, verbose=verbose, device=device, support_multi_env=True, seed=seed,
+            sde_support=False, supported_action_spaces=(spaces.Discrete,),
+        )  # fmt: skip
+        self.bootstrap = bootstrap
+        if env is not None:
+            check_env_spaces(self.observation_space, self.action_space)
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, seed)
+        if _init_setup_model:
+            self._setup_model()
+
+    @property
+    def q_table(self) -> np.ndarray:
+        """The Q-table ``(18, 7)`` (a live view)."""
+        return self.policy.table()
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        return self.q_table[state_indices(observation)]
+
+    def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: Any, reward: np.ndarray,
+                          dones: np.ndarray, infos: list[dict[str, Any]]) -> None:  # fmt: skip
+        states = state_indices(self._last_obs)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        q = self.q_table
+        alpha = float(self.lr_schedule(self._current_progress_remaining))
+        for i in range(len(dones)):
+            s, a, s1 = int(states[i]), int(buffer_action[i]), int(self._crl_next_states[i])
+            terminated = bool(dones[i]) and not infos[i].get("TimeLimit.truncated", False)
+            if terminated:
+                target = float(reward[i])
+            else:
+                if self.bootstrap == "forced" and self._crl_fires_next[i]:
+                    value = q[s1, GIVE_CHOICE]
+                else:
+                    value = q[s1, :N_ROBOT_ACTIONS].max()
+                target = float(reward[i]) + self.gamma * float(value)
+            q[s, a] += alpha * (target - q[s, a])
+
+    def train(self, gradient_steps: int, batch_size: int = 1) -> None:
+        """Nothing to do: the TD update happens at every step in ``_store_transition``."""
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]

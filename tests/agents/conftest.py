@@ -1,0 +1,33 @@
+from typing import Any
+
+import gymnasium as gym
+import pytest
+
+from crl_sb3.harness import oracle_prior
+
+
+class Recorder(gym.Wrapper):
+    """Records what the env executed and the env's own streaks before each step."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        super().__init__(env)
+        self.actions: list[int] = []
+        self.streaks_before: list[tuple[int, int]] = []
+        self._info: dict[str, Any] = {}
+
+    def reset(self, **kwargs: Any) -> Any:
+        obs, info = self.env.reset(**kwargs)
+        self._info = info
+        return obs, info
+
+    def step(self, action: Any) -> Any:
+        self.actions.append(int(action))
+        self.streaks_before.append((self._info["neg_streak"], self._info["conf_streak"]))
+        out = self.env.step(action)
+        self._info = out[4]
+        return out
+
+
+@pytest.fixture(scope="session")
+def prior():
+    return oracle_prior("default")
