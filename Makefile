@@ -28,8 +28,8 @@ run: $(VENV)/.core
 	$(PY) -m crl_sb3 discover --out results/discover
 
 test: $(VENV)/.dev
-	$(PY) -m ruff check crl_sb3 tests benchmarks experiments
-	$(PY) -m ruff format --check crl_sb3 tests benchmarks experiments
+	$(PY) -m ruff check crl_sb3 tests benchmarks experiments examples
+	$(PY) -m ruff format --check crl_sb3 tests benchmarks experiments examples
 	$(PY) -m mypy
 	$(PY) -m pytest -n 2
 

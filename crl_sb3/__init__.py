@@ -35,6 +35,8 @@ _LAZY = {  # need torch: imported on first use, so that the core stays torch-fre
     "CRLCallback": "crl_sb3.common.callbacks",
     "make_model": "crl_sb3.harness",
     "train": "crl_sb3.harness",
+    "learned_prior": "crl_sb3.harness",
+    "oracle_prior": "crl_sb3.harness",
     "evaluate": "crl_sb3.common.evaluation",
 }
 
@@ -48,25 +50,27 @@ def __getattr__(name: str) -> object:
 
 
 __all__ = [
-    "CRLDQN",
     "ACTION_NAMES",
-    "CRLCallback",
-    "QLearning",
-    "evaluate",
-    "make_model",
-    "train",
-    "wrap",
+    "CRLDQN",
     "ENV_ID",
     "PERSONAS",
     "STATE_LABELS",
     "Action",
+    "CRLCallback",
     "GiveChoiceRule",
     "PatientModel",
     "PatientParams",
+    "QLearning",
     "ReminiscenceTherapyEnv",
     "RewardConfig",
     "SessionModel",
     "SessionRules",
     "__version__",
+    "evaluate",
+    "learned_prior",
+    "make_model",
     "make_patient",
+    "oracle_prior",
+    "train",
+    "wrap",
 ]

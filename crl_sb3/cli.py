@@ -149,7 +149,9 @@ def _train(args: argparse.Namespace) -> int:
 
             prior = CausalPrior.load(args.prior)
     env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
-    model = make_model(args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log)
+    model = make_model(
+        args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log
+    )
     callback = CRLCallback(gym.make("ReminiscenceTherapy-v0", persona=args.persona), eval_freq=args.eval_freq,
                            n_eval_episodes=args.eval_episodes, seed=args.seed)  # fmt: skip
     if args.epochs is not None:
@@ -160,7 +162,7 @@ def _train(args: argparse.Namespace) -> int:
         model.save(args.save)
     eval_env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
     for mode in ("rl_only", "strategy"):
-        m = evaluate(model, eval_env, 100, mode=mode, seed=args.seed + 1).metrics  # type: ignore[arg-type]
+        m = evaluate(model, eval_env, 100, mode=mode, seed=args.seed + 1).metrics
         print(
             f"{args.method} ({args.backend}), {mode:<8}: mean return {m['mean_return']:7.1f} | >150 "
             f"{m['share_return_gt_150']:.0%} | <50 {m['share_return_lt_50']:.0%} | length {m['mean_length']:.1f} | "
@@ -231,8 +233,11 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--timesteps", type=int, default=100_000, help="step budget (default 100000)")
     budget.add_argument("--epochs", type=int, default=None, help="episode budget in epochs (paper: 1500)")
     trn.add_argument("--episodes-per-epoch", type=int, default=30)
-    trn.add_argument("--prior", default="discover",
-                     help="'discover' (run the causal pipeline), 'oracle' (the tabular model's best action), or a prior.json")  # fmt: skip
+    trn.add_argument(
+        "--prior",
+        default="discover",
+        help="'discover' (run the causal pipeline), 'oracle' (the tabular model's best action), or a prior.json",
+    )
     trn.add_argument("--seed", type=int, default=0)
     trn.add_argument("--tensorboard-log", default=None, help="TensorBoard log folder, e.g. runs/")
     trn.add_argument("--eval-freq", type=int, default=10_000, help="steps between two-mode evaluations")

@@ -35,7 +35,13 @@ METHODS: dict[str, MethodPreset] = {
 }
 
 #: The paper's training details (shared by all methods).
-PAPER_HYPERPARAMETERS = {"learning_rate": 0.05, "gamma": 0.95, "exploration": 0.1, "epochs": 1500, "episodes_per_epoch": 30}
+PAPER_HYPERPARAMETERS = {
+    "learning_rate": 0.05,
+    "gamma": 0.95,
+    "exploration": 0.1,
+    "epochs": 1500,
+    "episodes_per_epoch": 30,
+}
 
 
 def get_method(name: str) -> MethodPreset:

@@ -130,10 +130,15 @@ class RoutingMixin:
         router, tracker = self._crl_ensure(n_envs)
         obs = self._last_obs  # type: ignore[attr-defined]
         states = state_indices(obs)
-        learner = self.learner_actions(obs)
-        if self.crl_rl_epsilon > 0:
-            explore = router.rng.random(len(states)) < self.crl_rl_epsilon
-            learner = np.where(explore, router.rng.integers(0, N_ROBOT_ACTIONS, size=len(states)), learner)
+        epsilon = self.crl_rl_epsilon
+
+        def learner() -> np.ndarray:
+            greedy = self.learner_actions(obs)
+            if epsilon > 0:
+                coins, random_actions = router.draw(len(states))
+                greedy = np.where(np.array(coins) < epsilon, np.array(random_actions), greedy)
+            return greedy
+
         actions, branches = router.route(learner, states, tracker.forced(), self.crl_progress())
         self._crl_last_branches = branches
         return actions, actions

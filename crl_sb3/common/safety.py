@@ -32,8 +32,8 @@ class SafetyTracker:
 
     def __init__(self, rule: GiveChoiceRule | None = DEFAULT_RULE, n_envs: int = 1) -> None:
         self.rule = rule
-        self.neg = np.zeros(n_envs, dtype=np.int64)
-        self.conf = np.zeros(n_envs, dtype=np.int64)
+        self.neg: np.ndarray = np.zeros(n_envs, dtype=np.int64)
+        self.conf: np.ndarray = np.zeros(n_envs, dtype=np.int64)
 
     def forced(self) -> np.ndarray:
         """Which envs must execute GiveChoice now."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -61,7 +61,7 @@ class CRLDQN(_TorchQValues, RoutingMixin, DQN):
         **kwargs: Any,
     ) -> None:
         setup = kwargs.pop("_init_setup_model", True)
-        super().__init__(policy, env, learning_rate, *args, _init_setup_model=False, **kwargs)
+        super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[misc]
         if env is not None:
             check_env_spaces(self.observation_space, self.action_space)
         self._crl_configure(method, prior, schedule, rule, rl_epsilon, kwargs.get("seed"))
@@ -108,10 +108,10 @@ def wrap(
     routed: type = CRLDQN if base is DQN else type(f"CRL{base.__name__}", (_TorchQValues, RoutingMixin, base), {})
     # a new instance of the routed subclass that takes over the model's state (networks,
     # buffers, logger, env): CPython cannot swap the class of an existing instance here
-    new = routed.__new__(routed)
+    new: Any = object.__new__(routed)
     new.__dict__.update(model.__dict__)
     assert isinstance(new, RoutingMixin)
     new._crl_configure(method, prior, schedule, rule, rl_epsilon, seed)
     if isinstance(new, DQN):
         new.exploration_rate = 0.0
-    return new
+    return cast(BaseAlgorithm, new)

@@ -8,6 +8,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import PyTorchObs
 
 from crl_sb3.common.safety import state_indices
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
@@ -19,6 +20,8 @@ class QTablePolicy(BasePolicy):
     Greedy over the robot actions 0-5 (GiveChoice is the safety rule's).
     """
 
+    q_table: th.Tensor
+
     def __init__(self, observation_space: spaces.Space[Any], action_space: spaces.Space[Any], lr_schedule: Any = None,
                  **kwargs: Any) -> None:  # fmt: skip
         super().__init__(observation_space, action_space, normalize_images=False)
@@ -28,7 +31,8 @@ class QTablePolicy(BasePolicy):
         """The Q-table as a NumPy view (writes go to the policy)."""
         return self.q_table.numpy()
 
-    def _predict(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        assert isinstance(observation, th.Tensor), "the Q-table policy takes array observations"
         s = th.as_tensor(state_indices(observation.cpu().numpy()))
         return self.q_table[s, :N_ROBOT_ACTIONS].argmax(dim=1)
 

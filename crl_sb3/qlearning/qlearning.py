@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -46,7 +46,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     :param seed: seeds the env, SB3 and the router.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": QTablePolicy}  # type: ignore[misc]
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": QTablePolicy}
     policy: QTablePolicy
 
     def __init__(
@@ -72,7 +72,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         if bootstrap not in ("forced", "max"):
             raise ValueError(f"bootstrap must be 'forced' or 'max', got {bootstrap!r}")
         super().__init__(
-            policy, env, learning_rate, buffer_size=buffer_size, learning_starts=0, batch_size=1, tau=1.0,
+            policy, cast(GymEnv, env), learning_rate, buffer_size=buffer_size, learning_starts=0, batch_size=1, tau=1.0,
             gamma=gamma, train_freq=(1, "step"), gradient_steps=0, stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log, verbose=verbose, device=device, support_multi_env=True, seed=seed,
             sde_support=False, supported_action_spaces=(spaces.Discrete,),
@@ -94,7 +94,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
 
     def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: Any, reward: np.ndarray,
                           dones: np.ndarray, infos: list[dict[str, Any]]) -> None:  # fmt: skip
-        states = state_indices(self._last_obs)
+        states = state_indices(np.asarray(self._last_obs))
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         q = self.q_table
         alpha = float(self.lr_schedule(self._current_progress_remaining))

@@ -43,7 +43,9 @@ def test_dqn_same_seed_same_actions(prior):
 
 @pytest.mark.parametrize("backend", ["tabular", "dqn"])
 def test_save_load_keeps_predictions_prior_rule_and_schedule(tmp_path, prior, backend):
-    model = make_model("crl_dynamic", backend, prior=prior, seed=0, **({"learning_starts": 100} if backend == "dqn" else {}))
+    model = make_model(
+        "crl_dynamic", backend, prior=prior, seed=0, **({"learning_starts": 100} if backend == "dqn" else {})
+    )
     model.learn(500)
     path = tmp_path / "model.zip"
     model.save(path)

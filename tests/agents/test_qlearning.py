@@ -47,7 +47,9 @@ def test_rule_is_kept_per_env_under_vectorized_training(prior):
 def test_same_seed_same_q_table(prior):
     tables = []
     for _ in range(2):
-        model = QLearning("TabularPolicy", gym.make("ReminiscenceTherapy-v0"), method="crl_dynamic", prior=prior, seed=7)
+        model = QLearning(
+            "TabularPolicy", gym.make("ReminiscenceTherapy-v0"), method="crl_dynamic", prior=prior, seed=7
+        )
         model.learn(4000)
         tables.append(model.q_table.copy())
     np.testing.assert_array_equal(tables[0], tables[1])
@@ -108,7 +110,9 @@ def test_predict_carries_the_rule_and_sb3_tools_work(tmp_path, prior):
     model.learn(2000)
     neg = encode(0, -1, 0)
     a, state = model.predict(np.array([neg]), episode_start=np.array([True]))
-    a, state = model.predict(np.array([neg]), state=(state[0], state[1], np.array([0])), episode_start=np.array([False]))
+    a, state = model.predict(
+        np.array([neg]), state=(state[0], state[1], np.array([0])), episode_start=np.array([False])
+    )
     a, state = model.predict(np.array([neg]), state=state, episode_start=np.array([False]))
     assert a[0] == 6  # second consecutive Neg turn after a robot action -> GiveChoice
     mean, std = evaluate_policy(model, gym.make("ReminiscenceTherapy-v0"), n_eval_episodes=5)
