@@ -33,9 +33,10 @@ test: $(VENV)/.dev
 	$(PY) -m mypy
 	$(PY) -m pytest -n 2
 
-bench: $(VENV)/.core
+bench: $(VENV)/.dev
 	$(PY) benchmarks/env_step_speed.py
 	$(PY) benchmarks/causal_pipeline.py
+	$(PY) benchmarks/agents_speed.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build dist *.egg-info
