@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3 import DQN, PPO, SAC
+from stable_baselines3 import A2C, DQN, PPO, SAC
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import crl_sb3
@@ -98,6 +98,8 @@ class OtherStates(gym.Env):
 def test_on_policy_and_continuous_algorithms_are_refused():
     with pytest.raises(TypeError, match="PPO is on-policy"):
         wrap(PPO("MlpPolicy", gym.make("ReminiscenceTherapy-v0")))
+    with pytest.raises(TypeError, match="A2C is on-policy"):
+        wrap(A2C("MlpPolicy", gym.make("ReminiscenceTherapy-v0")))
     with pytest.raises(TypeError, match="discrete actions"):
         wrap(SAC("MlpPolicy", gym.make("Pendulum-v1")))
     with pytest.raises(ValueError, match="7 discrete actions"):

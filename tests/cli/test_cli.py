@@ -41,3 +41,19 @@ def test_bad_episode_count_is_refused():
     )
     assert out.returncode == 2
     assert "--episodes must be at least 1" in out.stderr
+
+
+def test_train_prints_both_evaluation_modes_and_logs_to_tensorboard(tmp_path, capsys):
+    args = ["train", "--method", "crl_static", "--backend", "tabular", "--timesteps", "2000", "--prior", "oracle",
+            "--tensorboard-log", str(tmp_path / "runs"), "--save", str(tmp_path / "m.zip"), "--eval-freq", "1000",
+            "--eval-episodes", "2"]  # fmt: skip
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "rl_only" in out and "strategy" in out
+    assert list((tmp_path / "runs").rglob("events.out.tfevents.*"))
+    assert (tmp_path / "m.zip").exists()
+
+
+def test_train_refuses_bad_budgets():
+    out = subprocess.run([sys.executable, "-m", "crl_sb3", "train", "--timesteps", "0"], capture_output=True, text=True)
+    assert out.returncode == 2 and "--timesteps must be at least 1" in out.stderr
