@@ -6,7 +6,7 @@ import gymnasium as gym
 from stable_baselines3 import DQN
 from stable_baselines3.common.evaluation import evaluate_policy
 
-import crl_sb3
+import crl_sb3  # noqa: F401  (registers ReminiscenceTherapy-v0)
 
 timesteps = int(sys.argv[1]) if len(sys.argv) > 1 else 20_000
 env = gym.make("ReminiscenceTherapy-v0")

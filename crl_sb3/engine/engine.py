@@ -1,0 +1,196 @@
+"""The batch engine: many independent tabular CRL runs at once, on all cores.
+
+``run(specs)`` trains every :class:`RunSpec` (a method, a seed, hyperparameters, a persona) with
+the paper's protocol -- epochs of episodes, then an evaluation of the epoch's final policy in
+both modes -- inside one compiled (numba) loop, from the same compiled patient arrays as the
+Gymnasium env. Deterministic for a given seed, whatever the number of threads.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from crl_sb3.common.methods import get_method
+from crl_sb3.common.routing import check_prior_actions
+from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.envs.patient import make_patient
+from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.spaces import N_ACTIONS, N_STATES, STATE_C, STATE_E
+
+METRICS: tuple[str, ...] = (
+    "mean_return",
+    "share_return_gt_150",
+    "share_return_lt_50",
+    "mean_length",
+    "share_length_ge_40",
+    "override_rate",
+    "early_stop_rate",
+)
+MODES: tuple[str, ...] = ("rl_only", "strategy")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run.
+
+    :param method: a preset (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
+    :param seed: the run's seed.
+    :param prior: 18 action indices (-1 = none) or a ``CausalPrior``; needed when w_DAG > 0.
+    :param learning_rate: alpha (paper 0.05).
+    :param gamma: discount (paper 0.95).
+    :param epochs: training epochs (paper 1500).
+    :param episodes_per_epoch: episodes per epoch (paper 30).
+    :param eval_episodes: evaluation episodes per epoch and mode (0: none).
+    :param persona: the patient persona.
+    :param reward: reward-term overrides.
+    :param rule: the GiveChoice rule (``None``: off).
+    :param bootstrap: ``"forced"`` or ``"max"`` (as ``QLearning``).
+    """
+
+    method: str = "rl"
+    seed: int = 0
+    prior: Any = None
+    learning_rate: float = 0.05
+    gamma: float = 0.95
+    epochs: int = 1500
+    episodes_per_epoch: int = 30
+    eval_episodes: int = 30
+    persona: str = "default"
+    reward: RewardConfig | None = None
+    rule: GiveChoiceRule | None = DEFAULT_RULE
+    bootstrap: Literal["forced", "max"] = "forced"
+    schedule: WeightSchedule | None = None
+    n_triggers: int = 15
+    max_rounds: int = 50
+
+    def resolved_schedule(self) -> WeightSchedule:
+        return self.schedule if self.schedule is not None else get_method(self.method).schedule
+
+
+@dataclass
+class BatchResult:
+    """What :func:`run` returns.
+
+    :param q_tables: final Q-tables, ``(runs, 18, 7)``.
+    :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)`` (see :data:`MODES`, :data:`METRICS`).
+    :param steps: training steps per run.
+    """
+
+    specs: list[RunSpec]
+    q_tables: np.ndarray
+    evaluation: np.ndarray
+    steps: np.ndarray
+    seconds: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def metric(self, name: str, mode: str = "rl_only") -> np.ndarray:
+        """``(runs, epochs)`` curve of one metric in one mode."""
+        return self.evaluation[:, :, MODES.index(mode), METRICS.index(name)]
+
+
+def _validate(specs: Sequence[RunSpec]) -> None:
+    if len(specs) == 0:
+        raise ValueError("no runs given")
+    for i, spec in enumerate(specs):
+        where = f"run {i} ({spec.method}, seed {spec.seed})"
+        if not isinstance(spec, RunSpec):
+            raise TypeError(f"run {i}: expected a RunSpec, got {type(spec).__name__}")
+        schedule = spec.resolved_schedule()  # raises on an unknown method
+        for name in ("epochs", "episodes_per_epoch", "n_triggers", "max_rounds"):
+            v = getattr(spec, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{where}: {name} must be a positive integer, got {v!r}")
+        if isinstance(spec.eval_episodes, bool) or not isinstance(spec.eval_episodes, (int, np.integer)) or spec.eval_episodes < 0:
+            raise ValueError(f"{where}: eval_episodes must be an integer >= 0, got {spec.eval_episodes!r}")
+        if not (0 < spec.learning_rate <= 1) or not math.isfinite(spec.learning_rate):
+            raise ValueError(f"{where}: learning_rate must be in (0, 1], got {spec.learning_rate!r}")
+        if not (0 <= spec.gamma <= 1):
+            raise ValueError(f"{where}: gamma must be in [0, 1], got {spec.gamma!r}")
+        if spec.bootstrap not in ("forced", "max"):
+            raise ValueError(f"{where}: bootstrap must be 'forced' or 'max', got {spec.bootstrap!r}")
+        needs_prior = schedule.w_dag_start > 0 or bool(schedule.w_dag_end)
+        if needs_prior and spec.prior is None:
+            raise ValueError(f"{where}: this method routes through the causal prior; give prior=")
+        if spec.prior is not None:
+            _prior_array(spec.prior)
+
+
+def _prior_array(prior: Any) -> np.ndarray:
+    if prior is None:
+        return np.full(N_STATES, -1, dtype=np.int64)
+    if hasattr(prior, "as_array"):
+        return check_prior_actions(prior.as_array())
+    return check_prior_actions(np.asarray(prior))
+
+
+def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
+    """Train and evaluate every run (validated before any work starts).
+
+    :param specs: the runs.
+    :param n_threads: numba threads (default: all cores); results do not depend on it.
+    """
+    import time
+
+    import numba
+
+    from crl_sb3.engine import kernels
+
+    specs = list(specs)
+    _validate(specs)
+    epochs = {s.epochs for s in specs}
+    if len(epochs) != 1:
+        raise ValueError(f"all runs of a batch need the same number of epochs, got {sorted(epochs)}")
+    n_epochs = epochs.pop()
+    # one compiled model per distinct (persona, reward)
+    models: dict[tuple[str, RewardConfig], int] = {}
+    for s in specs:
+        models.setdefault((s.persona, s.reward or RewardConfig()), len(models))
+    cum = np.zeros((len(models), N_STATES, 6, N_STATES))
+    choice_cum = np.zeros((len(models), N_STATES, 3))
+    reward = np.zeros((len(models), N_STATES, N_ACTIONS))
+    events = np.zeros((len(models), 3))
+    for (persona, rc), k in models.items():
+        patient = make_patient(persona)
+        c = np.cumsum(patient.transitions, axis=-1)
+        c[..., -1] = 1.0
+        cum[k] = c
+        g = np.cumsum(patient.give_choice, axis=-1)
+        g[:, -1] = 1.0
+        choice_cum[k] = g
+        reward[k] = rc.state_table()
+        events[k] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
+    n = len(specs)
+    priors = np.stack([_prior_array(s.prior) for s in specs])
+    schedules = np.array([[sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end]
+                          for sc in (s.resolved_schedule() for s in specs)], dtype=float)  # fmt: skip
+    hyper = np.array([[s.learning_rate, s.gamma] for s in specs], dtype=float)
+    ints = np.array(
+        [[s.epochs, s.episodes_per_epoch, s.eval_episodes,
+          0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg,
+          0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf,
+          s.max_rounds, s.n_triggers, 1 if s.bootstrap == "forced" else 0,
+          models[(s.persona, s.reward or RewardConfig())]] for s in specs],
+        dtype=np.int64,
+    )  # fmt: skip
+    seeds = np.stack([np.random.SeedSequence(int(s.seed)).generate_state(2, dtype=np.uint64) for s in specs])
+    q_out = np.zeros((n, N_STATES, N_ACTIONS))
+    eval_out = np.zeros((n, n_epochs, 2, len(METRICS)))
+    steps_out = np.zeros(n, dtype=np.int64)
+    is_neg = (STATE_E == -1).astype(np.bool_)
+    is_conf = (STATE_C == 1).astype(np.bool_)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(min(n_threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS))
+    start = time.perf_counter()
+    try:
+        kernels.run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,
+                          q_out, eval_out, steps_out)  # fmt: skip
+    finally:
+        numba.set_num_threads(previous)
+    seconds = time.perf_counter() - start
+    return BatchResult(specs, q_out, eval_out, steps_out, seconds, {"threads": n_threads})

@@ -1,0 +1,217 @@
+"""Numba kernels of the batch engine: the session dynamics, the rule, the router and the TD update.
+
+Every kernel mirrors a reference: ``_step`` is ``ReminiscenceTherapyEnv.step``, ``_route`` is
+``Router.route``, ``td_update`` is ``QLearning``'s update. Randomness comes from a per-run
+SplitMix64 generator, so results do not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+START = 2  # NR_Neu_No
+GIVE_CHOICE = 6
+N_ROBOT = 6
+# metric columns of the per-epoch evaluation
+M_RETURN, M_GT150, M_LT50, M_LENGTH, M_GE40, M_OVERRIDES, M_STOPS = range(7)
+N_METRICS = 7
+
+
+@njit(cache=True, inline="always")
+def _next(state: np.ndarray) -> np.uint64:
+    """SplitMix64: advance the per-run state (a length-1 uint64 array) and return 64 bits."""
+    state[0] += np.uint64(0x9E3779B97F4A7C15)
+    z = state[0]
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, inline="always")
+def _uniform(state: np.ndarray) -> float:
+    return float(_next(state) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def _sample(cum: np.ndarray, u: float) -> int:
+    n = cum.shape[0]
+    for i in range(n):
+        if u < cum[i]:
+            return i
+    return n - 1
+
+
+@njit(cache=True)
+def td_update(q: np.ndarray, s: int, a: int, r: float, s1: int, terminated: bool, fires_next: bool,
+              alpha: float, gamma: float, forced_bootstrap: bool) -> None:  # fmt: skip
+    """The exact TD update of ``QLearning`` (same operations, same order)."""
+    if terminated:
+        target = r
+    else:
+        if forced_bootstrap and fires_next:
+            value = q[s1, GIVE_CHOICE]
+        else:
+            value = q[s1, 0]
+            for b in range(1, N_ROBOT):
+                if q[s1, b] > value:
+                    value = q[s1, b]
+        target = r + gamma * value
+    q[s, a] += alpha * (target - q[s, a])
+
+
+@njit(cache=True)
+def _greedy(q: np.ndarray, s: int) -> int:
+    best = 0
+    for b in range(1, N_ROBOT):
+        if q[s, b] > q[s, best]:
+            best = b
+    return best
+
+
+@njit(cache=True)
+def _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag,
+                 k_neg, k_conf, max_rounds, n_triggers, learn, alpha, gamma, forced_bootstrap, out):  # fmt: skip
+    """One session. ``mode``: 0 rl-only (greedy + rule), 1 routed. Writes return, length,
+    overrides, stopped into ``out[0:4]``."""
+    delta, lambda_stop, lambda_goal = events[0], events[1], events[2]
+    s = START
+    rnd = 0
+    triggers = 1
+    neg = 0
+    conf = 0
+    total = 0.0
+    overrides = 0
+    stopped = False
+    while True:
+        forced = (k_neg > 0 and neg >= k_neg) or (k_conf > 0 and conf >= k_conf)
+        if forced:
+            a = GIVE_CHOICE
+            overrides += 1
+        elif mode == 0:
+            a = _greedy(q, s)
+        else:
+            coin = _uniform(rng)
+            rand_a = np.int64(_next(rng) % np.uint64(N_ROBOT))  # np.int64: int64 | uint64 would unify to float
+            if coin < w_rl:
+                a = _greedy(q, s)
+            elif coin < w_rl + w_dag and prior[s] >= 0:
+                a = prior[s]
+            elif coin < w_rl + w_dag:
+                a = _greedy(q, s)
+            else:
+                a = rand_a
+        u = _uniform(rng)
+        new_trigger = False
+        early_stop = False
+        all_used = False
+        if a != GIVE_CHOICE:
+            s1 = _sample(cum[s, a], u)
+        else:
+            outcome = _sample(choice_cum[s], u)
+            s1 = s
+            if outcome == 0:
+                early_stop = True
+            elif outcome == 1:
+                if triggers < n_triggers:
+                    triggers += 1
+                    s1 = START
+                    new_trigger = True
+                else:
+                    all_used = True
+        rnd += 1
+        if a == GIVE_CHOICE:
+            neg = 0
+            conf = 0
+        else:
+            neg = neg + 1 if is_neg[s1] else 0
+            conf = conf + 1 if is_conf[s1] else 0
+        at_cap = rnd >= max_rounds and not early_stop
+        goal = all_used or at_cap
+        r = reward[s1, a]
+        if new_trigger:
+            r += delta
+        if early_stop:
+            r += lambda_stop
+        if goal:
+            r += lambda_goal
+        done = early_stop or goal
+        if learn:
+            fires_next = (k_neg > 0 and neg >= k_neg) or (k_conf > 0 and conf >= k_conf)
+            td_update(q, s, a, r, s1, done, fires_next, alpha, gamma, forced_bootstrap)
+        total += r
+        s = s1
+        if done:
+            stopped = early_stop
+            break
+    out[0] = total
+    out[1] = rnd
+    out[2] = overrides
+    out[3] = 1.0 if stopped else 0.0
+
+
+@njit(cache=True)
+def _evaluate(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag, k_neg, k_conf,
+              max_rounds, n_triggers, n_episodes, row):  # fmt: skip
+    buf = np.zeros(4)
+    steps = 0.0
+    for _ in range(n_episodes):
+        _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag, k_neg,
+                     k_conf, max_rounds, n_triggers, False, 0.0, 0.0, False, buf)  # fmt: skip
+        row[M_RETURN] += buf[0]
+        row[M_GT150] += 1.0 if buf[0] > 150 else 0.0
+        row[M_LT50] += 1.0 if buf[0] < 50 else 0.0
+        row[M_LENGTH] += buf[1]
+        row[M_GE40] += 1.0 if buf[1] >= 40 else 0.0
+        row[M_OVERRIDES] += buf[2]
+        row[M_STOPS] += buf[3]
+        steps += buf[1]
+    for m in range(N_METRICS):
+        if m == M_OVERRIDES:
+            row[m] = row[m] / max(steps, 1.0)
+        else:
+            row[m] = row[m] / n_episodes
+
+
+@njit(cache=True, parallel=True)
+def run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,
+              q_out, eval_out, steps_out):  # fmt: skip
+    """Run every configuration (one per row of ``schedules`` / ``hyper`` / ``ints`` / ``seeds``).
+
+    ``schedules[i] = (w_rl0, w_dag0, w_rl1, w_dag1)``; ``hyper[i] = (alpha, gamma)``;
+    ``ints[i] = (epochs, episodes_per_epoch, eval_episodes, k_neg, k_conf, max_rounds,
+    n_triggers, forced_bootstrap, persona index)``. Writes ``q_out[i]`` (18x7),
+    ``eval_out[i, epoch, mode, metric]`` and ``steps_out[i]`` (training steps).
+    """
+    n = schedules.shape[0]
+    for i in prange(n):
+        epochs, per_epoch, n_eval = ints[i, 0], ints[i, 1], ints[i, 2]
+        k_neg, k_conf, max_rounds, n_triggers = ints[i, 3], ints[i, 4], ints[i, 5], ints[i, 6]
+        forced_bootstrap = ints[i, 7] == 1
+        p = ints[i, 8]
+        train_rng = np.array([np.uint64(seeds[i, 0])], dtype=np.uint64)
+        eval_rng = np.array([np.uint64(seeds[i, 1])], dtype=np.uint64)
+        q = q_out[i]
+        buf = np.zeros(4)
+        total_episodes = epochs * per_epoch
+        done_episodes = 0
+        steps = 0
+        for epoch in range(epochs):
+            for _ in range(per_epoch):
+                progress = done_episodes / total_episodes
+                w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
+                w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])
+                _run_episode(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], train_rng,
+                             1, w_rl, w_dag, k_neg, k_conf, max_rounds, n_triggers, True, hyper[i, 0],
+                             hyper[i, 1], forced_bootstrap, buf)  # fmt: skip
+                steps += int(buf[1])
+                done_episodes += 1
+            if n_eval > 0:
+                progress = done_episodes / total_episodes
+                w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
+                w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])
+                for mode in range(2):
+                    _evaluate(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], eval_rng,
+                              mode, w_rl, w_dag, k_neg, k_conf, max_rounds, n_triggers, n_eval,
+                              eval_out[i, epoch, mode])  # fmt: skip
+        steps_out[i] = steps
