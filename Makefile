@@ -37,6 +37,7 @@ bench: $(VENV)/.dev
 	$(PY) benchmarks/env_step_speed.py
 	$(PY) benchmarks/causal_pipeline.py
 	$(PY) benchmarks/agents_speed.py
+	$(PY) benchmarks/engine_speed.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache build dist *.egg-info

@@ -148,6 +148,13 @@ def _train(args: argparse.Namespace) -> int:
             from crl_sb3.causal.prior import CausalPrior
 
             prior = CausalPrior.load(args.prior)
+    engine = args.engine if args.engine != "auto" else ("numba" if args.backend == "tabular" else "sb3")
+    if engine == "numba":
+        if args.backend != "tabular":
+            raise ValueError("the compiled engine runs the tabular backend; use --engine sb3 for DQN")
+        if args.timesteps is not None:
+            raise ValueError("the compiled engine counts epochs: use --epochs, or --engine sb3 for a step budget")
+        return _train_engine(args, prior)
     env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
     model = make_model(
         args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log
@@ -157,7 +164,7 @@ def _train(args: argparse.Namespace) -> int:
     if args.epochs is not None:
         train(model, episodes=args.epochs * args.episodes_per_epoch, callback=callback)
     else:
-        train(model, timesteps=args.timesteps, callback=callback)
+        train(model, timesteps=args.timesteps or 100_000, callback=callback)
     if args.save:
         model.save(args.save)
     eval_env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
@@ -170,6 +177,40 @@ def _train(args: argparse.Namespace) -> int:
         )
     if args.tensorboard_log:
         print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}")
+    return 0
+
+
+def _train_engine(args: argparse.Namespace, prior: object) -> int:
+    from crl_sb3.engine import METRICS, MODES, RunSpec, run
+    from crl_sb3.engine.tensorboard import write_curves
+
+    epochs = args.epochs or 1500
+    spec = RunSpec(args.method, seed=args.seed, prior=prior, epochs=epochs, episodes_per_epoch=args.episodes_per_epoch,
+                   eval_episodes=args.eval_episodes, persona=args.persona)  # fmt: skip
+    result = run([spec])
+    print(f"{args.method} (tabular, compiled engine): {epochs} epochs x {args.episodes_per_epoch} episodes, "
+          f"{int(result.steps[0]):,} steps in {result.seconds:.1f} s")  # fmt: skip
+    tail = min(30, epochs)
+    last = result.evaluation[0, -tail:].mean(axis=0)  # the last epochs
+    for m, mode in enumerate(MODES):
+        row = dict(zip(METRICS, last[m]))
+        print(
+            f"  {mode:<8} (mean of the last {tail} epochs): mean return {row['mean_return']:7.1f} | "
+            f">150 {row['share_return_gt_150']:.0%} | <50 {row['share_return_lt_50']:.0%} | "
+            f"length {row['mean_length']:.1f} | >=40 {row['share_length_ge_40']:.0%}"
+        )
+    if args.tensorboard_log:
+        path = write_curves(result, 0, args.tensorboard_log, f"{args.method}_engine_seed{args.seed}")
+        print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}  ({path})")
+    if args.save:
+        import gymnasium as gym
+
+        from crl_sb3.qlearning import QLearning
+
+        model = QLearning("TabularPolicy", gym.make("ReminiscenceTherapy-v0", persona=args.persona), method=args.method,
+                          prior=prior, seed=args.seed)  # fmt: skip
+        model.q_table[:] = result.q_tables[0]
+        model.save(args.save)
     return 0
 
 
@@ -230,8 +271,10 @@ def build_parser() -> argparse.ArgumentParser:
     trn.add_argument("--backend", choices=("tabular", "dqn"), default="tabular")
     persona_arg(trn)
     budget = trn.add_mutually_exclusive_group()
-    budget.add_argument("--timesteps", type=int, default=100_000, help="step budget (default 100000)")
-    budget.add_argument("--epochs", type=int, default=None, help="episode budget in epochs (paper: 1500)")
+    budget.add_argument("--timesteps", type=int, default=None, help="step budget (SB3 path; default 100000)")
+    budget.add_argument("--epochs", type=int, default=None, help="episode budget in epochs (engine default: 1500)")
+    trn.add_argument("--engine", choices=("auto", "numba", "sb3"), default="auto",
+                     help="tabular runs use the compiled engine by default; sb3 = the reference path")  # fmt: skip
     trn.add_argument("--episodes-per-epoch", type=int, default=30)
     trn.add_argument(
         "--prior",

@@ -106,7 +106,8 @@ def _validate(specs: Sequence[RunSpec]) -> None:
             v = getattr(spec, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{where}: {name} must be a positive integer, got {v!r}")
-        if isinstance(spec.eval_episodes, bool) or not isinstance(spec.eval_episodes, (int, np.integer)) or spec.eval_episodes < 0:
+        n_eval = spec.eval_episodes
+        if isinstance(n_eval, bool) or not isinstance(n_eval, (int, np.integer)) or n_eval < 0:
             raise ValueError(f"{where}: eval_episodes must be an integer >= 0, got {spec.eval_episodes!r}")
         if not (0 < spec.learning_rate <= 1) or not math.isfinite(spec.learning_rate):
             raise ValueError(f"{where}: learning_rate must be in (0, 1], got {spec.learning_rate!r}")
@@ -185,7 +186,8 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     is_neg = (STATE_E == -1).astype(np.bool_)
     is_conf = (STATE_C == 1).astype(np.bool_)
     previous = numba.get_num_threads()
-    numba.set_num_threads(min(n_threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS))
+    available = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009  (not in numba's stubs)
+    numba.set_num_threads(min(n_threads or available, available))
     start = time.perf_counter()
     try:
         kernels.run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,

@@ -44,7 +44,8 @@ def test_bad_episode_count_is_refused():
 
 
 def test_train_prints_both_evaluation_modes_and_logs_to_tensorboard(tmp_path, capsys):
-    args = ["train", "--method", "crl_static", "--backend", "tabular", "--timesteps", "2000", "--prior", "oracle",
+    args = ["train", "--method", "crl_static", "--backend", "tabular", "--engine", "sb3", "--timesteps", "2000",
+            "--prior", "oracle",
             "--tensorboard-log", str(tmp_path / "runs"), "--save", str(tmp_path / "m.zip"), "--eval-freq", "1000",
             "--eval-episodes", "2"]  # fmt: skip
     assert main(args) == 0
@@ -57,3 +58,17 @@ def test_train_prints_both_evaluation_modes_and_logs_to_tensorboard(tmp_path, ca
 def test_train_refuses_bad_budgets():
     out = subprocess.run([sys.executable, "-m", "crl_sb3", "train", "--timesteps", "0"], capture_output=True, text=True)
     assert out.returncode == 2 and "--timesteps must be at least 1" in out.stderr
+
+
+def test_train_uses_the_compiled_engine_for_tabular_runs(tmp_path, capsys):
+    args = ["train", "--method", "crl_dynamic", "--epochs", "20", "--prior", "oracle", "--tensorboard-log",
+            str(tmp_path / "runs"), "--save", str(tmp_path / "q.zip")]  # fmt: skip
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "compiled engine" in out and "rl_only" in out and "strategy" in out
+    assert list((tmp_path / "runs").rglob("events.out.tfevents.*"))
+    from crl_sb3.qlearning import QLearning
+
+    assert QLearning.load(tmp_path / "q.zip").q_table.any()
+    assert main(["train", "--method", "rl", "--timesteps", "100"]) == 2  # a step budget needs --engine sb3
+    assert "counts epochs" in capsys.readouterr().err
