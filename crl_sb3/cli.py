@@ -210,6 +210,9 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
         model = QLearning("TabularPolicy", gym.make("ReminiscenceTherapy-v0", persona=args.persona), method=args.method,
                           prior=prior, seed=args.seed)  # fmt: skip
         model.q_table[:] = result.q_tables[0]
+        # the run is complete: a dynamic schedule is at its end weights for strategy-consistent use
+        model.crl_episode_budget = epochs * args.episodes_per_epoch
+        model._episode_num = model.crl_episode_budget
         model.save(args.save)
     return 0
 

@@ -92,7 +92,9 @@ def train(
     With ``episodes``, training stops after that many episodes and the dynamic schedule runs
     over episodes (progress = episodes done / budget), as in the paper's epochs.
     """
-    from stable_baselines3.common.callbacks import CallbackList, StopTrainingOnMaxEpisodes
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from crl_sb3.common.callbacks import EpisodeBudget
 
     if (episodes is None) == (timesteps is None):
         raise ValueError("give exactly one of episodes= or timesteps=")
@@ -101,7 +103,7 @@ def train(
         if episodes < 1:
             raise ValueError(f"episodes must be >= 1, got {episodes}")
         model.crl_episode_budget = episodes
-        callbacks.append(StopTrainingOnMaxEpisodes(max_episodes=episodes))
+        callbacks.append(EpisodeBudget(episodes))
         timesteps = episodes * int(model.get_env().get_attr("max_rounds")[0])
     assert timesteps is not None
     if timesteps < 1:

@@ -63,3 +63,22 @@ class CRLCallback(BaseCallback):
                 row[mode] = result.metrics
             self.evaluations.append(row)
         return True
+
+
+class EpisodeBudget(BaseCallback):
+    """Stop once ``episodes`` episodes (all envs together) are finished and learned from.
+
+    SB3's ``StopTrainingOnMaxEpisodes`` counts per env and stops before the last step is stored;
+    this one reads the algorithm's own episode count, updated after the transition was stored.
+
+    :param episodes: the episode budget.
+    """
+
+    def __init__(self, episodes: int) -> None:
+        super().__init__()
+        if episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {episodes}")
+        self.episodes = episodes
+
+    def _on_step(self) -> bool:
+        return bool(getattr(self.model, "_episode_num", 0) < self.episodes)

@@ -89,7 +89,9 @@ def evaluate(
                 action = np.where(forced, GIVE_CHOICE, learner)
                 branch = np.where(forced, 0, 1)
             else:
-                action, branch = router.route(learner, state_indices(batch), forced, p)
+                action, branch = router.route(
+                    lambda: _with_epsilon(model, router, learner), state_indices(batch), forced, p
+                )
             obs, reward, terminated, truncated, info = env.step(int(action[0]))
             done = terminated or truncated
             tracker.update(action, state_indices(np.asarray(obs)[None]), np.array([done]))
@@ -99,3 +101,11 @@ def evaluate(
             branches[int(branch[0])] += 1
         stops[ep] = bool(info.get("early_stop", False))
     return EvalResult(mode, returns, lengths, stops, overrides, branches)
+
+
+def _with_epsilon(model: Any, router: Router, greedy: np.ndarray) -> np.ndarray:
+    """The RL branch as in training: greedy, or uniform with probability ``rl_epsilon``."""
+    if model.crl_rl_epsilon <= 0:
+        return greedy
+    coins, random_actions = router.draw(len(greedy))
+    return np.where(np.array(coins) < model.crl_rl_epsilon, np.array(random_actions), greedy)

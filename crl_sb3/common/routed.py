@@ -117,6 +117,14 @@ class RoutingMixin:
         return self.crl_schedule.weights(self.crl_progress())
 
     # -- training-time routing (SB3 hooks) -------------------------------------------------
+    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True,
+                     tb_log_name: str = "run", progress_bar: bool = False) -> Any:  # fmt: skip
+        env_reset = reset_num_timesteps or getattr(self, "_last_obs", None) is None
+        out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)  # type: ignore[misc]
+        if env_reset:  # SB3 reset the env: new sessions, so fresh streak counters
+            self._crl_tracker = None
+        return out
+
     def _crl_ensure(self, n_envs: int) -> tuple[Router, SafetyTracker]:
         if self._crl_router is None:
             self._crl_router = Router(self.crl_schedule, self.crl_prior, self.crl_seed)

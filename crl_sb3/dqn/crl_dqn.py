@@ -38,7 +38,9 @@ class CRLDQN(_TorchQValues, RoutingMixin, DQN):
     random branch (the exploration arguments are accepted and ignored: ``exploration_rate``
     stays at 0). The routed action -- GiveChoice overrides included -- is the executed action and
     the action stored in the replay buffer, during the warm-up steps (``learning_starts``) too.
-    A saved model loads with ``CRLDQN.load``, and its weights with plain ``DQN.load``.
+    A saved model loads with ``CRLDQN.load``, and its weights with plain ``DQN.load``. The DQN
+    target is SB3's (max over all seven actions); the tabular ``QLearning`` bootstraps over the
+    robot actions and through the forced GiveChoice (see docs/sb3.md).
 
     :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
     :param prior: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
@@ -64,7 +66,7 @@ class CRLDQN(_TorchQValues, RoutingMixin, DQN):
         super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[misc]
         if env is not None:
             check_env_spaces(self.observation_space, self.action_space)
-        self._crl_configure(method, prior, schedule, rule, rl_epsilon, kwargs.get("seed"))
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed)
         if setup:
             self._setup_model()
 
@@ -74,6 +76,48 @@ class CRLDQN(_TorchQValues, RoutingMixin, DQN):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]
+
+
+try:  # QR-DQN takes the same routing when sb3-contrib is installed
+    from sb3_contrib import QRDQN
+except ImportError:  # pragma: no cover - optional extra
+    QRDQN = None  # type: ignore[assignment, misc]
+
+if QRDQN is not None:
+
+    class CRLQRDQN(_TorchQValues, RoutingMixin, QRDQN):
+        """sb3-contrib's QR-DQN with CRL routing (the learner's action: the best mean quantile).
+
+        Arguments as :class:`CRLDQN`; a saved model loads with ``CRLQRDQN.load``.
+        """
+
+        def __init__(
+            self,
+            policy: Any,
+            env: GymEnv | str | None,
+            learning_rate: float | Schedule = 5e-5,
+            *args: Any,
+            method: str | None = "rl",
+            prior: Any = None,
+            schedule: WeightSchedule | None = None,
+            rule: GiveChoiceRule | None = DEFAULT_RULE,
+            rl_epsilon: float = 0.0,
+            **kwargs: Any,
+        ) -> None:
+            setup = kwargs.pop("_init_setup_model", True)
+            super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[misc]
+            if env is not None:
+                check_env_spaces(self.observation_space, self.action_space)
+            self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed)
+            if setup:
+                self._setup_model()
+
+        def _on_step(self) -> None:
+            super()._on_step()
+            self.exploration_rate = 0.0
+
+        def _excluded_save_params(self) -> list[str]:
+            return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]
 
 
 def wrap(
@@ -105,13 +149,18 @@ def wrap(
         )
     check_env_spaces(model.observation_space, model.action_space)
     base = type(model)
-    routed: type = CRLDQN if base is DQN else type(f"CRL{base.__name__}", (_TorchQValues, RoutingMixin, base), {})
+    if base is DQN:
+        routed: type = CRLDQN
+    elif QRDQN is not None and base is QRDQN:
+        routed = CRLQRDQN
+    else:  # another off-policy algorithm with a q_net: routed, but not loadable by class name
+        routed = type(f"CRL{base.__name__}", (_TorchQValues, RoutingMixin, base), {})
     # a new instance of the routed subclass that takes over the model's state (networks,
     # buffers, logger, env): CPython cannot swap the class of an existing instance here
     new: Any = object.__new__(routed)
     new.__dict__.update(model.__dict__)
     assert isinstance(new, RoutingMixin)
     new._crl_configure(method, prior, schedule, rule, rl_epsilon, seed)
-    if isinstance(new, DQN):
+    if hasattr(new, "exploration_rate"):
         new.exploration_rate = 0.0
     return cast(BaseAlgorithm, new)

@@ -41,6 +41,9 @@ _E = tuple(int(x) for x in STATE_E)
 _C = tuple(int(x) for x in STATE_C)
 _RELEVANCE_TEXT = ("no response", "irrelevant response", "relevant response")
 _EMOTION_TEXT = ("negative", "neutral", "positive")
+_RELEVANCE_RGB = ((170, 170, 170), (240, 200, 80), (80, 180, 90))
+_EMOTION_RGB = ((210, 70, 60), (190, 190, 190), (90, 190, 110))
+_CONFUSION_RGB = ((90, 140, 220), (240, 140, 40))
 
 
 class ReminiscenceTherapyEnv(gym.Env[Any, int]):
@@ -97,13 +100,13 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         scale), redrawn at each reset from the env's seeded generator; 0 disables it.
     :param observation_mode: ``"discrete"`` or ``"factored"``.
     :param round_cap: ``"terminated"`` (default) or ``"truncated"``: how the cap is reported.
-    :param render_mode: ``"ansi"`` or ``"human"``.
+    :param render_mode: ``"ansi"``, ``"human"`` or ``"rgb_array"``.
 
     ## Version History
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["ansi", "human"], "render_fps": 4}  # noqa: RUF012  (Gymnasium's convention)
+    metadata = {"render_modes": ["ansi", "human", "rgb_array"], "render_fps": 4}  # noqa: RUF012  (Gymnasium's convention)
 
     def __init__(
         self,
@@ -313,12 +316,21 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             self.render()
         return self._observation(), reward, terminated, truncated, info
 
-    def render(self) -> str | None:
-        """A one-line text view of the session (``ansi`` returns it, ``human`` prints it)."""
+    def render(self) -> str | np.ndarray | None:
+        """A one-line text view of the session (``ansi`` returns it, ``human`` prints it), or
+        with ``rgb_array`` a 48x240 picture: three blocks coloured by relevance, emotion and
+        confusion, and a bar for the rounds played (what video recorders need)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'human'")
             return None
         s = self._state
+        if self.render_mode == "rgb_array":
+            image = np.full((48, 240, 3), 255, dtype=np.uint8)
+            image[2:38, 4:76] = _RELEVANCE_RGB[_RP[s]]
+            image[2:38, 84:156] = _EMOTION_RGB[_E[s] + 1]
+            image[2:38, 164:236] = _CONFUSION_RGB[_C[s]]
+            image[42:46, 4 : 4 + int(232 * self._round / self.max_rounds)] = (60, 60, 60)
+            return image
         last = "-" if self._last_action is None else ACTION_NAMES[self._last_action]
         text = (
             f"round {self._round:2d}/{self.max_rounds} | picture {self._triggers}/{self.n_triggers} | "

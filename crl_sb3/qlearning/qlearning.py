@@ -69,6 +69,9 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         device: str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        if str(device) not in ("cpu", "auto"):
+            raise ValueError(f"the Q-table lives on the CPU; device must be 'cpu', got {device!r}")
+        device = "cpu"
         if bootstrap not in ("forced", "max"):
             raise ValueError(f"bootstrap must be 'forced' or 'max', got {bootstrap!r}")
         super().__init__(

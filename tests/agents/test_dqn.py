@@ -73,12 +73,18 @@ def test_wrap_turns_an_existing_sb3_model_into_a_routed_one(prior):
     assert model._crl_router.counts[2] > 0  # the DAG branch was used
 
 
-def test_qrdqn_takes_the_same_routing(prior):
+def test_qrdqn_takes_the_same_routing(prior, tmp_path):
     sb3_contrib = pytest.importorskip("sb3_contrib", reason="sb3-contrib is an optional extra")
     model = wrap(sb3_contrib.QRDQN("MlpPolicy", gym.make("ReminiscenceTherapy-v0"), learning_starts=50, seed=0,
                                    policy_kwargs={"net_arch": [16]}), prior=prior, method="dag")  # fmt: skip
     model.learn(300)
     assert type(model).__name__ == "CRLQRDQN" and model._crl_router.counts[2] > 0
+    from crl_sb3.dqn.crl_dqn import CRLQRDQN
+
+    model.save(tmp_path / "qr.zip")
+    loaded = CRLQRDQN.load(tmp_path / "qr.zip")
+    np.testing.assert_array_equal(loaded.predict(np.arange(18))[0], model.predict(np.arange(18))[0])
+    assert loaded.crl_method == "dag" and np.array_equal(loaded.crl_prior, prior)
 
 
 class OtherStates(gym.Env):

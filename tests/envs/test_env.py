@@ -232,7 +232,7 @@ def test_param_noise_redraws_the_patient_each_episode_reproducibly():
         ({"param_noise": -0.1}, "param_noise must be"),
         ({"observation_mode": "image"}, "observation_mode"),
         ({"round_cap": "never"}, "round_cap"),
-        ({"render_mode": "rgb_array"}, "render_mode"),
+        ({"render_mode": "rgb_arr"}, "render_mode"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*render_mode.*:UserWarning")
@@ -250,3 +250,16 @@ def test_params_overrides_change_the_dynamics():
     base = ReminiscenceTherapyEnv().dynamics.transitions
     changed = ReminiscenceTherapyEnv(params={"conf_base_clear": -0.5}).dynamics.transitions
     assert not np.allclose(base, changed)
+
+
+def test_rgb_render_and_sb3_make_vec_env():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = ReminiscenceTherapyEnv(render_mode="rgb_array", persona=scripted_patient(1))
+    env.reset(seed=0)
+    env.step(0)
+    img = env.render()
+    assert img.shape == (48, 240, 3) and img.dtype == np.uint8
+    assert tuple(img[10, 100]) == (210, 70, 60)  # NR_Neg_Yes: the emotion block is red
+    venv = make_vec_env("ReminiscenceTherapy-v0", n_envs=2, seed=0)  # SB3 asks for rgb_array
+    assert venv.num_envs == 2
