@@ -89,9 +89,8 @@ def evaluate(
                 action = np.where(forced, GIVE_CHOICE, learner)
                 branch = np.where(forced, 0, 1)
             else:
-                action, branch = router.route(
-                    lambda: _with_epsilon(model, router, learner), state_indices(batch), forced, p
-                )
+                explored = _with_epsilon(model, router, learner)
+                action, branch = router.route(explored, state_indices(batch), forced, p)
             obs, reward, terminated, truncated, info = env.step(int(action[0]))
             done = terminated or truncated
             tracker.update(action, state_indices(np.asarray(obs)[None]), np.array([done]))
