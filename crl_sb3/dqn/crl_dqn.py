@@ -31,7 +31,39 @@ class _TorchQValues:
         return out.cpu().numpy()
 
 
-class CRLDQN(_TorchQValues, RoutingMixin, DQN):
+class _RoutedQNetwork(_TorchQValues, RoutingMixin):
+    """What CRLDQN and CRLQRDQN share: the CRL arguments, no epsilon-greedy, saving."""
+
+    def __init__(
+        self,
+        policy: Any,
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule,
+        *args: Any,
+        method: str | None = "rl",
+        prior: Any = None,
+        schedule: WeightSchedule | None = None,
+        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rl_epsilon: float = 0.0,
+        **kwargs: Any,
+    ) -> None:
+        setup = kwargs.pop("_init_setup_model", True)
+        super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
+        if env is not None:
+            check_env_spaces(self.observation_space, self.action_space)  # type: ignore[attr-defined]
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed)  # type: ignore[attr-defined]
+        if setup:
+            self._setup_model()  # type: ignore[attr-defined]
+
+    def _on_step(self) -> None:
+        super()._on_step()  # type: ignore[misc]
+        self.exploration_rate = 0.0  # the router's random branch explores
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]  # type: ignore[misc]
+
+
+class CRLDQN(_RoutedQNetwork, DQN):
     """DQN whose actions are routed as in the paper's Algorithm 1.
 
     Every DQN argument works as in SB3. DQN's epsilon-greedy is replaced by the router's
@@ -49,33 +81,9 @@ class CRLDQN(_TorchQValues, RoutingMixin, DQN):
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
     """
 
-    def __init__(
-        self,
-        policy: Any,
-        env: GymEnv | str | None,
-        learning_rate: float | Schedule = 1e-4,
-        *args: Any,
-        method: str | None = "rl",
-        prior: Any = None,
-        schedule: WeightSchedule | None = None,
-        rule: GiveChoiceRule | None = DEFAULT_RULE,
-        rl_epsilon: float = 0.0,
-        **kwargs: Any,
-    ) -> None:
-        setup = kwargs.pop("_init_setup_model", True)
-        super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[misc]
-        if env is not None:
-            check_env_spaces(self.observation_space, self.action_space)
-        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed)
-        if setup:
-            self._setup_model()
-
-    def _on_step(self) -> None:
-        super()._on_step()
-        self.exploration_rate = 0.0  # the router's random branch explores
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]
+    def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 1e-4, *args: Any,
+                 **kwargs: Any) -> None:  # fmt: skip
+        super().__init__(policy, env, learning_rate, *args, **kwargs)
 
 
 try:  # QR-DQN takes the same routing when sb3-contrib is installed
@@ -85,39 +93,15 @@ except ImportError:  # pragma: no cover - optional extra
 
 if QRDQN is not None:
 
-    class CRLQRDQN(_TorchQValues, RoutingMixin, QRDQN):
+    class CRLQRDQN(_RoutedQNetwork, QRDQN):
         """sb3-contrib's QR-DQN with CRL routing (the learner's action: the best mean quantile).
 
         Arguments as :class:`CRLDQN`; a saved model loads with ``CRLQRDQN.load``.
         """
 
-        def __init__(
-            self,
-            policy: Any,
-            env: GymEnv | str | None,
-            learning_rate: float | Schedule = 5e-5,
-            *args: Any,
-            method: str | None = "rl",
-            prior: Any = None,
-            schedule: WeightSchedule | None = None,
-            rule: GiveChoiceRule | None = DEFAULT_RULE,
-            rl_epsilon: float = 0.0,
-            **kwargs: Any,
-        ) -> None:
-            setup = kwargs.pop("_init_setup_model", True)
-            super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[misc]
-            if env is not None:
-                check_env_spaces(self.observation_space, self.action_space)
-            self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed)
-            if setup:
-                self._setup_model()
-
-        def _on_step(self) -> None:
-            super()._on_step()
-            self.exploration_rate = 0.0
-
-        def _excluded_save_params(self) -> list[str]:
-            return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]
+        def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 5e-5,
+                     *args: Any, **kwargs: Any) -> None:  # fmt: skip
+            super().__init__(policy, env, learning_rate, *args, **kwargs)
 
 
 def wrap(
