@@ -170,14 +170,19 @@ def _train(args: argparse.Namespace) -> int:
     eval_env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
     for mode in ("rl_only", "strategy"):
         m = evaluate(model, eval_env, 100, mode=mode, seed=args.seed + 1).metrics
-        print(
-            f"{args.method} ({args.backend}), {mode:<8}: mean return {m['mean_return']:7.1f} | >150 "
-            f"{m['share_return_gt_150']:.0%} | <50 {m['share_return_lt_50']:.0%} | length {m['mean_length']:.1f} | "
-            f">=40 {m['share_length_ge_40']:.0%} | overrides {m['override_rate']:.1%}"
-        )
+        print(f"{args.method} ({args.backend}), {mode:<8}: {_metrics_line(m)}")
     if args.tensorboard_log:
         print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}")
     return 0
+
+
+def _metrics_line(m: dict[str, float]) -> str:
+    """The paper's metrics on one line."""
+    return (
+        f"mean return {m['mean_return']:7.1f} | >150 {m['share_return_gt_150']:.0%} | <50 "
+        f"{m['share_return_lt_50']:.0%} | length {m['mean_length']:.1f} | >=40 {m['share_length_ge_40']:.0%} | "
+        f"overrides {m['override_rate']:.1%}"
+    )
 
 
 def _train_engine(args: argparse.Namespace, prior: object) -> int:
@@ -193,12 +198,7 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
     tail = min(30, epochs)
     last = result.evaluation[0, -tail:].mean(axis=0)  # the last epochs
     for m, mode in enumerate(MODES):
-        row = dict(zip(METRICS, last[m]))
-        print(
-            f"  {mode:<8} (mean of the last {tail} epochs): mean return {row['mean_return']:7.1f} | "
-            f">150 {row['share_return_gt_150']:.0%} | <50 {row['share_return_lt_50']:.0%} | "
-            f"length {row['mean_length']:.1f} | >=40 {row['share_length_ge_40']:.0%}"
-        )
+        print(f"  {mode:<8} (mean of the last {tail} epochs): {_metrics_line(dict(zip(METRICS, last[m])))}")
     if args.tensorboard_log:
         path = write_curves(result, 0, args.tensorboard_log, f"{args.method}_engine_seed{args.seed}")
         print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}  ({path})")

@@ -18,7 +18,7 @@ import pandas as pd
 
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP
+from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
 
 STATE_COLUMNS_T = ("RP_t", "E_t", "C_t")
 STATE_COLUMNS_T1 = ("RP_t1", "E_t1", "C_t1")
@@ -153,8 +153,7 @@ def validate_dataset(df: Any) -> pd.DataFrame:
 
 def state_index(df: pd.DataFrame, suffix: str = "t") -> np.ndarray:
     """Flat state index ``6*RP + 2*(E+1) + C`` of the rows (``suffix`` ``"t"`` or ``"t1"``)."""
-    rp, e, c = (df[f"{v}_{suffix}"].to_numpy() for v in ("RP", "E", "C"))
-    return 6 * rp + 2 * (e + 1) + c  # the encoding of crl_sb3.envs.spaces.encode
+    return encode_array(*(df[f"{v}_{suffix}"].to_numpy() for v in ("RP", "E", "C")))
 
 
 def dataset_hash(df: pd.DataFrame) -> str:

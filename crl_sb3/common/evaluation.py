@@ -10,6 +10,7 @@ import numpy as np
 
 from crl_sb3.common.routing import BRANCHES, Router
 from crl_sb3.common.safety import GIVE_CHOICE, SafetyTracker, state_indices
+from crl_sb3.envs.metrics import paper_metrics
 
 Mode = Literal["rl_only", "strategy"]
 MODES: tuple[str, ...] = ("rl_only", "strategy")
@@ -37,11 +38,7 @@ class EvalResult:
     def __post_init__(self) -> None:
         steps = max(int(self.lengths.sum()), 1)
         self.metrics = {
-            "mean_return": float(self.returns.mean()),
-            "share_return_gt_150": float((self.returns > 150).mean()),
-            "share_return_lt_50": float((self.returns < 50).mean()),
-            "mean_length": float(self.lengths.mean()),
-            "share_length_ge_40": float((self.lengths >= 40).mean()),
+            **paper_metrics(self.returns, self.lengths),
             "override_rate": float(self.overrides.sum() / steps),
             "early_stop_rate": float(self.early_stops.mean()),
             **{f"share_{b}": float(self.branch_counts[i] / steps) for i, b in enumerate(BRANCHES)},

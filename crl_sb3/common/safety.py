@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, STATE_C, STATE_E
+from crl_sb3.envs.spaces import N_ACTIONS, STATE_C, STATE_E, encode_array
 
 GIVE_CHOICE = N_ACTIONS - 1
 _IS_NEG = STATE_E == -1
@@ -15,8 +15,8 @@ _IS_CONFUSED = STATE_C == 1
 def state_indices(obs: np.ndarray) -> np.ndarray:
     """Flat state indices from a batch of observations (``Discrete(18)`` or factored ``[RP, E+1, C]``)."""
     arr = np.asarray(obs)
-    if arr.ndim >= 1 and arr.shape[-1] == 3 and arr.ndim == 2:
-        return (6 * arr[:, 0] + 2 * arr[:, 1] + arr[:, 2]).astype(np.int64)
+    if arr.ndim == 2 and arr.shape[1] == 3:
+        return encode_array(arr[:, 0], arr[:, 1] - 1, arr[:, 2])  # factored: [RP, E+1, C]
     return arr.reshape(-1).astype(np.int64)
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from crl_sb3.envs.metrics import HIGH_RETURN, LONG_EPISODE, LOW_RETURN
+
 START = 2  # NR_Neu_No
 GIVE_CHOICE = 6
 N_ROBOT = 6
@@ -159,10 +161,10 @@ def _evaluate(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, m
         _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag, k_neg,
                      k_conf, max_rounds, n_triggers, False, 0.0, 0.0, False, buf)  # fmt: skip
         row[M_RETURN] += buf[0]
-        row[M_GT150] += 1.0 if buf[0] > 150 else 0.0
-        row[M_LT50] += 1.0 if buf[0] < 50 else 0.0
+        row[M_GT150] += 1.0 if buf[0] > HIGH_RETURN else 0.0
+        row[M_LT50] += 1.0 if buf[0] < LOW_RETURN else 0.0
         row[M_LENGTH] += buf[1]
-        row[M_GE40] += 1.0 if buf[1] >= 40 else 0.0
+        row[M_GE40] += 1.0 if buf[1] >= LONG_EPISODE else 0.0
         row[M_OVERRIDES] += buf[2]
         row[M_STOPS] += buf[3]
         steps += buf[1]

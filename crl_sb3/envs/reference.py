@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.envs.calibration import random_policy
+from crl_sb3.envs.metrics import paper_metrics
 from crl_sb3.envs.patient import PatientModel, PatientParams, make_patient
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.reward import RewardConfig
@@ -130,12 +131,8 @@ class SimulationResult:
         """The paper's metrics: mean return, shares > 150 and < 50, length, share >= 40."""
         return {
             "episodes": float(len(self.returns)),
-            "mean_return": float(self.returns.mean()),
             "std_return": float(self.returns.std(ddof=1)) if len(self.returns) > 1 else 0.0,
-            "share_return_gt_150": float((self.returns > 150).mean()),
-            "share_return_lt_50": float((self.returns < 50).mean()),
-            "mean_length": float(self.lengths.mean()),
-            "share_length_ge_40": float((self.lengths >= 40).mean()),
+            **paper_metrics(self.returns, self.lengths),
             "early_stop_rate": float(self.early_stops.mean()),
             "forced_per_episode": float(self.forced.mean()),
         }

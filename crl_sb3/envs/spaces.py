@@ -113,6 +113,11 @@ for _a in (STATE_RP, STATE_E, STATE_C):
     _a.setflags(write=False)
 
 
+def encode_array(relevance: np.ndarray, emotion: np.ndarray, confusion: np.ndarray) -> np.ndarray:
+    """Vectorized :func:`encode` (no validation: for arrays already known to be in range)."""
+    return (6 * np.asarray(relevance) + 2 * (np.asarray(emotion) + 1) + np.asarray(confusion)).astype(np.int64)
+
+
 def state_index(label: str) -> int:
     """Index of a paper-style label such as ``"IR_Neu_Yes"``."""
     try:
