@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from crl_sb3.common.io import atomic_write
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
@@ -166,15 +167,11 @@ def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     """Validate and write a dataset as ``.parquet`` or ``.csv``, atomically."""
     path = Path(path)
     clean = validate_dataset(df)
-    tmp = path.with_name(path.name + ".tmp")
     if path.suffix == ".parquet":
-        clean.to_parquet(tmp, index=False)
-    elif path.suffix == ".csv":
-        clean.to_csv(tmp, index=False)
-    else:
-        raise DatasetError(f"datasets are .parquet or .csv files, got {path.name!r}")
-    os.replace(tmp, path)
-    return path
+        return atomic_write(path, lambda tmp: clean.to_parquet(tmp, index=False))
+    if path.suffix == ".csv":
+        return atomic_write(path, lambda tmp: clean.to_csv(tmp, index=False))
+    raise DatasetError(f"datasets are .parquet or .csv files, got {path.name!r}")
 
 
 def load_dataset(path: str | os.PathLike[str]) -> pd.DataFrame:

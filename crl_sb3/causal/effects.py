@@ -13,14 +13,14 @@ import os
 import time
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
 from crl_sb3.causal.dataset import DatasetError, state_index, validate_dataset
-from crl_sb3.causal.graph import CausalGraph, _atomic_write
+from crl_sb3.causal.graph import CausalGraph
+from crl_sb3.common.io import atomic_write, atomic_write_text
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
 ACTIONS = tuple(range(1, N_ROBOT_ACTIONS))  # contrasts vs EasyPrompt (0)
@@ -62,9 +62,7 @@ class CateResult:
         return out
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
-        tmp = Path(str(path) + ".tmp")
-        self.table.to_csv(tmp, index=False)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: self.table.to_csv(tmp, index=False))
 
     def to_markdown(self) -> str:
         """The paper's appendix layout: a row per state, per action AvgEffect [95% CI] and Count."""
@@ -82,7 +80,7 @@ class CateResult:
         return "\n".join(lines) + "\n"
 
     def save_markdown(self, path: str | os.PathLike[str]) -> None:
-        _atomic_write(Path(path), self.to_markdown())
+        atomic_write_text(path, self.to_markdown())
 
 
 def effect_rows(df: pd.DataFrame) -> pd.DataFrame:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from crl_sb3.common.io import atomic_write_text
 from crl_sb3.envs.truth import NODES, GroundTruthGraph
 
 #: Temporal tiers: the state at t, the action, the state at t+1, the reward.
@@ -195,7 +196,7 @@ class CausalGraph:
         return graph
 
     def save_json(self, path: str | os.PathLike[str]) -> None:
-        _atomic_write(Path(path), json.dumps(self.to_json_dict(), indent=1))
+        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1))
 
     @classmethod
     def load_json(cls, path: str | os.PathLike[str]) -> CausalGraph:
@@ -272,9 +273,3 @@ class CausalGraph:
         fig.tight_layout()
         fig.savefig(path, dpi=120)
         plt.close(fig)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Literal
@@ -17,6 +15,7 @@ from crl_sb3.causal.effects import MIN_COUNT, estimate_cate
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.prior import CausalPrior, load_overrides
 from crl_sb3.causal.report import write_report
+from crl_sb3.common.io import atomic_directory
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.truth import ground_truth_graph
 
@@ -127,8 +126,7 @@ def run_discovery(
             "suggestions": prior.suggestions,
             "dataset_sha256": digest,
         }
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent if out.parent.exists() else None))
-        try:
+        with atomic_directory(out) as tmp:
             save_dataset(df, tmp / "dataset.parquet")
             for name, g in {**graphs, **({"truth": truth} if truth is not None else {})}.items():
                 g.save_json(tmp / f"graph_{name}.json")
@@ -144,18 +142,6 @@ def run_discovery(
             done("report", t)
             summary["timings_s"] = timings
             (tmp / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
-            out.parent.mkdir(parents=True, exist_ok=True)
-            if out.exists():
-                old = out.with_name(f".{out.name}.old")
-                shutil.rmtree(old, ignore_errors=True)
-                os.replace(out, old)
-                os.replace(tmp, out)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, out)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
     finally:
         bar.close()
     return summary

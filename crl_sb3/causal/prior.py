@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.causal.effects import CateResult
-from crl_sb3.causal.graph import _atomic_write
+from crl_sb3.common.io import atomic_write_text
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
 PRIOR_SCHEMA = "crl_sb3.causal_prior"
@@ -146,7 +146,7 @@ class CausalPrior:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the prior as JSON, atomically."""
-        _atomic_write(Path(path), json.dumps(self.to_json_dict(), indent=1, sort_keys=False) + "\n")
+        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1, sort_keys=False) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> CausalPrior:

@@ -47,6 +47,7 @@ class RunSpec:
     :param epochs: training epochs (paper 1500).
     :param episodes_per_epoch: episodes per epoch (paper 30).
     :param eval_episodes: evaluation episodes per epoch and mode (0: none).
+    :param final_episodes: episodes per mode of a final evaluation after training (0: none).
     :param persona: the patient persona.
     :param reward: reward-term overrides.
     :param rule: the GiveChoice rule (``None``: off).
@@ -61,6 +62,7 @@ class RunSpec:
     epochs: int = 1500
     episodes_per_epoch: int = 30
     eval_episodes: int = 30
+    final_episodes: int = 0
     persona: str = "default"
     reward: RewardConfig | None = None
     rule: GiveChoiceRule | None = DEFAULT_RULE
@@ -80,12 +82,14 @@ class BatchResult:
     :param q_tables: final Q-tables, ``(runs, 18, 7)``.
     :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)`` (see :data:`MODES`, :data:`METRICS`).
     :param steps: training steps per run.
+    :param final: ``(runs, 2 modes, 7 metrics)``, the final evaluation (zeros without one).
     """
 
     specs: list[RunSpec]
     q_tables: np.ndarray
     evaluation: np.ndarray
     steps: np.ndarray
+    final: np.ndarray
     seconds: float = 0.0
     info: dict[str, Any] = field(default_factory=dict)
 
@@ -106,9 +110,10 @@ def _validate(specs: Sequence[RunSpec]) -> None:
             v = getattr(spec, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{where}: {name} must be a positive integer, got {v!r}")
-        n_eval = spec.eval_episodes
-        if isinstance(n_eval, bool) or not isinstance(n_eval, (int, np.integer)) or n_eval < 0:
-            raise ValueError(f"{where}: eval_episodes must be an integer >= 0, got {spec.eval_episodes!r}")
+        for name in ("eval_episodes", "final_episodes"):
+            v = getattr(spec, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{where}: {name} must be an integer >= 0, got {v!r}")
         if not (0 < spec.learning_rate <= 1) or not math.isfinite(spec.learning_rate):
             raise ValueError(f"{where}: learning_rate must be in (0, 1], got {spec.learning_rate!r}")
         if not (0 <= spec.gamma <= 1):
@@ -176,13 +181,14 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
           0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg,
           0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf,
           s.max_rounds, s.n_triggers, 1 if s.bootstrap == "forced" else 0,
-          models[(s.persona, s.reward or RewardConfig())]] for s in specs],
+          models[(s.persona, s.reward or RewardConfig())], s.final_episodes] for s in specs],
         dtype=np.int64,
     )  # fmt: skip
     seeds = np.stack([np.random.SeedSequence(int(s.seed)).generate_state(2, dtype=np.uint64) for s in specs])
     q_out = np.zeros((n, N_STATES, N_ACTIONS))
     eval_out = np.zeros((n, n_epochs, 2, len(METRICS)))
     steps_out = np.zeros(n, dtype=np.int64)
+    final_out = np.zeros((n, 2, len(METRICS)))
     is_neg = (STATE_E == -1).astype(np.bool_)
     is_conf = (STATE_C == 1).astype(np.bool_)
     previous = numba.get_num_threads()
@@ -191,8 +197,8 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     start = time.perf_counter()
     try:
         kernels.run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,
-                          q_out, eval_out, steps_out)  # fmt: skip
+                          q_out, eval_out, steps_out, final_out)  # fmt: skip
     finally:
         numba.set_num_threads(previous)
     seconds = time.perf_counter() - start
-    return BatchResult(specs, q_out, eval_out, steps_out, seconds, {"threads": n_threads})
+    return BatchResult(specs, q_out, eval_out, steps_out, final_out, seconds, {"threads": n_threads})

@@ -177,13 +177,14 @@ def _evaluate(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, m
 
 @njit(cache=True, parallel=True)
 def run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,
-              q_out, eval_out, steps_out):  # fmt: skip
+              q_out, eval_out, steps_out, final_out):  # fmt: skip
     """Run every configuration (one per row of ``schedules`` / ``hyper`` / ``ints`` / ``seeds``).
 
     ``schedules[i] = (w_rl0, w_dag0, w_rl1, w_dag1)``; ``hyper[i] = (alpha, gamma)``;
     ``ints[i] = (epochs, episodes_per_epoch, eval_episodes, k_neg, k_conf, max_rounds,
-    n_triggers, forced_bootstrap, persona index)``. Writes ``q_out[i]`` (18x7),
-    ``eval_out[i, epoch, mode, metric]`` and ``steps_out[i]`` (training steps).
+    n_triggers, forced_bootstrap, persona index, final_episodes)``. Writes ``q_out[i]`` (18x7),
+    ``eval_out[i, epoch, mode, metric]``, ``steps_out[i]`` (training steps) and
+    ``final_out[i, mode, metric]`` (the final evaluation of the trained policy).
     """
     n = schedules.shape[0]
     for i in prange(n):
@@ -216,4 +217,10 @@ def run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedule
                     _evaluate(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], eval_rng,
                               mode, w_rl, w_dag, k_neg, k_conf, max_rounds, n_triggers, n_eval,
                               eval_out[i, epoch, mode])  # fmt: skip
+        n_final = ints[i, 9]
+        if n_final > 0:  # the trained policy, at the end of its schedule
+            for mode in range(2):
+                _evaluate(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], eval_rng,
+                          mode, schedules[i, 2], schedules[i, 3], k_neg, k_conf, max_rounds, n_triggers, n_final,
+                          final_out[i, mode])  # fmt: skip
         steps_out[i] = steps

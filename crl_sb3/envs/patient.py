@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from crl_sb3.common.io import atomic_save_npz, atomic_write_text
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     N_ROBOT_ACTIONS,
@@ -220,15 +221,12 @@ class PatientModel:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model as a table file (``.json`` or ``.npz``), atomically."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
         if path.suffix == ".npz":
-            with open(tmp, "wb") as fh:
-                np.savez(fh, transitions=self.transitions, give_choice=self.give_choice)
+            atomic_save_npz(path, transitions=self.transitions, give_choice=self.give_choice)
         elif path.suffix == ".json":
-            tmp.write_text(json.dumps(self.to_json_dict(), indent=1))
+            atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1))
         else:
             raise ValueError(f"table files end in .json or .npz, got {path.name!r}")
-        os.replace(tmp, path)
 
 
 def _checked_distribution(array: Any, shape: tuple[int, ...], what: str) -> np.ndarray:

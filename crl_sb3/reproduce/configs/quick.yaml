@@ -1,0 +1,65 @@
+# The paper's pipeline in a few minutes: every stage, figure and claim, at small budgets.
+# `crl-sb3 reproduce --config quick --out results/quick`
+name: quick
+seed: 0
+persona: default
+prior: learned
+methods: [rl, dag, crl_static, crl_dynamic]
+
+causal:
+  steps: 8000
+  alpha: 0.01
+  refute_simulations: 2
+  identify_with: pc
+  figure_graph: lingam
+
+tabular:
+  seeds: 10
+  epochs: 300
+  episodes_per_epoch: 30
+  learning_rate: 0.05
+  gamma: 0.95
+  exploration: 0.1
+
+evaluation:
+  modes: [rl_only, strategy]
+  episodes_per_epoch: 30
+  final_episodes: 100
+
+statistics:
+  bootstrap_reps: 1000
+  confidence: 0.95
+  smoothing_window: 30
+  early_epochs: 200
+  jumpstart_epochs: 10
+  threshold_fraction: 0.9
+  final_epochs: 50
+
+dqn:
+  enabled: true
+  seeds: 2
+  epochs: 4
+  episodes_per_epoch: 10
+  eval_episodes: 5
+  final_episodes: 20
+  hyperparameters: {learning_starts: 200}
+
+sweep:
+  enabled: true
+  seeds: 5
+  epochs: 300
+  factors:
+    lambda_stop: [-100.0]
+    delta: [1.0]
+    learning_rate: [0.1]
+    gamma: [0.9]
+    exploration: [0.2]
+    dynamic_start: [[0.1, 0.8]]
+    dynamic_end: [[0.9, 0.0]]
+
+executor:
+  kind: local
+  workers: 2
+  address: null
+
+tensorboard: true

@@ -1,0 +1,1 @@
+../../crl_sb3/reproduce/configs/paper.yaml
