@@ -19,6 +19,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from crl_sb3.envs.calibration import calibration_report, random_policy
 from crl_sb3.envs.patient import PERSONAS, make_patient
@@ -217,6 +218,27 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
     return 0
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    from crl_sb3.reproduce.config import load_config
+    from crl_sb3.reproduce.pipeline import reproduce
+
+    cfg = load_config(args.config)  # every value checked before any work starts
+    out = Path(args.out or f"results/{cfg.name}")
+    summary = reproduce(cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet)
+    verdicts = [c["verdict"] for c in summary["claims"]]
+    print(f"{cfg.name}: {len(verdicts)} claims -- {verdicts.count('reproduced')} reproduced, "
+          f"{verdicts.count('partly reproduced')} partly, {verdicts.count('not reproduced')} not reproduced "
+          f"({summary['timings_s']['total']:.0f} s)")  # fmt: skip
+    for c in summary["claims"]:
+        print(f"  [{c['verdict']:>17}] {c['title']}")
+    print(f"report:      {out / 'report.md'}")
+    print(f"figures:     {out / 'figures'}/ ({len(summary['figures'])} files, PNG and SVG)")
+    print(f"statistics:  {out / 'stats'}/")
+    if cfg.tensorboard:
+        print(f"TensorBoard: tensorboard --logdir {out / 'tensorboard'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and tests)."""
     parser = argparse.ArgumentParser(prog="crl-sb3", description="Causal RL for reminiscence therapy.")
@@ -290,6 +312,19 @@ def build_parser() -> argparse.ArgumentParser:
     trn.add_argument("--eval-episodes", type=int, default=30)
     trn.add_argument("--save", default=None, help="save the trained model (.zip)")
     trn.set_defaults(func=_train)
+
+    rep = sub.add_parser("reproduce", help="the paper's experiments end to end: data to report (resumable)")
+    rep.add_argument(
+        "--config",
+        default="quick",
+        help="a YAML config, or a built-in one: 'quick' (minutes) or 'paper' (the full protocol)",
+    )
+    rep.add_argument("--out", default=None, help="output folder (default results/<config name>); reruns resume")
+    rep.add_argument("--executor", choices=("local", "ray"), default=None,
+                     help="where DQN runs and the sweep run (default: the config's, local processes)")  # fmt: skip
+    rep.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: the config's)")
+    rep.add_argument("--quiet", action="store_true", help="no progress bars")
+    rep.set_defaults(func=_reproduce)
     return parser
 
 
@@ -299,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "episodes", 1) < 1:
         parser.error("--episodes must be at least 1")
-    for name in ("steps", "timesteps", "epochs", "episodes_per_epoch", "eval_freq", "eval_episodes"):
+    for name in ("steps", "timesteps", "epochs", "episodes_per_epoch", "eval_freq", "eval_episodes", "workers"):
         value = getattr(args, name, None)
         if value is not None and value < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")

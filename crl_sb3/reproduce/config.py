@@ -16,7 +16,6 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from crl_sb3.common.methods import METHODS
 from crl_sb3.envs.patient import PERSONAS
 from crl_sb3.envs.reward import RewardConfig
 
@@ -74,8 +73,19 @@ class DQNSection(_Section):
     @field_validator("hyperparameters")
     @classmethod
     def _known_hyperparameters(cls, value: dict[str, Any]) -> dict[str, Any]:
-        allowed = {"learning_rate", "gamma", "buffer_size", "learning_starts", "batch_size", "train_freq",
-                   "target_update_interval", "gradient_steps", "tau", "policy_kwargs", "max_grad_norm"}  # fmt: skip
+        allowed = {
+            "learning_rate",
+            "gamma",
+            "buffer_size",
+            "learning_starts",
+            "batch_size",
+            "train_freq",
+            "target_update_interval",
+            "gradient_steps",
+            "tau",
+            "policy_kwargs",
+            "max_grad_norm",
+        }
         unknown = sorted(set(value) - allowed)
         if unknown:
             raise ValueError(f"unknown DQN hyperparameters {unknown}; allowed: {sorted(allowed)}")
@@ -85,7 +95,7 @@ class DQNSection(_Section):
 class EvaluationSection(_Section):
     """Per-epoch evaluation of the epoch's final policy, and a final evaluation."""
 
-    modes: list[Literal["rl_only", "strategy"]] = Field(default_factory=lambda: ["rl_only", "strategy"])
+    modes: list[Literal["rl_only", "strategy"]] = ["rl_only", "strategy"]
     episodes_per_epoch: PositiveInt
     final_episodes: PositiveInt
 
@@ -172,7 +182,7 @@ class ReproduceConfig(_Section):
     seed: NonNegativeInt = 0
     persona: str = "default"
     prior: Literal["learned", "oracle"] = "learned"
-    methods: list[MethodName] = Field(default_factory=lambda: list(METHODS))
+    methods: list[MethodName] = ["rl", "dag", "crl_static", "crl_dynamic"]
     causal: CausalSection
     tabular: TabularSection
     evaluation: EvaluationSection

@@ -1,0 +1,1 @@
+"""Reproduce the paper: config, runs, statistics, figures and the report."""

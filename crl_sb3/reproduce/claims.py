@@ -1,0 +1,408 @@
+"""Each claim of the paper, set beside what we measured, with a verdict from a stated criterion.
+
+A comparison counts as shown when the probability of improvement's 95% interval lies above
+1/2 (``P(a better than b)``, a random seed of each). The criteria are fixed here, before the
+numbers are seen, and never tuned to make a claim come out; ``docs/reproduction.md`` repeats them.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from crl_sb3.reproduce.analysis import Analysis
+
+REPRODUCED, PARTLY, NOT = "reproduced", "partly reproduced", "not reproduced"
+NAMES = {"rl": "RL", "dag": "DAG-only", "crl_static": "CRL-Static", "crl_dynamic": "CRL-Dynamic"}
+#: "comparable" returns: within this share of the optimal expected return
+COMPARABLE = 0.05
+#: "comparable" shares and lengths: within this many percentage points / this relative difference
+COMPARABLE_SHARE = 0.05
+
+
+@dataclass
+class Claim:
+    """One claim: the paper's words, our verdict, the evidence (one line per criterion) and its figures."""
+
+    key: str
+    title: str
+    paper: str
+    verdict: str
+    evidence: list[str] = field(default_factory=list)
+    figures: list[str] = field(default_factory=list)
+    track: str = "tabular"
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "key": self.key,
+            "title": self.title,
+            "track": self.track,
+            "paper": self.paper,
+            "verdict": self.verdict,
+            "evidence": self.evidence,
+            "figures": self.figures,
+        }
+
+
+def _verdict(checks: list[bool]) -> str:
+    met = sum(checks)
+    return REPRODUCED if met == len(checks) else (PARTLY if met * 2 >= len(checks) and met > 0 else NOT)
+
+
+class _Judge:
+    def __init__(self, analysis: Analysis, track: str) -> None:
+        self.a, self.t = analysis, track
+        self.methods = analysis.tracks[track].methods
+
+    def iv(self, m: str, mode: str, metric: str, stat: str) -> tuple[float, float, float]:
+        return self.a.interval(self.t, m, mode, metric, stat)
+
+    def fmt(self, m: str, mode: str, metric: str, stat: str) -> str:
+        point, lo, hi = self.iv(m, mode, metric, stat)
+        f = "{:.1%}" if metric.startswith("share") else "{:.1f}"
+        return f"{NAMES[m]} {f.format(point)} [{f.format(lo)}, {f.format(hi)}]"
+
+    def better(self, a: str, b: str, mode: str, metric: str, stat: str) -> tuple[bool, str]:
+        p, lo, hi = self.a.poi(self.t, a, b, mode, metric, stat)
+        return lo > 0.5, f"P({NAMES[a]} > {NAMES[b]}) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
+
+    def has(self, *methods: str) -> bool:
+        return all(m in self.methods for m in methods)
+
+
+def _fig(track: str, name: str) -> str:
+    return f"figures/{track}_{name}.png"
+
+
+def track_claims(analysis: Analysis, track: str) -> list[Claim]:
+    """The learning-curve claims (1-7 of ``docs/reproduction.md``) on one track."""
+    j = _Judge(analysis, track)
+    opt = analysis.optimal_value
+    out: list[Claim] = []
+    others = [m for m in j.methods if m != "crl_dynamic"]
+    label = "" if track == "tabular" else " (DQN track)"
+
+    if j.has("crl_dynamic", "rl"):
+        checks, ev = [], []
+        for m in others:
+            ok, text = j.better("crl_dynamic", m, "rl_only", "mean_return", "auc_early")
+            checks.append(ok)
+            ev.append(text + (" (shown)" if ok else " (not shown)"))
+        ev.insert(
+            0,
+            "area under the RL-only return curve, early epochs: "
+            + "; ".join(j.fmt(m, "rl_only", "mean_return", "auc_early") for m in j.methods),
+        )
+        vs_rl = checks[others.index("rl")]
+        verdict = REPRODUCED if all(checks) else (PARTLY if vs_rl or any(checks) else NOT)
+        out.append(
+            Claim(
+                "early_rl_only",
+                "CRL-Dynamic's superior early performance (RL-only execution)" + label,
+                "CRL-Dynamic achieves superior early performance, leveraging causal priors to accelerate learning.",
+                verdict,
+                ev,
+                [_fig(track, "return_rl_only_first"), _fig(track, "sample_efficiency")],
+                track,
+            )
+        )
+
+        ok, text = j.better("crl_dynamic", "rl", "rl_only", "mean_return", "auc_all")
+        ev = [
+            "area under the RL-only return curve, all epochs: "
+            + "; ".join(j.fmt(m, "rl_only", "mean_return", "auc_all") for m in j.methods),
+            text,
+        ]
+        out.append(
+            Claim(
+                "cumulative_reward",
+                "CRL outperforms model-free RL in cumulative reward" + label,
+                "CRL agents outperform conventional model-free RL baselines by achieving higher cumulative rewards.",
+                REPRODUCED if ok else NOT,
+                ev,
+                [_fig(track, "return_rl_only")],
+                track,
+            )
+        )
+
+        rl, dyn = (
+            j.iv("rl", "rl_only", "mean_return", "final_eval")[0],
+            j.iv("crl_dynamic", "rl_only", "mean_return", "final_eval")[0],
+        )
+        gap = abs(rl - dyn) / abs(opt)
+        best = max(j.iv(m, "rl_only", "mean_return", "final_eval")[0] for m in j.methods)
+        checks = [gap <= COMPARABLE, rl >= best - COMPARABLE * abs(opt)]
+        ev = [
+            "final evaluation, RL-only return: "
+            + "; ".join(j.fmt(m, "rl_only", "mean_return", "final_eval") for m in j.methods),
+            f"|RL - CRL-Dynamic| = {gap:.1%} of the optimal value {opt:.1f} (comparable: <= {COMPARABLE:.0%})",
+            f"RL is {'within' if checks[1] else 'not within'} {COMPARABLE:.0%} of the best method's final return",
+        ]
+        out.append(
+            Claim(
+                "rl_catches_up",
+                "Model-free RL reaches comparable returns later" + label,
+                "Model-Free RL eventually approaches comparable returns with sufficient training.",
+                _verdict(checks),
+                ev,
+                [_fig(track, "return_rl_only")],
+                track,
+            )
+        )
+
+    if j.has("dag"):
+        checks, ev = (
+            [],
+            [
+                "final evaluation, RL-only return: "
+                + "; ".join(j.fmt(m, "rl_only", "mean_return", "final_eval") for m in j.methods)
+            ],
+        )
+        for m in j.methods:
+            if m == "dag":
+                continue
+            ok, text = j.better(m, "dag", "rl_only", "mean_return", "final_eval")
+            checks.append(ok)
+            ev.append(text)
+        out.append(
+            Claim(
+                "dag_limited",
+                "DAG-only remains limited" + label,
+                "DAG-Only remains limited due to the absence of reward-driven adaptation.",
+                _verdict(checks),
+                ev,
+                [_fig(track, "return_rl_only")],
+                track,
+            )
+        )
+
+    checks, ev = (
+        [],
+        [
+            "final evaluation, strategy-consistent return: "
+            + "; ".join(j.fmt(m, "strategy", "mean_return", "final_eval") for m in j.methods)
+        ],
+    )
+    for m in j.methods:
+        if m == "rl":
+            continue
+        ok, text = j.better("rl", m, "strategy", "mean_return", "final_eval")
+        checks.append(ok)
+        ev.append(text)
+    out.append(
+        Claim(
+            "strategy_rl_highest",
+            "Strategy-consistent execution: RL highest, CRL and DAG lower" + label,
+            "RL achieves the highest returns, while CRL and DAG-based methods perform lower due to continued "
+            "reliance on DAG guidance.",
+            _verdict(checks),
+            ev,
+            [_fig(track, "return_strategy")],
+            track,
+        )
+    )
+
+    if j.has("crl_dynamic", "rl", "dag"):
+        gt = "share_return_gt_150"
+        c1, t1 = j.better("crl_dynamic", "dag", "rl_only", gt, "auc_all")
+        rl_s, dyn_s = j.iv("rl", "rl_only", gt, "final_eval")[0], j.iv("crl_dynamic", "rl_only", gt, "final_eval")[0]
+        c2 = dyn_s >= rl_s - COMPARABLE_SHARE
+        c3, t3 = j.better("crl_dynamic", "rl", "rl_only", gt, "auc_early")
+        strat = [j.better("rl", m, "strategy", gt, "final_eval") for m in j.methods if m != "rl"]
+        c4 = all(ok for ok, _ in strat)
+        ev = [
+            f"RL-only, over all epochs: {t1}",
+            f"RL-only, final: {j.fmt('crl_dynamic', 'rl_only', gt, 'final_eval')} "
+            f"vs {j.fmt('rl', 'rl_only', gt, 'final_eval')} (approaches RL: within {COMPARABLE_SHARE:.0%})",
+            f"RL-only, early epochs (converging faster): {t3}",
+            "strategy-consistent, final: " + "; ".join(t for _, t in strat),
+        ]
+        out.append(
+            Claim(
+                "high_return_share",
+                "Share of high-return episodes (> 150)" + label,
+                "Under RL-only execution, CRL-Dynamic consistently maintains a higher proportion of high-return "
+                "episodes compared to DAG-only, and approaches the performance of pure RL while converging "
+                "faster. Under strategy-consistent evaluation the proportion drops significantly for CRL and "
+                "DAG, whereas RL sustains the highest success rate.",
+                _verdict([c1, c2, c3, c4]),
+                ev,
+                [_fig(track, "share_gt150_rl_only"), _fig(track, "share_gt150_strategy")],
+                track,
+            )
+        )
+
+        lt = "share_return_lt_50"
+        c1, t1 = j.better("crl_dynamic", "rl", "rl_only", lt, "auc_early")
+        dag_worse = [j.better(m, "dag", "rl_only", lt, "final_eval") for m in j.methods if m != "dag"]
+        c2 = all(ok for ok, _ in dag_worse)
+        rises = []
+        for m in [m for m in j.methods if m != "rl"]:
+            s_val, r_val = j.iv(m, "strategy", lt, "final_eval")[0], j.iv(m, "rl_only", lt, "final_eval")[0]
+            rises.append((s_val > r_val, f"{NAMES[m]} {r_val:.1%} (RL-only) -> {s_val:.1%} (strategy)"))
+        c3 = all(ok for ok, _ in rises)
+        ev = [
+            f"RL-only, early epochs (fewer failures, lower is better): {t1}",
+            "RL-only, final (DAG-only higher): " + "; ".join(t for _, t in dag_worse),
+            "final share < 50, RL-only vs strategy-consistent: " + "; ".join(t for _, t in rises),
+        ]
+        out.append(
+            Claim(
+                "low_return_share",
+                "Share of low-return episodes (< 50)" + label,
+                "CRL-Dynamic reduces failure frequency early, while DAG-only maintains a higher rate. Continued "
+                "reliance on DAG guidance increases failure frequency relative to RL-only execution.",
+                _verdict([c1, c2, c3]),
+                ev,
+                [_fig(track, "share_lt50_rl_only"), _fig(track, "share_lt50_strategy")],
+                track,
+            )
+        )
+
+        ln, ge = "mean_length", "share_length_ge_40"
+        crl = [m for m in ("crl_static", "crl_dynamic") if m in j.methods]
+        rl_len = j.iv("rl", "rl_only", ln, "final_eval")[0]
+        stable = [abs(j.iv(m, "rl_only", ln, "final_eval")[0] - rl_len) <= COMPARABLE * rl_len for m in crl]
+        c2, t2 = j.better("crl_dynamic", "rl", "rl_only", ge, "auc_early")
+        dag_short = [j.better(m, "dag", "rl_only", ln, "final_eval") for m in j.methods if m != "dag"]
+        degrade, dtext = [], []
+        for m in [m for m in ("crl_static", "dag") if m in j.methods]:
+            for metric in (ln, ge):
+                s_val, r_val = j.iv(m, "strategy", metric, "final_eval")[0], j.iv(m, "rl_only", metric, "final_eval")[0]
+                degrade.append(s_val < r_val)
+                f = "{:.1%}" if metric == ge else "{:.1f}"
+                dtext.append(f"{NAMES[m]} {metric}: {f.format(r_val)} (RL-only) -> {f.format(s_val)} (strategy)")
+        ev = [
+            "final length, RL-only: "
+            + "; ".join(j.fmt(m, "rl_only", ln, "final_eval") for m in j.methods)
+            + f" (comparable: within {COMPARABLE:.0%} of RL)",
+            f"share >= 40 steps, early epochs (converging faster): {t2}",
+            "DAG-only limited: " + "; ".join(t for _, t in dag_short),
+            "strategy-consistent degradation: " + "; ".join(dtext),
+        ]
+        out.append(
+            Claim(
+                "episode_length",
+                "Episode length and the share of episodes >= 40 steps" + label,
+                "Under RL-only execution both CRL variants achieve stable dialogue lengths comparable to pure RL "
+                "while converging faster; DAG-only policies remain limited. Under strategy-consistent "
+                "evaluation CRL-Static and DAG-only degrade: average episode length shortens and the "
+                "proportion of long episodes declines.",
+                _verdict([all(stable), c2, all(ok for ok, _ in dag_short), all(degrade)]),
+                ev,
+                [
+                    _fig(track, "length_rl_only"),
+                    _fig(track, "length_strategy"),
+                    _fig(track, "share_ge40_rl_only"),
+                    _fig(track, "share_ge40_strategy"),
+                ],
+                track,
+            )
+        )
+    return out
+
+
+#: The paper's CATE examples: (state, action, paper's effect).
+CATE_EXAMPLES = (("IR_Neu_Yes", "Explain", 4.3), ("NR_Neg_Yes", "Comfort", 2.3))
+
+
+def causal_claims(causal_dir: Path, causal_summary: dict[str, Any], figure_graph: str) -> list[Claim]:
+    """The learned DAG and the CATE examples."""
+    out = []
+    score = causal_summary.get("scores", {}).get(figure_graph)
+    back = causal_summary.get("back_in_time", {}).get(figure_graph, [])
+    if score is not None:
+        checks = [score["recall"] >= 0.9, score["precision"] >= 0.9, not back]
+        ev = [
+            f"{figure_graph.upper()} against the simulator's true graph (robot-action edges): recall "
+            f"{score['recall']:.2f}, precision {score['precision']:.2f}, SHD {score['shd']}",
+            f"edges back in time: {len(back)}",
+            "criterion: recall and precision >= 0.9, no edge back in time",
+        ]
+        out.append(
+            Claim(
+                "dag",
+                "The learned DAG matches the dementia-care structure",
+                "The DAG learned via LiNGAM reveals dependencies between the patient's current states, robot "
+                "actions, and subsequent states; expert evaluation confirmed its alignment with dementia care "
+                "knowledge.",
+                _verdict(checks),
+                ev,
+                ["figures/dag.png"],
+                "causal",
+            )
+        )
+    rows = {}
+    with open(causal_dir / "cate.csv", newline="") as fh:
+        for r in csv.DictReader(fh):
+            rows[(r["state"], r["action"])] = r
+    checks, ev = [], []
+    for state, action, paper in CATE_EXAMPLES:
+        cell = rows.get((state, action))
+        if cell is None or cell["masked"] == "True":
+            checks += [False, False]
+            ev.append(f"{action} under {state}: no estimate (too few samples)")
+            continue
+        eff, lo, hi = float(cell["effect"]), float(cell["ci_low"]), float(cell["ci_high"])
+        sign = lo > 0
+        size = lo <= paper <= hi
+        checks += [sign, size]
+        ev.append(
+            f"{action} under {state}: ours {eff:+.2f} [{lo:+.2f}, {hi:+.2f}] (n={cell['count']}), paper {paper:+.1f}:"
+            f" sign {'reproduced' if sign else 'not reproduced'}, paper's size "
+            f"{'inside' if size else 'outside'} our interval"
+        )
+    out.append(
+        Claim(
+            "cate_examples",
+            "CATE examples: Explain under IR_Neu_Yes, Comfort under NR_Neg_Yes",
+            "Explain increases expected reward by +4.3 under IR_Neu_Yes states, while Comfort improves "
+            "outcomes by +2.3 under NR_Neg_Yes.",
+            _verdict(checks),
+            ev,
+            ["figures/cate_table.png"],
+            "causal",
+        )
+    )
+    return out
+
+
+def robustness_claim(analysis: Analysis) -> Claim | None:
+    df = analysis.sweep
+    if df is None or df.empty:
+        return None
+    rows = df[(df.method == "crl_dynamic") & (df.statistic == "auc_early_rl_only")]
+    holds = rows.p_lo > 0.5
+    n, k = len(rows), int(holds.sum())
+    verdict = REPRODUCED if k == n else (PARTLY if 2 * k >= n and k > 0 else NOT)
+    failed = ", ".join(rows.variant[~holds]) or "none"
+    ev = [
+        f"CRL-Dynamic's early advantage over RL (P > 1/2 shown on the early-epochs AUC, RL-only) holds in {k} of {n} "
+        f"settings",
+        f"settings where it is not shown: {failed}",
+    ]
+    return Claim(
+        "robustness",
+        "The advantage holds across reward weightings and hyperparameters",
+        "We further demonstrate that CRL's performance advantage remains robust across different weighting "
+        "strategies and hyperparameter settings.",
+        verdict,
+        ev,
+        ["figures/sweep.png"],
+        "sweep",
+    )
+
+
+def assess_claims(analysis: Analysis, causal: dict[str, Any], causal_dir: Path | None = None) -> list[Claim]:
+    """Every claim, tabular track first, then the causal ones, the robustness sweep and the DQN track."""
+    claims = track_claims(analysis, "tabular")
+    if causal_dir is not None:
+        claims += causal_claims(causal_dir, causal, analysis.config.causal.figure_graph)
+    rob = robustness_claim(analysis)
+    if rob is not None:
+        claims.append(rob)
+    if "dqn" in analysis.tracks:
+        claims += track_claims(analysis, "dqn")
+    return claims

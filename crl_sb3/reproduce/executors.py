@@ -1,0 +1,127 @@
+"""Where independent tasks run: in this process, on local worker processes, or on a Ray cluster.
+
+Every executor yields ``(key, result)`` as tasks finish, so the caller can save each result
+atomically the moment it exists: an interrupted run loses only the tasks in flight.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+Task = tuple[str, Any]
+#: a task function: module-level (picklable), takes the task's payload, returns its result
+TaskFn = Callable[[Any], Any]
+
+
+def _init_worker() -> None:
+    # one BLAS/numba/torch thread per worker: the workers are the parallelism
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import numba
+
+        numba.set_num_threads(1)
+    except ImportError:
+        pass
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
+def _call(fn: TaskFn, payload: Any) -> Any:
+    _init_worker()
+    return fn(payload)
+
+
+class LocalExecutor:
+    """Tasks on ``workers`` local processes (``spawn``: safe with numba's and torch's threads), or in
+    this process when ``workers`` is 1.
+
+    :param workers: worker processes.
+    """
+
+    def __init__(self, workers: int = 2) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = workers
+
+    def run(self, fn: TaskFn, tasks: Sequence[Task]) -> Iterator[tuple[str, Any]]:
+        if not tasks:
+            return
+        if self.workers == 1 or len(tasks) == 1:
+            for key, payload in tasks:
+                yield key, fn(payload)
+            return
+        import multiprocessing
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
+            pending = {pool.submit(_call, fn, payload): key for key, payload in tasks}
+            try:
+                while pending:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        key = pending.pop(future)
+                        yield key, future.result()
+            except BaseException:
+                for future in pending:
+                    future.cancel()
+                raise
+
+
+class RayExecutor:
+    """Tasks as Ray remote functions, one CPU each.
+
+    :param address: an existing cluster (``"auto"`` or ``"ray://host:port"``); ``None`` starts a
+        local Ray instance with ``workers`` CPUs (and shuts it down afterwards).
+    :param workers: CPUs of a local instance.
+    """
+
+    def __init__(self, address: str | None = None, workers: int = 2) -> None:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ImportError("the Ray executor needs Ray: pip install 'crl-sb3[ray]'") from None
+        self.address = address
+        self.workers = workers
+
+    def run(self, fn: TaskFn, tasks: Sequence[Task]) -> Iterator[tuple[str, Any]]:
+        import ray
+
+        if not tasks:
+            return
+        started = False
+        if not ray.is_initialized():
+            if self.address is None:
+                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=self.address, log_to_driver=False)
+            started = True
+        refs: dict[Any, str] = {}
+        try:
+            remote = ray.remote(num_cpus=1)(_call)
+            refs = {remote.remote(fn, payload): key for key, payload in tasks}
+            while refs:
+                ready, _ = ray.wait(list(refs), num_returns=1)
+                for ref in ready:
+                    key = refs.pop(ref)
+                    yield key, ray.get(ref)
+        finally:
+            for ref in refs:  # what an interruption left unfinished
+                ray.cancel(ref, force=True)
+            if started and self.address is None:
+                ray.shutdown()
+
+
+def make_executor(kind: str, workers: int = 2, address: str | None = None) -> LocalExecutor | RayExecutor:
+    """``"local"`` or ``"ray"``."""
+    if kind == "local":
+        return LocalExecutor(workers)
+    if kind == "ray":
+        return RayExecutor(address, workers)
+    raise ValueError(f"unknown executor {kind!r}; use 'local' or 'ray'")

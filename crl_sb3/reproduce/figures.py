@@ -1,0 +1,259 @@
+"""Every figure of the paper, with intervals, as PNG and SVG (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crl_sb3.reproduce.analysis import Analysis
+
+COLOURS = {"rl": "#1f77b4", "dag": "#7f7f7f", "crl_static": "#2ca02c", "crl_dynamic": "#d62728"}
+NAMES = {"rl": "Model-Free RL", "dag": "DAG-Only", "crl_static": "CRL-Static", "crl_dynamic": "CRL-Dynamic"}
+MODE_TEXT = {"rl_only": "RL-only execution", "strategy": "strategy-consistent execution"}
+#: file stem and axis label of each plotted metric
+METRIC_FIGURES = {
+    "mean_return": ("return", "smoothed average return"),
+    "share_return_gt_150": ("share_gt150", "share of episodes with return > 150"),
+    "share_return_lt_50": ("share_lt50", "share of episodes with return < 50"),
+    "mean_length": ("length", "average episode length (steps)"),
+    "share_length_ge_40": ("share_ge40", "share of episodes >= 40 steps"),
+}
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
+    from crl_sb3.common.io import atomic_write
+
+    paths = []
+    for ext in ("png", "svg"):
+        path = folder / f"{stem}.{ext}"
+
+        def write(tmp: Path, ext: str = ext) -> None:
+            fig.savefig(tmp, dpi=130, format=ext)
+
+        atomic_write(path, write)
+        paths.append(path)
+    _plt().close(fig)
+    return paths
+
+
+def curve_figure(
+    analysis: Analysis, track: str, metric: str, mode: str, folder: Path, first: int | None = None
+) -> list[Path]:
+    """One metric's smoothed IQM curve per method with its 95% band; ``first`` zooms on the early epochs."""
+    plt = _plt()
+    df = analysis.curves
+    stem, ylabel = METRIC_FIGURES[metric]
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    t = analysis.tracks[track]
+    for m in t.methods:
+        rows = df[(df.track == track) & (df.method == m) & (df["mode"] == mode) & (df.metric == metric) & df.smoothed]
+        if first is not None:
+            rows = rows[rows.epoch <= first]
+        ax.plot(rows.epoch, rows.iqm, color=COLOURS[m], label=NAMES[m], linewidth=1.6)
+        ax.fill_between(rows.epoch, rows.lo, rows.hi, color=COLOURS[m], alpha=0.18, linewidth=0)
+    if metric == "mean_return":
+        ax.axhline(
+            analysis.optimal_value,
+            color="black",
+            linestyle="--",
+            linewidth=0.9,
+            label=f"optimal ({analysis.optimal_value:.1f})",
+        )
+    seeds = next(iter(t.evaluation.values())).shape[0]
+    window = analysis.config.statistics.smoothing_window
+    view = f", first {first} epochs" if first is not None else ""
+    learner = "tabular Q-learning" if track == "tabular" else "CRLDQN"
+    ax.set_title(
+        f"{ylabel.capitalize()}, {MODE_TEXT[mode]}{view}\n({learner}; IQM over {seeds} seeds, 95% "
+        f"bootstrap band, window {window})",
+        fontsize=10,
+    )
+    ax.set_xlabel("epoch (30 training episodes each)" if track == "tabular" else "epoch")
+    ax.set_ylabel(ylabel)
+    if metric.startswith("share"):
+        ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    suffix = "_first" if first is not None else ""
+    return _save(fig, folder, f"{track}_{stem}_{mode}{suffix}")
+
+
+def sample_efficiency_figure(analysis: Analysis, track: str, folder: Path) -> list[Path]:
+    """Jumpstart, early and overall AUC, final return and episodes to 90% of the optimum, RL-only execution."""
+    plt = _plt()
+    t = analysis.tracks[track]
+    panels = [
+        ("jumpstart", "jumpstart (first epochs)"),
+        ("auc_early", f"AUC, first {t.early_epochs} epochs"),
+        ("auc_all", "AUC, all epochs"),
+        ("final_eval", "final evaluation"),
+        ("episodes_to_threshold", f"episodes to {analysis.threshold:.0f}"),
+    ]
+    fig, axes = plt.subplots(1, len(panels), figsize=(14, 3.6))
+    for ax, (stat, title) in zip(axes, panels):
+        for i, m in enumerate(t.methods):
+            point, lo, hi = analysis.interval(track, m, "rl_only", "mean_return", stat)
+            if not np.isfinite(point):
+                ax.text(i, 0, "not\nreached", ha="center", va="bottom", fontsize=7, color=COLOURS[m])
+                continue
+            hi_plot = hi if np.isfinite(hi) else point
+            ax.errorbar(i, point, yerr=[[point - lo], [hi_plot - point]], fmt="o", color=COLOURS[m], capsize=4)
+        ax.set_xticks(range(len(t.methods)), [NAMES[m].replace(" ", "\n") for m in t.methods], fontsize=7)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(
+        f"Sample efficiency ({'tabular' if track == 'tabular' else 'DQN'}, RL-only return; IQM, 95% CI)", fontsize=10
+    )
+    fig.tight_layout()
+    return _save(fig, folder, f"{track}_sample_efficiency")
+
+
+def improvement_figure(analysis: Analysis, track: str, folder: Path) -> list[Path]:
+    """P(method > RL) on the return's sample-efficiency figures, both modes."""
+    plt = _plt()
+    table = analysis.improvement_table()
+    table = table[(table.track == track) & (table.versus == "rl") & (table.metric == "mean_return")]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    for ax, mode in zip(axes, ("rl_only", "strategy")):
+        rows = table[table["mode"] == mode].reset_index(drop=True)
+        labels = []
+        for i, r in rows.iterrows():
+            ax.errorbar(r.p, i, xerr=[[r.p - r.lo], [r.hi - r.p]], fmt="o", color=COLOURS[r.method], capsize=3)
+            labels.append(f"{NAMES[r.method]}: {r.statistic}")
+        ax.axvline(0.5, color="black", linewidth=0.8, linestyle="--")
+        ax.set_yticks(range(len(labels)), labels, fontsize=7)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("P(method > Model-Free RL)")
+        ax.set_title(MODE_TEXT[mode], fontsize=9)
+        ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    return _save(fig, folder, f"{track}_improvement")
+
+
+def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
+    """The CATE table (effect vs EasyPrompt on the reward, 95% CI) as a coloured grid."""
+    import pandas as pd
+
+    plt = _plt()
+    df = pd.read_csv(causal_dir / "cate.csv")
+    states = list(dict.fromkeys(df.state))
+    actions = list(dict.fromkeys(df.action))
+    grid = np.full((len(states), len(actions)), np.nan)
+    text = [["" for _ in actions] for _ in states]
+    for r in df.itertuples():
+        i, k = states.index(r.state), actions.index(r.action)
+        if not r.masked:
+            grid[i, k] = r.effect
+            text[i][k] = f"{r.effect:+.2f}\n[{r.ci_low:+.1f}, {r.ci_high:+.1f}]"
+        else:
+            text[i][k] = f"n={int(r.count)}\n(masked)"
+    fig, ax = plt.subplots(figsize=(1.5 * len(actions) + 2, 0.42 * len(states) + 1.6))
+    lim = np.nanmax(np.abs(grid)) if np.isfinite(grid).any() else 1.0
+    cmap = plt.get_cmap("RdBu").copy()
+    cmap.set_bad("#dddddd")  # masked cells (too few samples)
+    ax.imshow(grid, cmap=cmap, vmin=-lim, vmax=lim, aspect="auto")
+    for i in range(len(states)):
+        for k in range(len(actions)):
+            ax.text(k, i, text[i][k], ha="center", va="center", fontsize=6)
+    ax.set_xticks(range(len(actions)), actions, fontsize=8)
+    ax.set_yticks(range(len(states)), states, fontsize=7)
+    ax.set_title("CATE of each action vs EasyPrompt on the reward (95% CI; grey: too few samples)", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, folder, "cate_table")
+
+
+def dag_figure(causal_dir: Path, graph: str, folder: Path) -> list[Path]:
+    """The learned DAG (the paper draws LiNGAM's)."""
+    from crl_sb3.causal.graph import CausalGraph
+    from crl_sb3.common.io import atomic_write
+
+    g = CausalGraph.load_json(causal_dir / f"graph_{graph}.json")
+    paths = []
+    for ext in ("png", "svg"):
+        path = folder / f"dag.{ext}"
+        atomic_write(path, lambda tmp: g.draw(tmp, title=f"Learned causal graph ({graph.upper()})"))
+        paths.append(path)
+    return paths
+
+
+def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
+    """Per setting: P(CRL > RL) on the early AUC (left) and each method's final RL-only return (right)."""
+    plt = _plt()
+    df = analysis.sweep
+    assert df is not None
+    variants = list(dict.fromkeys(df.variant))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 0.38 * len(variants) + 1.8), sharey=True)
+    methods = list(dict.fromkeys(df.method))
+    offsets = np.linspace(-0.25, 0.25, len(methods))
+    for j, m in enumerate(methods):
+        early = df[(df.method == m) & (df.statistic == "auc_early_rl_only")].set_index("variant")
+        final = df[(df.method == m) & (df.statistic == "final_rl_only")].set_index("variant")
+        for i, v in enumerate(variants):
+            if m != "rl":
+                r = early.loc[v]
+                ax1.errorbar(
+                    r.p_vs_rl,
+                    i + offsets[j],
+                    xerr=[[r.p_vs_rl - r.p_lo], [r.p_hi - r.p_vs_rl]],
+                    fmt="o",
+                    color=COLOURS[m],
+                    capsize=2,
+                    markersize=4,
+                    label=NAMES[m] if i == 0 else None,
+                )
+            r = final.loc[v]
+            ax2.errorbar(
+                r.iqm,
+                i + offsets[j],
+                xerr=[[r.iqm - r.lo], [r.hi - r.iqm]],
+                fmt="o",
+                color=COLOURS[m],
+                capsize=2,
+                markersize=4,
+                label=NAMES[m] if i == 0 else None,
+            )
+    ax1.axvline(0.5, color="black", linestyle="--", linewidth=0.8)
+    ax1.set_xlim(0, 1)
+    ax1.set_xlabel("P(method > Model-Free RL), early-epochs AUC, RL-only")
+    ax2.set_xlabel("final evaluation return, RL-only (IQM, 95% CI)")
+    ax1.set_yticks(range(len(variants)), variants, fontsize=8)
+    ax1.invert_yaxis()
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3, axis="x")
+        ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Robustness sweep: one setting changed at a time", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, folder, "sweep")
+
+
+def draw_figures(analysis: Analysis, ws: Any, causal: dict[str, Any]) -> list[Path]:
+    """Every figure into ``figures/``; returns the paths (PNG and SVG)."""
+    folder = Path(ws.path("figures"))
+    folder.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for track, t in analysis.tracks.items():
+        for metric in METRIC_FIGURES:
+            for mode in ("rl_only", "strategy"):
+                paths += curve_figure(analysis, track, metric, mode, folder)
+                if metric == "mean_return":
+                    paths += curve_figure(analysis, track, metric, mode, folder, first=t.early_epochs)
+        paths += sample_efficiency_figure(analysis, track, folder)
+        paths += improvement_figure(analysis, track, folder)
+    causal_dir = Path(ws.path("causal"))
+    paths += dag_figure(causal_dir, analysis.config.causal.figure_graph, folder)
+    paths += cate_figure(causal_dir, folder)
+    if analysis.sweep is not None:
+        paths += sweep_figure(analysis, folder)
+    return paths

@@ -1,0 +1,292 @@
+"""``crl-sb3 reproduce``: the paper's experiments from data to report, resumable.
+
+Stages: causal (data, DAG, CATE, prior) -> tabular runs -> DQN runs -> robustness sweep ->
+statistics -> figures -> report. Every unit of work (the causal stage, one method's tabular
+runs, one DQN run, one sweep variant) is saved atomically with a fingerprint of the config
+sections it depends on; a restarted run skips the units whose file exists with the same
+fingerprint, so an interrupted run resumes where it stopped and a changed config recomputes
+only what it changes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text
+from crl_sb3.reproduce.config import ReproduceConfig, load_config
+from crl_sb3.reproduce.executors import make_executor
+from crl_sb3.reproduce.runs import dqn_task, tabular_task, threads_per_task
+
+Log = Callable[[str], None]
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+class Workspace:
+    """The output folder and its units (see the module docstring)."""
+
+    def __init__(self, root: str | os.PathLike[str], config: ReproduceConfig) -> None:
+        self.root = Path(root)
+        self.config = config
+
+    def path(self, *parts: str) -> Path:
+        return self.root.joinpath(*parts)
+
+    def load_unit(self, path: Path, fingerprint: str) -> dict[str, np.ndarray] | None:
+        """The saved arrays of a finished unit, or ``None`` if missing, unreadable or stale."""
+        if not path.exists():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError):
+            return None  # a damaged file is recomputed, never trusted
+        if str(arrays.pop("fingerprint", "")) != fingerprint:
+            return None
+        return arrays
+
+    def save_unit(self, path: Path, fingerprint: str, arrays: dict[str, np.ndarray]) -> None:
+        atomic_save_npz(path, fingerprint=np.array(fingerprint), **arrays)
+
+
+def reproduce(
+    config: ReproduceConfig | str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    executor: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    log: Log = _stderr,
+) -> dict[str, Any]:
+    """Run (or resume) every stage of ``config`` into ``out``; returns the summary.
+
+    :param config: a :class:`ReproduceConfig`, a YAML path, or a built-in name (``paper``, ``quick``).
+    :param out: the output folder (created; an existing one is resumed).
+    :param executor: ``"local"`` or ``"ray"`` for the DQN runs and the sweep (default: the config's).
+    :param workers: worker processes / Ray CPUs (default: the config's).
+    :param progress: progress bars on stderr.
+    :param log: where stage messages go.
+    """
+    cfg = config if isinstance(config, ReproduceConfig) else load_config(config)
+    ws = Workspace(out, cfg)
+    ws.root.mkdir(parents=True, exist_ok=True)
+    kind = executor or cfg.executor.kind
+    n_workers = workers or cfg.executor.workers
+    pool = make_executor(kind, n_workers, cfg.executor.address)  # fails before any work on a bad choice
+    import yaml
+
+    atomic_write_text(ws.path("config.yaml"), yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False))
+    timings: dict[str, float] = {}
+    started = time.perf_counter()
+
+    t = time.perf_counter()
+    causal = _causal_stage(ws, progress, log)
+    timings["causal"] = time.perf_counter() - t
+    prior = _prior(ws)
+
+    t = time.perf_counter()
+    tabular = _tabular_stage(ws, prior, progress, log)
+    timings["tabular"] = time.perf_counter() - t
+
+    dqn: dict[str, dict[str, np.ndarray]] = {}
+    if cfg.dqn is not None and cfg.dqn.enabled:
+        t = time.perf_counter()
+        dqn = _dqn_stage(ws, prior, pool, progress, log)
+        timings["dqn"] = time.perf_counter() - t
+
+    sweep: dict[str, Any] = {}
+    if cfg.sweep is not None and cfg.sweep.enabled:
+        from crl_sb3.reproduce.sweep import run_sweep
+
+        t = time.perf_counter()
+        sweep = run_sweep(ws, prior, pool, n_workers, progress, log)
+        timings["sweep"] = time.perf_counter() - t
+
+    from crl_sb3.reproduce.analysis import analyse
+    from crl_sb3.reproduce.claims import assess_claims
+    from crl_sb3.reproduce.figures import draw_figures
+    from crl_sb3.reproduce.report import write_report
+
+    t = time.perf_counter()
+    log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
+    analysis = analyse(cfg, tabular, dqn, sweep)
+    analysis.save(ws.path("stats"))
+    timings["statistics"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    log("figures ...")
+    figures = draw_figures(analysis, ws, causal)
+    timings["figures"] = time.perf_counter() - t
+
+    claims = assess_claims(analysis, causal, ws.path("causal"))
+    timings["total"] = time.perf_counter() - started
+    summary = {
+        "config": cfg.name,
+        "fingerprint": cfg.fingerprint(),
+        "optimal_value": analysis.optimal_value,
+        "claims": [c.as_dict() for c in claims],
+        "figures": [str(p.relative_to(ws.root)) for p in figures],
+        "timings_s": {k: round(v, 2) for k, v in timings.items()},
+        "causal": {k: causal[k] for k in ("scores", "suggestions", "masked_cells") if k in causal},
+    }
+    atomic_write_text(ws.path("report.md"), write_report(cfg, analysis, claims, causal, figures, ws.root, timings))
+    atomic_write_json(ws.path("summary.json"), summary)
+    return summary
+
+
+def _fingerprints(cfg: ReproduceConfig) -> dict[str, str]:
+    causal = cfg.fingerprint("seed", "persona", "causal")
+    base = cfg.fingerprint("seed", "persona", "prior") + (causal if cfg.prior == "learned" else "")
+    return {
+        "causal": causal,
+        "tabular": base + cfg.fingerprint("tabular", "evaluation", "tensorboard"),
+        "dqn": base + cfg.fingerprint("dqn", "tensorboard"),
+        "sweep": base + cfg.fingerprint("tabular", "evaluation", "sweep"),
+    }
+
+
+def _causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
+    """The causal pipeline's review folder in ``causal/`` (skipped when done with this config)."""
+    from crl_sb3.causal.pipeline import run_discovery
+
+    cfg, folder = ws.config, ws.path("causal")
+    fp = _fingerprints(cfg)["causal"]
+    marker = folder / "fingerprint.json"
+    if marker.exists() and (folder / "summary.json").exists():
+        try:
+            if json.loads(marker.read_text()).get("fingerprint") == fp:
+                log("causal: done earlier (resumed)")
+                return dict(json.loads((folder / "summary.json").read_text()))
+        except (OSError, ValueError):
+            pass
+    log(f"causal: {cfg.causal.steps:,} random-policy steps, PC, LiNGAM, CATE, refuters, prior ...")
+    summary = run_discovery(
+        folder,
+        persona=cfg.persona,
+        steps=cfg.causal.steps,
+        seed=cfg.seed,
+        alpha=cfg.causal.alpha,
+        refute_simulations=cfg.causal.refute_simulations,
+        identify_with=cfg.causal.identify_with,
+        progress=progress,
+    )
+    atomic_write_json(marker, {"fingerprint": fp})
+    return summary
+
+
+def _prior(ws: Workspace) -> np.ndarray:
+    cfg = ws.config
+    if cfg.prior == "oracle":
+        from crl_sb3.harness import oracle_prior
+
+        return oracle_prior(cfg.persona)
+    from crl_sb3.causal.prior import CausalPrior
+
+    return CausalPrior.load(ws.path("causal", "prior.json")).as_array()
+
+
+def run_seeds(base: int, n: int) -> list[int]:
+    """The seeds of ``n`` runs: the same for every method (common random numbers)."""
+    return [base * 1000 + k for k in range(n)]
+
+
+def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -> dict[str, dict[str, np.ndarray]]:
+    from tqdm import tqdm
+
+    cfg = ws.config
+    tab = cfg.tabular
+    fp = _fingerprints(cfg)["tabular"]
+    out: dict[str, dict[str, np.ndarray]] = {}
+    todo = []
+    for m in cfg.methods:
+        saved = ws.load_unit(ws.path("runs", "tabular", f"{m}.npz"), fp)
+        if saved is not None:
+            out[m] = saved
+        else:
+            todo.append(m)
+    log(
+        f"tabular: {len(cfg.methods)} methods x {tab.seeds} seeds x {tab.epochs} epochs x {tab.episodes_per_epoch} "
+        f"episodes on the compiled engine ({len(cfg.methods) - len(todo)} methods done earlier)"
+    )
+    for m in tqdm(todo, disable=not progress, file=sys.stderr, desc="tabular", unit="method"):
+        payload = {
+            "methods": [m],
+            "seeds": run_seeds(cfg.seed, tab.seeds),
+            "prior": prior.tolist(),
+            "epochs": tab.epochs,
+            "episodes_per_epoch": tab.episodes_per_epoch,
+            "eval_episodes": cfg.evaluation.episodes_per_epoch,
+            "final_episodes": cfg.evaluation.final_episodes,
+            "learning_rate": tab.learning_rate,
+            "gamma": tab.gamma,
+            "exploration": tab.exploration,
+            "persona": cfg.persona,
+            "threads": None,
+            "tensorboard": str(ws.path("tensorboard", "tabular")) if cfg.tensorboard else None,
+        }
+        result = {k: v[0] if v.ndim > 0 and v.shape[0] == 1 else v for k, v in tabular_task(payload).items()}
+        ws.save_unit(ws.path("runs", "tabular", f"{m}.npz"), fp, result)
+        out[m] = result
+    return {m: out[m] for m in cfg.methods}
+
+
+def _dqn_stage(
+    ws: Workspace, prior: np.ndarray, pool: Any, progress: bool, log: Log
+) -> dict[str, dict[str, np.ndarray]]:
+    from tqdm import tqdm
+
+    cfg = ws.config
+    assert cfg.dqn is not None
+    d = cfg.dqn
+    fp = _fingerprints(cfg)["dqn"]
+    seeds = run_seeds(cfg.seed, d.seeds)
+    done: dict[tuple[str, int], dict[str, np.ndarray]] = {}
+    tasks = []
+    for m in cfg.methods:
+        for s in seeds:
+            path = ws.path("runs", "dqn", f"{m}_seed{s}.npz")
+            saved = ws.load_unit(path, fp)
+            if saved is not None:
+                done[(m, s)] = saved
+                continue
+            payload = {
+                "method": m,
+                "seed": s,
+                "prior": prior.tolist(),
+                "epochs": d.epochs,
+                "episodes_per_epoch": d.episodes_per_epoch,
+                "eval_episodes": d.eval_episodes,
+                "final_episodes": d.final_episodes,
+                "persona": cfg.persona,
+                "hyperparameters": d.hyperparameters,
+                "tensorboard": str(ws.path("tensorboard", "dqn")) if cfg.tensorboard else None,
+            }
+            tasks.append((f"{m}_seed{s}", payload))
+    log(
+        f"dqn: {len(cfg.methods)} methods x {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes "
+        f"with CRLDQN ({len(done)} runs done earlier)"
+    )
+    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="dqn", unit="run")
+    for key, result in pool.run(dqn_task, tasks):
+        ws.save_unit(ws.path("runs", "dqn", f"{key}.npz"), fp, result)
+        m, s = key.rsplit("_seed", 1)
+        done[(m, int(s))] = result
+        bar.update(1)
+    bar.close()
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for m in cfg.methods:
+        runs = [done[(m, s)] for s in seeds]
+        out[m] = {k: np.stack([r[k] for r in runs]) for k in ("evaluation", "final", "steps", "seconds")}
+    return out
+
+
+__all__ = ["Workspace", "reproduce", "run_seeds", "threads_per_task"]

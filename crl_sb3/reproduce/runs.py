@@ -1,0 +1,165 @@
+"""The units of work of a reproduction: a method's tabular runs, one DQN run, one sweep variant.
+
+Each task function is module-level and takes a plain payload (numbers, lists, arrays), so it runs
+alike in this process, on a local worker process or on a Ray worker, and returns arrays that
+the pipeline saves atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crl_sb3.common.methods import PAPER_HYPERPARAMETERS, get_method
+from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.envs.reward import RewardConfig
+
+#: The random branch of the paper's presets (1 - w_RL - w_DAG).
+PAPER_EXPLORATION = PAPER_HYPERPARAMETERS["exploration"]
+
+
+def method_schedule(
+    method: str,
+    exploration: float = PAPER_EXPLORATION,
+    dynamic_start: tuple[float, float] | None = None,
+    dynamic_end: tuple[float, float] | None = None,
+) -> WeightSchedule:
+    """The preset's (w_RL, w_DAG) schedule with a random branch of ``exploration``.
+
+    The paper fixes exploration at 0.1; another value rescales both weights by
+    ``(1 - exploration) / 0.9`` so that the RL/DAG balance of the method is kept.
+    ``dynamic_start`` / ``dynamic_end`` replace CRL-Dynamic's endpoints (as given, not rescaled).
+    """
+    base = get_method(method).schedule
+    if dynamic_start is not None or dynamic_end is not None:
+        if method != "crl_dynamic":
+            return _scaled(base, exploration)
+        assert base.w_rl_end is not None and base.w_dag_end is not None
+        start = dynamic_start or (base.w_rl_start, base.w_dag_start)
+        end = dynamic_end or (base.w_rl_end, base.w_dag_end)
+        return WeightSchedule(float(start[0]), float(start[1]), float(end[0]), float(end[1]))
+    return _scaled(base, exploration)
+
+
+def _scaled(schedule: WeightSchedule, exploration: float) -> WeightSchedule:
+    if not 0 <= exploration < 1:
+        raise ValueError(f"exploration must be in [0, 1), got {exploration!r}")
+    if exploration == PAPER_EXPLORATION:
+        return schedule
+    f = (1 - exploration) / (1 - PAPER_EXPLORATION)
+    assert schedule.w_rl_end is not None and schedule.w_dag_end is not None
+    return WeightSchedule(
+        schedule.w_rl_start * f, schedule.w_dag_start * f, schedule.w_rl_end * f, schedule.w_dag_end * f
+    )
+
+
+def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Train every seed of one configuration on the compiled engine.
+
+    ``payload``: ``methods`` (list), ``seeds`` (list), ``prior`` (18 ints), ``epochs``,
+    ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``learning_rate``, ``gamma``,
+    ``exploration``, ``persona``, optional ``reward`` (overrides), ``dynamic_start`` /
+    ``dynamic_end``, ``threads`` (``None``: all cores) and ``tensorboard`` (a folder or ``None``).
+    Returns ``evaluation`` ``(methods, seeds, epochs, 2, 7)``, ``final`` ``(methods, seeds, 2, 7)``,
+    ``q_tables`` ``(methods, seeds, 18, 7)``, ``steps`` and ``seconds``.
+    """
+    from crl_sb3.engine import RunSpec, run
+
+    methods, seeds = list(payload["methods"]), [int(s) for s in payload["seeds"]]
+    reward = RewardConfig.from_any(payload.get("reward")) if payload.get("reward") else None
+    specs: list[Any] = []
+    for m in methods:
+        schedule = method_schedule(
+            m,
+            float(payload.get("exploration", PAPER_EXPLORATION)),
+            _pair(payload.get("dynamic_start")),
+            _pair(payload.get("dynamic_end")),
+        )
+        base = RunSpec(
+            m,
+            prior=np.asarray(payload["prior"]),
+            learning_rate=float(payload["learning_rate"]),
+            gamma=float(payload["gamma"]),
+            epochs=int(payload["epochs"]),
+            episodes_per_epoch=int(payload["episodes_per_epoch"]),
+            eval_episodes=int(payload["eval_episodes"]),
+            final_episodes=int(payload["final_episodes"]),
+            persona=str(payload.get("persona", "default")),
+            reward=reward,
+            schedule=schedule,
+        )
+        specs.extend(replace(base, seed=s) for s in seeds)
+    result = run(specs, n_threads=payload.get("threads"))
+    shape = (len(methods), len(seeds))
+    if payload.get("tensorboard"):
+        _tensorboard(result, methods, seeds, Path(payload["tensorboard"]))
+    return {
+        "evaluation": result.evaluation.reshape(shape + result.evaluation.shape[1:]),
+        "final": result.final.reshape(shape + result.final.shape[1:]),
+        "q_tables": result.q_tables.reshape(shape + result.q_tables.shape[1:]),
+        "steps": result.steps.reshape(shape),
+        "seconds": np.array(result.seconds),
+    }
+
+
+def _tensorboard(result: Any, methods: list[str], seeds: list[int], root: Path) -> None:
+    import shutil
+
+    from crl_sb3.engine.tensorboard import write_curves
+
+    for i, spec in enumerate(result.specs):
+        name = f"{spec.method}_seed{spec.seed}"
+        shutil.rmtree(root / name, ignore_errors=True)  # a resumed unit rewrites its curves, not appends
+        write_curves(result, i, root, name)
+
+
+def _pair(value: Any) -> tuple[float, float] | None:
+    return None if value is None else (float(value[0]), float(value[1]))
+
+
+def dqn_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
+    """One CRLDQN run of the epoch protocol (``crl_sb3.dqn.protocol``).
+
+    ``payload``: ``method``, ``seed``, ``prior``, ``epochs``, ``episodes_per_epoch``,
+    ``eval_episodes``, ``final_episodes``, ``persona``, ``hyperparameters``, ``tensorboard``.
+    """
+    from crl_sb3.dqn.protocol import run_dqn_protocol
+
+    tb = payload.get("tensorboard")
+    name = f"{payload['method']}_seed{payload['seed']}"
+    if tb:
+        import shutil
+
+        shutil.rmtree(Path(tb) / f"{name}_1", ignore_errors=True)
+    result = run_dqn_protocol(
+        payload["method"],
+        int(payload["seed"]),
+        np.asarray(payload["prior"]),
+        epochs=int(payload["epochs"]),
+        episodes_per_epoch=int(payload["episodes_per_epoch"]),
+        eval_episodes=int(payload["eval_episodes"]),
+        final_episodes=int(payload["final_episodes"]),
+        persona=str(payload.get("persona", "default")),
+        dqn_kwargs=dict(payload.get("hyperparameters") or {}),
+        tensorboard_log=tb,
+        tb_log_name=name,
+    )
+    return {
+        "evaluation": np.asarray(result.evaluation),
+        "final": np.asarray(result.final),
+        "steps": np.array(result.steps),
+        "seconds": np.array(result.seconds),
+    }
+
+
+def threads_per_task(workers: int) -> int | None:
+    """Engine threads inside a task: all cores alone, one each when tasks run side by side."""
+    return None if workers <= 1 else 1
+
+
+def cpu_count() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)

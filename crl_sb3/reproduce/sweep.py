@@ -1,0 +1,109 @@
+"""The robustness sweep: one factor at a time around the paper's settings, every method and seed.
+
+Each variant (``baseline`` plus one per factor value) is one task on the executor: every
+method x seed of that variant in one engine batch. The prior stays the one the causal stage
+learned under the default reward (a clinician's prior does not follow the reward weights), so
+reward variants also test CRL against a prior that no longer matches the reward exactly.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+
+from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.reproduce.runs import tabular_task, threads_per_task
+
+SCHEDULE_FACTORS = ("dynamic_start", "dynamic_end")
+HYPER_FACTORS = ("learning_rate", "gamma", "exploration")
+
+
+def variant_name(factor: str, value: Any) -> str:
+    """A file-safe name such as ``lambda_stop=-100`` or ``dynamic_start=0.1-0.8``."""
+    text = "-".join(f"{float(v):g}" for v in value) if isinstance(value, (list, tuple)) else f"{float(value):g}"
+    return f"{factor}={text}"
+
+
+def variants(cfg: Any) -> list[tuple[str, str | None, Any]]:
+    """``(name, factor, value)`` for the baseline and every factor value."""
+    out: list[tuple[str, str | None, Any]] = [("baseline", None, None)]
+    for factor, values in cfg.sweep.factors.items():
+        out.extend((variant_name(factor, v), factor, v) for v in values)
+    return out
+
+
+def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any, threads: int | None) -> dict[str, Any]:
+    from crl_sb3.reproduce.pipeline import run_seeds
+
+    tab = cfg.tabular
+    payload: dict[str, Any] = {
+        "methods": list(cfg.methods),
+        "seeds": run_seeds(cfg.seed, cfg.sweep.seeds),
+        "prior": prior.tolist(),
+        "epochs": cfg.sweep.epochs,
+        "episodes_per_epoch": tab.episodes_per_epoch,
+        "eval_episodes": cfg.evaluation.episodes_per_epoch,
+        "final_episodes": cfg.evaluation.final_episodes,
+        "learning_rate": tab.learning_rate,
+        "gamma": tab.gamma,
+        "exploration": tab.exploration,
+        "persona": cfg.persona,
+        "threads": threads,
+        "tensorboard": None,
+    }
+    if factor is None:
+        return payload
+    if factor in HYPER_FACTORS:
+        payload[factor] = float(value)
+    elif factor in SCHEDULE_FACTORS:
+        payload[factor] = [float(v) for v in value]
+    else:
+        payload["reward"] = {factor: float(value)}
+        RewardConfig.from_any(payload["reward"])  # fail here, not in a worker
+    return payload
+
+
+def sweep_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A variant's runs, keeping what the sweep summary needs: the mean-return curves and the final evaluation."""
+    from crl_sb3.engine import METRICS
+
+    result = tabular_task(payload)
+    k = METRICS.index("mean_return")
+    return {"returns": result["evaluation"][..., k], "final": result["final"], "seconds": result["seconds"]}
+
+
+def run_sweep(ws: Any, prior: np.ndarray, pool: Any, workers: int, progress: bool, log: Any) -> dict[str, Any]:
+    """Run (or resume) every variant; returns ``{name: {"factor", "value", arrays...}}``."""
+    from tqdm import tqdm
+
+    from crl_sb3.reproduce.pipeline import _fingerprints
+
+    cfg = ws.config
+    fp = _fingerprints(cfg)["sweep"]
+    threads = threads_per_task(workers)
+    found: dict[str, Any] = {}
+    tasks = []
+    for name, factor, value in variants(cfg):
+        payload = variant_payload(cfg, prior, factor, value, threads)
+        unit_fp = f"{fp}:{name}"  # one fingerprint per variant
+        saved = ws.load_unit(ws.path("sweep", f"{name}.npz"), unit_fp)
+        if saved is not None:
+            found[name] = {"factor": factor, "value": value, **saved}
+        else:
+            tasks.append((name, payload))
+    meta = {name: (factor, value) for name, factor, value in variants(cfg)}
+    n_runs = len(cfg.methods) * cfg.sweep.seeds
+    log(
+        f"sweep: {len(meta)} variants x {n_runs} runs x {cfg.sweep.epochs} epochs on {workers} worker(s) "
+        f"({len(found)} variants done earlier)"
+    )
+    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="sweep", unit="variant")
+    for name, result in pool.run(sweep_task, tasks):
+        ws.save_unit(ws.path("sweep", f"{name}.npz"), f"{fp}:{name}", result)
+        factor, value = meta[name]
+        found[name] = {"factor": factor, "value": value, **result}
+        bar.update(1)
+    bar.close()
+    return {name: found[name] for name in meta}
