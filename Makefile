@@ -11,9 +11,10 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 
-# the core and the causal pipeline: no torch needed
+# the reproduction pipeline: CPU torch first (these machines keep torch 2.13.0 on disk)
 $(VENV)/.core: pyproject.toml | $(VENV)/bin/python
-	$(PIP) install --quiet -e ".[causal]"
+	$(PIP) install --quiet torch==2.13.0
+	$(PIP) install --quiet -e ".[reproduce]"
 	touch $@
 
 # CPU torch first (these machines keep torch 2.13.0 on disk), then the dev extras
@@ -22,16 +23,16 @@ $(VENV)/.dev: pyproject.toml | $(VENV)/bin/python
 	$(PIP) install --quiet -e ".[dev]"
 	touch $(VENV)/.core $@
 
-# the main job: reference policies on the default persona, then the causal review folder
+# the main job: the paper's whole pipeline on the quick config (data, DAG, CATE, prior, the four
+# methods on both learners, the sweep, statistics, figures, report); rerunning resumes
 run: $(VENV)/.core
-	$(PY) -m crl_sb3 simulate
-	$(PY) -m crl_sb3 discover --out results/discover
+	$(PY) -m crl_sb3 reproduce --config quick --out results/quick
 
 test: $(VENV)/.dev
 	$(PY) -m ruff check crl_sb3 tests benchmarks experiments examples
 	$(PY) -m ruff format --check crl_sb3 tests benchmarks experiments examples
 	$(PY) -m mypy
-	$(PY) -m pytest -n 2
+	$(PY) -m pytest -n 2 -m "slow or not slow"
 
 bench: $(VENV)/.dev
 	$(PY) benchmarks/env_step_speed.py

@@ -323,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--executor", choices=("local", "ray"), default=None,
                      help="where DQN runs and the sweep run (default: the config's, local processes)")  # fmt: skip
     rep.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: the config's)")
-    rep.add_argument("--quiet", action="store_true", help="no progress bars")
+    rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     rep.set_defaults(func=_reproduce)
     return parser
 

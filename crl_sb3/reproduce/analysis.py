@@ -1,7 +1,7 @@
 """From run arrays to the statistics of the report: curves, sample-efficiency figures, comparisons.
 
 All aggregates are over seeds: the interquartile mean with a stratified-bootstrap interval
-(:mod:`crl_sb3.reproduce.stats`, rliable). Comparisons are probabilities of improvement,
+(:mod:`crl_sb3.reproduce.stats`). Comparisons are probabilities of improvement,
 ``P(a better than b)`` for a random seed of each; for ``share_return_lt_50`` better is lower.
 """
 
@@ -98,7 +98,7 @@ class Analysis:
                 x, y = -x, -y
             s = self.config.statistics
             self._poi[key] = stats.probability_of_improvement(
-                x, y, reps=_poi_reps(s.bootstrap_reps), confidence=s.confidence, seed=self.config.seed
+                x, y, reps=s.bootstrap_reps, confidence=s.confidence, seed=self.config.seed
             )
         return self._poi[key]
 
@@ -135,12 +135,6 @@ class Analysis:
 
             paths.append(atomic_write(folder / f"{name}.csv", write))
         return paths
-
-
-def _poi_reps(reps: int) -> int:
-    # rliable's probability of improvement costs ~1 ms a replication; 1000 replications put the
-    # bound's Monte-Carlo error (~0.01) well below the seed-sampling error it estimates
-    return min(reps, 1000)
 
 
 def optimal_value(cfg: ReproduceConfig) -> float:
@@ -294,10 +288,10 @@ def sweep_table(cfg: ReproduceConfig, sweep: dict[str, Any]) -> pd.DataFrame:
                     "p_lo": np.nan,
                     "p_hi": np.nan,
                 }
-                if method != "rl" and stat == "auc_early_rl_only":  # the robustness claim (the costly part)
+                if method != "rl":
                     x, y = per[method][stat], per["rl"][stat]
                     row["p_vs_rl"], row["p_lo"], row["p_hi"] = stats.probability_of_improvement(
-                        x, y, reps=_poi_reps(s.bootstrap_reps), confidence=s.confidence, seed=cfg.seed
+                        x, y, reps=s.bootstrap_reps, confidence=s.confidence, seed=cfg.seed
                     )
                 rows.append(row)
     return pd.DataFrame(rows)

@@ -108,7 +108,7 @@ class EvaluationSection(_Section):
 
 
 class StatisticsSection(_Section):
-    """IQM and stratified-bootstrap intervals over seeds (rliable) and the sample-efficiency figures."""
+    """IQM and stratified-bootstrap intervals over seeds (after rliable) and the sample-efficiency figures."""
 
     bootstrap_reps: PositiveInt = 2000
     confidence: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.95
@@ -191,6 +191,8 @@ class ReproduceConfig(_Section):
     sweep: SweepSection | None = None
     executor: ExecutorSection = Field(default_factory=ExecutorSection)
     tensorboard: bool = True
+    #: draw the figures (off: statistics and report only, for quick checks)
+    figures: bool = True
 
     @field_validator("persona")
     @classmethod

@@ -161,8 +161,7 @@ def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
             text[i][k] = f"n={int(r.count)}\n(masked)"
     fig, ax = plt.subplots(figsize=(1.5 * len(actions) + 2, 0.42 * len(states) + 1.6))
     lim = np.nanmax(np.abs(grid)) if np.isfinite(grid).any() else 1.0
-    cmap = plt.get_cmap("RdBu").copy()
-    cmap.set_bad("#dddddd")  # masked cells (too few samples)
+    cmap = plt.get_cmap("RdBu").with_extremes(bad="#dddddd")  # masked cells (too few samples)
     ax.imshow(grid, cmap=cmap, vmin=-lim, vmax=lim, aspect="auto")
     for i in range(len(states)):
         for k in range(len(actions)):

@@ -123,8 +123,10 @@ def reproduce(
     timings["statistics"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    log("figures ...")
-    figures = draw_figures(analysis, ws, causal)
+    figures: list[Path] = []
+    if cfg.figures:
+        log("figures ...")
+        figures = draw_figures(analysis, ws, causal)
     timings["figures"] = time.perf_counter() - t
 
     claims = assess_claims(analysis, causal, ws.path("causal"))

@@ -75,7 +75,7 @@ def write_report(
         lines.append(f"DQN track: {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes with CRLDQN.")
     lines += [
         f"Optimal expected return of the patient (exact dynamic programming): **{analysis.optimal_value:.1f}**.",
-        "Aggregates are interquartile means over seeds with 95% stratified-bootstrap intervals (rliable); "
+        "Aggregates are interquartile means over seeds with 95% stratified-bootstrap intervals; "
         "P(a > b) is the probability of improvement with its 95% interval, and a comparison counts as shown "
         "when that interval lies above 1/2.",
         "",
@@ -91,7 +91,8 @@ def write_report(
         lines += [f"## {c.title}", "", f"> {c.paper}", "", f"Verdict: {BADGE[c.verdict]}.", ""]
         lines += [f"- {e}" for e in c.evidence]
         lines.append("")
-        lines += [f"![{Path(f).stem}]({f})" for f in c.figures]
+        if figures:
+            lines += [f"![{Path(f).stem}]({f})" for f in c.figures]
         lines.append("")
     for track in analysis.tracks:
         for mode in ("rl_only", "strategy"):

@@ -1,24 +1,28 @@
 """The statistics of the reproduction, after Agarwal et al. (2021), "Deep RL at the edge of the statistical precipice".
 
-Aggregates are interquartile means (IQM) over seeds with stratified-bootstrap percentile intervals from
-`rliable <https://github.com/google-research/rliable>`_. The sample-efficiency figures (jumpstart, episodes to a
-threshold, area under the curve, final performance) reduce a ``(seeds, epochs)`` curve of one per-epoch metric
-(:meth:`crl_sb3.engine.engine.BatchResult.metric`) to one number per seed. Everything is numpy in and out, and the
-bootstrap is deterministic given ``seed``.
+Aggregates are interquartile means (IQM) over seeds with stratified-bootstrap percentile intervals, and the
+probability of improvement with its bootstrap interval, as defined by the paper and its library
+`rliable <https://github.com/google-research/rliable>`_; the bootstrap itself is :func:`scipy.stats.bootstrap`
+(``method="percentile"``), with vectorized statistics and bounded memory. The sample-efficiency figures (jumpstart,
+episodes to a threshold, area under the curve, final performance) reduce a ``(seeds, epochs)`` curve of one
+per-epoch metric (:meth:`crl_sb3.engine.engine.BatchResult.metric`) to one number per seed. Everything is numpy in
+and out.
+
+The bootstrap is deterministic given ``seed``: every call draws its resampling indices from its own
+``np.random.default_rng(seed)``, passed to scipy explicitly, and touches no global random state, so the functions
+can run at the same time in several threads.
 
 Larger is better throughout: for a metric where smaller is better (``share_return_lt_50``), pass its negative, or
 swap the arguments of :func:`probability_of_improvement`.
-
-rliable 1.2.0 draws its resampling indices from NumPy's legacy global generator (``np.random.choice``) and ignores
-its ``random_state`` argument, so the bootstrap functions seed that generator for the duration of the call and
-restore its state afterwards. They are therefore not safe to run at the same time in two threads of one process.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import inspect
 import warnings
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -32,13 +36,13 @@ FINAL_EPOCHS = 100
 
 # rliable's IQM: scipy's trim_mean, cutting a quarter of the seeds at each end
 _IQM_CUT = 0.25
-# Inside the bootstrap a +inf IQM is carried as this finite stand-in, because numpy's percentile interpolates
-# inf - inf to NaN. A percentile that touches a stand-in lands above _INF_LIMIT: the smallest non-zero
-# interpolation weight numpy can produce here is ~5e-17, and 5e-17 * 1e300 >> 1e280.
+# Inside the bootstrap a +inf IQM is carried as this finite stand-in, because numpy's percentile (which scipy's
+# percentile interval uses) interpolates inf - inf to NaN. A percentile that touches a stand-in lands above
+# _INF_LIMIT: the smallest non-zero interpolation weight numpy can produce here is ~5e-17, and 5e-17 * 1e300 >> 1e280.
 _INF_STANDIN = 1e300
 _INF_LIMIT = 1e280
-# rliable imports matplotlib/seaborn, and arch warns that random_state is deprecated: silence them, locally
-_NOISY_MODULES = r"(rliable|arch|absl|seaborn|matplotlib|pandas)(\.|$)"
+# The memory of one batch of bootstrap resamples, in 8-byte values of the statistic's intermediates (i.e. ~16 MB)
+_BATCH_FLOATS = 2_000_000
 
 
 # ----------------------------------------------------------------------------------------------- validation
@@ -81,83 +85,158 @@ def _check_bootstrap(reps: Any, confidence: Any, seed: Any) -> tuple[int, float,
     real = isinstance(confidence, (int, float, np.integer, np.floating)) and not isinstance(confidence, bool)
     if not real or not 0.0 < confidence < 1.0:  # also rejects NaN
         raise ValueError(f"confidence must be a number strictly between 0 and 1, got {confidence!r}")
-    # the legacy global generator takes seeds in [0, 2**32)
+    # [0, 2**32): the seeds the former, rliable-based version took (its legacy global generator), still the range
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
         raise ValueError(f"seed must be an integer in [0, 2**32), got {seed!r}")
     return reps, float(confidence), int(seed)
 
 
-# -------------------------------------------------------------------------------------------------- rliable
-def _rliable() -> tuple[Any, Any]:
-    """rliable's ``library`` and ``metrics``, imported on first use (rliable pulls in seaborn and matplotlib)."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", module=_NOISY_MODULES)
-        from rliable import library, metrics  # type: ignore[import-untyped, unused-ignore]
-    return library, metrics
+# ------------------------------------------------------------------------------------------------ bootstrap
+def _scipy_stats() -> Any:
+    from scipy import stats  # lazily: only the statistics need scipy
+
+    return stats
 
 
-@contextlib.contextmanager
-def _seeded_legacy_rng(seed: int) -> Iterator[None]:
-    """Seed NumPy's legacy global generator (rliable's source of resampling indices), then put it back."""
-    state = np.random.get_state()  # noqa: NPY002  (rliable uses the legacy global generator)
-    np.random.seed(seed)  # noqa: NPY002
-    try:
-        yield
-    finally:
-        np.random.set_state(state)  # noqa: NPY002
+@functools.lru_cache(maxsize=1)
+def _rng_keyword() -> str:
+    """The name of the generator argument of :func:`scipy.stats.bootstrap`: ``rng`` from scipy 1.15 on."""
+    return "rng" if "rng" in inspect.signature(_scipy_stats().bootstrap).parameters else "random_state"
 
 
-def _interval_estimates(
-    scores: np.ndarray | tuple[np.ndarray, np.ndarray],
-    func: Callable[..., np.ndarray],
+def _percentile_bootstrap(
+    samples: tuple[np.ndarray, ...],
+    statistic: Callable[..., np.ndarray],
+    floats_per_resample: int,
     reps: int,
     confidence: float,
     seed: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One ``rliable.library.get_interval_estimates`` call: the point estimate and the percentile interval.
+) -> tuple[np.ndarray, np.ndarray]:
+    """The percentile interval of ``statistic`` by :func:`scipy.stats.bootstrap`, each sample resampled on its own.
 
-    :param scores: ``(seeds, tasks)``; or a pair of them, each resampled independently (within each task).
-    :param func: the aggregate, returning one value per task.
+    :param samples: arrays with the seeds on axis 0, each of at least 2 seeds.
+    :param statistic: vectorized: takes one resample of each sample, with the seeds on its last axis (scipy moves
+        them there and passes ``axis=-1``), and reduces that axis.
+    :param floats_per_resample: the 8-byte values that the statistic's intermediates hold for one resample:
+        bounds the memory of a batch (``_BATCH_FLOATS``).
+    :param reps: bootstrap replications.
+    :param confidence: interval coverage, in (0, 1).
+    :param seed: seed of the resampling generator.
+    :return: ``(lo, hi)``, shaped like the statistic of one resample.
     """
-    library, _ = _rliable()
-    with warnings.catch_warnings(), _seeded_legacy_rng(seed):
-        warnings.filterwarnings("ignore", module=_NOISY_MODULES)
-        # random_state is passed for rliable versions that honour it; 1.2.0 only reads the global generator
-        points, intervals = library.get_interval_estimates(
-            {"scores": scores},
-            func,
+    kwargs: dict[str, Any] = {_rng_keyword(): np.random.default_rng(seed)}
+    with contextlib.ExitStack() as stack:
+        # scipy also returns the bootstrap standard error (unused here); computing it squares the +inf stand-ins,
+        # which overflows harmlessly. np.errstate is thread-local.
+        stack.enter_context(np.errstate(over="ignore", invalid="ignore"))
+        if reps == 1:
+            # that standard error needs 2 replications, else numpy warns. The only case that touches the
+            # (process-wide) warning filters, so the only one that is not quite thread-safe.
+            stack.enter_context(warnings.catch_warnings())
+            warnings.filterwarnings("ignore", "Degrees of freedom <= 0", RuntimeWarning)
+        result = _scipy_stats().bootstrap(
+            samples,
+            statistic,
+            n_resamples=reps,
+            batch=max(1, _BATCH_FLOATS // max(1, floats_per_resample)),
+            vectorized=True,
+            paired=False,
+            axis=0,
+            confidence_level=confidence,
             method="percentile",
-            reps=reps,
-            confidence_interval_size=confidence,
-            random_state=np.random.RandomState(seed),
+            **kwargs,
         )
-    point = np.atleast_1d(np.asarray(points["scores"], dtype=float))
-    lo, hi = np.asarray(intervals["scores"], dtype=float).reshape(2, -1)
-    return point, lo, hi
+    interval = result.confidence_interval
+    return np.asarray(interval.low, dtype=float), np.asarray(interval.high, dtype=float)
 
 
 def _trim_mean(scores: np.ndarray, axis: int | None) -> np.ndarray:
-    from scipy import stats  # lazily, like rliable: only the statistics need scipy
-
-    return np.asarray(stats.trim_mean(scores, proportiontocut=_IQM_CUT, axis=axis))
+    return np.asarray(_scipy_stats().trim_mean(scores, proportiontocut=_IQM_CUT, axis=axis))
 
 
-def _iqm_per_task(scores: np.ndarray) -> np.ndarray:
-    # rliable's metrics.aggregate_iqm pools all tasks; this is the same trimmed mean taken per task (column)
-    values = _trim_mean(scores, axis=0)
-    return np.where(np.isposinf(values), _INF_STANDIN, values)
+def _resampled_iqm(scores: np.ndarray) -> Callable[[np.ndarray, int], np.ndarray]:
+    """The bootstrap statistic of :func:`_bootstrap_iqm`: per-task IQMs of ``(seeds, tasks)`` scores (+inf allowed),
+    computed from resampled seed *indices*.
+
+    ``trim_mean`` of a resample of ``n`` seeds keeps the sorted positions ``cut .. n - cut - 1``
+    (``cut = int(0.25 n)``). Walking up each task's sorted seeds, the ``j``-th smallest value holds the positions
+    from (copies of the ``j - 1`` smallest) to (copies of the ``j`` smallest) in the resample, so the number of its
+    copies that are kept is the step of that running count clipped to ``[cut, n - cut]``. A weighted sum of the
+    sorted values then gives the IQMs of a whole batch in ``n`` array passes, without materializing the
+    ``(tasks, batch, seeds)`` resample and partitioning it (several times slower). A +inf IQM comes out as
+    ``_INF_STANDIN``.
+    """
+    n, tasks = scores.shape
+    cut = int(_IQM_CUT * n)  # as scipy's trim_mean
+    kept = n - 2 * cut
+    order = np.argsort(scores, axis=0, kind="stable")  # order[j]: each task's seed with the j-th smallest score
+    has_inf = bool(np.isposinf(scores).any())
+    ranked = np.take_along_axis(scores, order, axis=0)
+    # (seeds, tasks, 1), the stand-in for +inf: a weight of 0 times it is 0, and the sums stay finite
+    ranked = np.where(np.isposinf(ranked), _INF_STANDIN, ranked)[:, :, None]
+    count_type = np.int8 if n < 2**7 else np.int16 if n < 2**15 else np.int32
+
+    def statistic(indices: np.ndarray, axis: int) -> np.ndarray:
+        indices = np.moveaxis(indices, axis, -1)  # (batch, n): the seeds of each resample
+        batch = indices.shape[0]
+        # counts[s, r]: copies of seed s in resample r
+        flat = (indices * batch + np.arange(batch)[:, None]).ravel()
+        counts = np.bincount(flat, minlength=n * batch).reshape(n, batch).astype(count_type)
+        below = np.zeros((tasks, batch), count_type)  # copies of the j smallest seeds, per task and resample
+        lower = np.full((tasks, batch), cut, count_type)  # the same, clipped to [cut, n - cut]
+        upper = np.empty_like(lower)
+        total = np.zeros((tasks, batch))
+        term = np.empty_like(total)
+        for j in range(n):
+            below += counts[order[j]]
+            np.clip(below, cut, n - cut, out=upper)
+            np.subtract(upper, lower, out=lower)  # kept copies of the j-th smallest value
+            np.multiply(lower, ranked[j], out=term)
+            total += term
+            lower, upper = upper, lower
+        total /= kept
+        if has_inf:  # the finite IQMs stay below _INF_LIMIT (see _check_inf_range), any with a stand-in above
+            total[total > _INF_LIMIT] = _INF_STANDIN
+        return total
+
+    return statistic
 
 
 def _bootstrap_iqm(
     scores: np.ndarray, reps: int, confidence: float, seed: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """IQM per task of ``(seeds, tasks)`` scores (may hold +inf) and its stratified-bootstrap interval."""
-    estimates = _interval_estimates(scores, _iqm_per_task, reps, confidence, seed)
-    if not np.isposinf(scores).any():
-        return estimates
+    """IQM per task of ``(seeds, tasks)`` scores (may hold +inf) and its percentile-bootstrap interval.
+
+    All tasks share the resampled seeds (see :func:`curve_intervals` why that gives the stratified bootstrap's
+    per-task intervals): scipy resamples the seed indices and :func:`_resampled_iqm` turns them into IQMs, as
+    scipy's own ``paired=True`` does for a statistic of several samples. A task whose seeds all agree (also: a
+    single seed) resamples to itself: ``[v, v]``.
+    """
+    point = _trim_mean(scores, axis=0)
+    lo, hi = point.copy(), point.copy()
+    constant = (scores == scores[:1]).all(axis=0)
+    # the IQM of n copies of v is v; trim_mean's float mean may be an ulp off
+    point[constant] = lo[constant] = hi[constant] = scores[0, constant]
+    varying = scores[:, ~constant]
+    if varying.shape[1] == 0:
+        return point, lo, hi
+    statistic = _resampled_iqm(varying)
+    seeds = np.arange(varying.shape[0])
+    # a resample's intermediates: ~3 seeds-long integer arrays (indices, counts) and 2 tasks-long float ones
+    size = 3 * varying.shape[0] + 2 * varying.shape[1]
+    lo_varying, hi_varying = _percentile_bootstrap((seeds,), statistic, size, reps, confidence, seed)
     # the stand-in and every interpolation towards it lie above _INF_LIMIT, any IQM of finite data below it
-    point, lo, hi = (np.where(v > _INF_LIMIT, np.inf, v) for v in estimates)
+    lo[~constant], hi[~constant] = (np.where(v > _INF_LIMIT, np.inf, v) for v in (lo_varying, hi_varying))
     return point, lo, hi
+
+
+def _poi(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    """P(X > Y) + P(X = Y) / 2 over all pairs of ``x`` and ``y`` along ``axis``, vectorized over the others."""
+    a = np.moveaxis(x, axis, -1)[..., :, None]
+    b = np.moveaxis(y, axis, -1)[..., None, :]
+    wins = np.count_nonzero(a > b, axis=(-2, -1))
+    ties = np.count_nonzero(a == b, axis=(-2, -1))
+    return (wins + 0.5 * ties) / (a.shape[-2] * b.shape[-1])
 
 
 def _check_inf_range(scores: np.ndarray, name: str) -> None:
@@ -203,10 +282,15 @@ def iqm(scores: Any, axis: int | None = 0) -> np.ndarray:
 def curve_intervals(
     curves: Any, reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-epoch IQM over seeds with a stratified-bootstrap percentile interval (rliable).
+    """Per-epoch IQM over seeds with a stratified-bootstrap percentile interval.
 
-    The epochs are rliable's tasks (strata): the seeds are resampled within each epoch, independently across
-    epochs. One rliable call for all epochs: 10 seeds x 1500 epochs x 2000 reps takes about 2 s.
+    The epochs are rliable's tasks (strata), whose bootstrap resamples the seeds within each epoch, independently
+    across epochs. Here one draw of seed indices resamples all epochs at once (whole rows of the ``(seeds, epochs)``
+    array, as :func:`scipy.stats.bootstrap` with ``axis=0`` would). Each epoch's bootstrap distribution then has the
+    same law as with independent draws (its seeds resampled uniformly with replacement, ``reps`` times), so each
+    per-epoch (pointwise) interval is the same estimator; only the Monte-Carlo errors of different epochs become
+    correlated, which a pointwise band does not use. An epoch whose seeds all agree (or a single seed) gives
+    ``[v, v]``. 10 seeds x 1500 epochs x 2000 reps take about 0.2 s.
 
     :param curves: ``(seeds, epochs)``, finite (smooth them first if the figure shows smoothed curves).
     :param reps: bootstrap replications.
@@ -221,11 +305,11 @@ def curve_intervals(
 def scalar_intervals(
     scores: Mapping[str, Any], reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> dict[str, tuple[float, float, float]]:
-    """IQM over seeds with a stratified-bootstrap percentile interval (rliable), per method.
+    """IQM over seeds with a percentile-bootstrap interval (its seeds resampled), per method.
 
     Each method is bootstrapped on its own with the same ``seed``, so its interval does not depend on which
     other methods are in ``scores``. +inf entries are allowed (see :func:`iqm`); a bound is +inf when it falls
-    among bootstrap IQMs that are +inf.
+    among bootstrap IQMs that are +inf. A method whose seeds all agree (or a single seed) gives ``(v, v, v)``.
 
     :param scores: method name -> ``(seeds,)`` scores (e.g. one of the sample-efficiency figures).
     :param reps: bootstrap replications.
@@ -250,9 +334,10 @@ def probability_of_improvement(
 ) -> tuple[float, float, float]:
     """P(X > Y) for a random seed of X and one of Y, ties counting 1/2, with its stratified-bootstrap interval.
 
-    rliable's ``metrics.probability_of_improvement`` (the Mann-Whitney U statistic over ``len(x) * len(y)``);
-    the seeds of ``x`` and ``y`` are resampled independently. It ranks, so +inf and -inf are fine; about 1 ms a
-    replication (2 s for 2000).
+    rliable's ``metrics.probability_of_improvement``: the Mann-Whitney U statistic over ``len(x) * len(y)``,
+    i.e. the mean over all pairs of ``[x_i > y_j] + [x_i == y_j] / 2``. The interval is a percentile bootstrap in
+    which the seeds of ``x`` and of ``y`` are resampled independently. It ranks, so +inf and -inf are fine; 2000
+    replications of 10 vs 10 seeds take about 2 ms.
 
     :param x: ``(seeds_x,)`` scores of method X.
     :param y: ``(seeds_y,)`` scores of method Y.
@@ -264,13 +349,15 @@ def probability_of_improvement(
     reps, confidence, seed = _check_bootstrap(reps, confidence, seed)
     a = _array(x, "x", (1,), posinf=True, neginf=True)
     b = _array(y, "y", (1,), posinf=True, neginf=True)
-    _, metrics = _rliable()
-
-    def poi(scores_x: np.ndarray, scores_y: np.ndarray) -> np.ndarray:
-        return np.atleast_1d(metrics.probability_of_improvement(scores_x, scores_y))
-
-    point, lo, hi = _interval_estimates((a[:, None], b[:, None]), poi, reps, confidence, seed)
-    return float(point[0]), float(lo[0]), float(hi[0])
+    point = float(_poi(a, b))
+    if (a == a[0]).all() and (b == b[0]).all():  # every resample is the sample itself
+        return point, point, point
+    # scipy wants 2 seeds a sample: one seed resamples to itself, as do two copies of it (and the pairs' mean is
+    # the same)
+    a, b = (np.repeat(v, 2) if v.size == 1 else v for v in (a, b))
+    # a resample's intermediates: the two boolean (seeds_x, seeds_y) comparisons
+    lo, hi = _percentile_bootstrap((a, b), _poi, (a.size * b.size) // 4 + a.size + b.size, reps, confidence, seed)
+    return point, float(lo), float(hi)
 
 
 def jumpstart(curves: Any, epochs: int = JUMPSTART_EPOCHS) -> np.ndarray:

@@ -1,4 +1,5 @@
-# The paper's pipeline in a few minutes: every stage, figure and claim, at small budgets.
+# The paper's pipeline in a minute or two: every stage, figure and claim, at small budgets.
+# Its verdicts are a smoke test, not evidence: the budgets are far below the paper's (docs/reproduction.md).
 # `crl-sb3 reproduce --config quick --out results/quick`
 name: quick
 seed: 0
@@ -7,15 +8,15 @@ prior: learned
 methods: [rl, dag, crl_static, crl_dynamic]
 
 causal:
-  steps: 8000
+  steps: 6000
   alpha: 0.01
-  refute_simulations: 2
+  refute_simulations: 1
   identify_with: pc
   figure_graph: lingam
 
 tabular:
   seeds: 10
-  epochs: 300
+  epochs: 200
   episodes_per_epoch: 30
   learning_rate: 0.05
   gamma: 0.95
@@ -23,14 +24,14 @@ tabular:
 
 evaluation:
   modes: [rl_only, strategy]
-  episodes_per_epoch: 30
+  episodes_per_epoch: 20
   final_episodes: 100
 
 statistics:
   bootstrap_reps: 1000
   confidence: 0.95
   smoothing_window: 30
-  early_epochs: 200
+  early_epochs: 50
   jumpstart_epochs: 10
   threshold_fraction: 0.9
   final_epochs: 50
@@ -38,16 +39,16 @@ statistics:
 dqn:
   enabled: true
   seeds: 2
-  epochs: 4
-  episodes_per_epoch: 10
-  eval_episodes: 5
-  final_episodes: 20
-  hyperparameters: {learning_starts: 200}
+  epochs: 3
+  episodes_per_epoch: 8
+  eval_episodes: 3
+  final_episodes: 10
+  hyperparameters: {learning_starts: 100}
 
 sweep:
   enabled: true
   seeds: 5
-  epochs: 300
+  epochs: 200
   factors:
     lambda_stop: [-100.0]
     delta: [1.0]
