@@ -20,13 +20,16 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 from crl_sb3 import ENV_ID, harness
 from crl_sb3.common.evaluation import EvalResult, evaluate
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.routing import BRANCHES
+from crl_sb3.common.safety import state_indices
 from crl_sb3.engine.engine import METRICS, MODES
+from crl_sb3.envs.spaces import N_STATES
 
 #: make_model arguments that run_dqn_protocol sets itself (refused in ``dqn_kwargs``).
 _RESERVED = ("policy", "env", "method", "backend", "prior", "seed", "tensorboard_log")
@@ -73,6 +76,25 @@ def eval_seed(seed: int, epoch: int | None) -> int:
     return int(np.random.SeedSequence(key).generate_state(1)[0] >> 1)
 
 
+class _GreedyTable:
+    """``model`` as :func:`evaluate` reads it, with the learner's greedy action looked up per state.
+
+    A Q-network's greedy action depends on the observation alone, and a ``Discrete(18)`` env has
+    18: one batched forward pass per evaluation instead of one per step (a 4x faster evaluation,
+    the same actions).
+    """
+
+    def __init__(self, model: Any) -> None:
+        self.crl_schedule = model.crl_schedule
+        self.crl_prior = model.crl_prior
+        self.crl_rule = model.crl_rule
+        self.crl_rl_epsilon = model.crl_rl_epsilon
+        self._table = np.asarray(model.learner_actions(np.arange(N_STATES)), dtype=np.int64)
+
+    def learner_actions(self, observation: np.ndarray) -> np.ndarray:
+        return self._table[state_indices(observation)]
+
+
 def _check_int(name: str, value: Any, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         bound = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
@@ -116,7 +138,7 @@ class EpochEvaluation(BaseCallback):
     ``crl/eval/<mode>/<metric>`` (and ``crl/w_rl``, ``crl/w_dag``) with the 0-based epoch as x-axis,
     the keys and x-axis of :func:`~crl_sb3.engine.tensorboard.write_curves`.
 
-    :param eval_env: a single env for the evaluations.
+    :param eval_env: a single env for the evaluations (``Discrete(18)`` observations, as the training env).
     :param seed: the run's seed (see :func:`eval_seed`).
     :param epochs: epochs.
     :param episodes_per_epoch: training episodes per epoch.
@@ -145,6 +167,8 @@ class EpochEvaluation(BaseCallback):
             raise TypeError(f"EpochEvaluation needs a CRL-routed model, got {type(self.model).__name__}")
         if self.training_env.num_envs != 1:
             raise ValueError(f"EpochEvaluation counts the episodes of one env, got {self.training_env.num_envs}")
+        if not isinstance(self.model.observation_space, spaces.Discrete):  # the greedy table is per Discrete(18) obs
+            raise ValueError(f"EpochEvaluation needs Discrete(18) observations, got {self.model.observation_space}")
 
     def _on_step(self) -> bool:
         if self.episodes >= self.total:
@@ -163,7 +187,8 @@ class EpochEvaluation(BaseCallback):
         # counts the episode after this callback)
         p = self.episodes / self.total
         seed = eval_seed(self.seed, epoch)
-        results = [evaluate(model, self.eval_env, self.eval_episodes, mode, seed, p) for mode in MODES]  # type: ignore[arg-type]
+        greedy = _GreedyTable(model)
+        results = [evaluate(greedy, self.eval_env, self.eval_episodes, mode, seed, p) for mode in MODES]  # type: ignore[arg-type]
         for m, result in enumerate(results):
             self.evaluation[epoch, m] = _metrics_row(result)
             self.branch_shares[epoch, m] = _shares_row(result)
@@ -240,7 +265,8 @@ def run_dqn_protocol(
         harness.train(model, episodes=epochs * episodes_per_epoch, callback=callback, tb_log_name=tb_log_name)
         if callback.epochs_done != epochs:  # pragma: no cover - would be a bug in the episode budget
             raise RuntimeError(f"training stopped after {callback.epochs_done} of {epochs} epochs")
-        finals = [evaluate(model, eval_env, final_episodes, mode, eval_seed(seed, None), 1.0)  # type: ignore[arg-type]
+        greedy = _GreedyTable(model)
+        finals = [evaluate(greedy, eval_env, final_episodes, mode, eval_seed(seed, None), 1.0)  # type: ignore[arg-type]
                   for mode in MODES]  # fmt: skip
         _dump_alone(model.logger, _log_values("crl/final", finals), epochs)
     finally:

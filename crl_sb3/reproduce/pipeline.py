@@ -23,7 +23,7 @@ import numpy as np
 from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
-from crl_sb3.reproduce.runs import dqn_task, tabular_task, threads_per_task
+from crl_sb3.reproduce.runs import cpu_count, dqn_task, tabular_task, threads_per_task
 
 Log = Callable[[str], None]
 
@@ -179,6 +179,7 @@ def _causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
         alpha=cfg.causal.alpha,
         refute_simulations=cfg.causal.refute_simulations,
         identify_with=cfg.causal.identify_with,
+        n_jobs=cpu_count(),
         progress=progress,
     )
     atomic_write_json(marker, {"fingerprint": fp})

@@ -10,7 +10,7 @@ from crl_sb3 import harness
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.routing import BRANCHES
-from crl_sb3.dqn.protocol import DQNProtocolResult, _dump_alone, eval_seed, run_dqn_protocol
+from crl_sb3.dqn.protocol import DQNProtocolResult, _dump_alone, _GreedyTable, eval_seed, run_dqn_protocol
 from crl_sb3.engine.engine import METRICS, MODES
 
 # tiny budgets: 12 training episodes, a few hundred steps, under a second or two per run
@@ -73,6 +73,16 @@ def test_exactly_epochs_times_episodes_training_episodes(prior, captured):
     assert model.replay_buffer.pos == r.steps  # every counted step was stored, and no other
     assert model.crl_progress() == 1.0
     assert done == [1, 2, 3]
+
+
+def test_greedy_table_evaluates_as_the_model(prior, captured):
+    _run("crl_dynamic", 0, prior, epochs=2, episodes_per_epoch=8)
+    model = captured[0]  # trained past learning_starts: a non-constant greedy policy
+    env = gym.make("ReminiscenceTherapy-v0")
+    for mode in MODES:
+        direct, table = (evaluate(m, env, 5, mode, 7, 0.5) for m in (model, _GreedyTable(model)))
+        assert direct.metrics == table.metrics
+        np.testing.assert_array_equal(direct.returns, table.returns)
 
 
 def test_dag_strategy_mode_executes_the_prior(prior):

@@ -79,3 +79,28 @@ def test_batches_need_one_epoch_count_and_some_runs():
         run([RunSpec("rl", epochs=2), RunSpec("rl", epochs=3)])
     with pytest.raises(ValueError, match="no runs"):
         run([])
+
+
+def test_final_evaluation_matches_the_exact_value_of_the_trained_greedy_policy(prior):
+    """The final evaluation runs the trained Q-table's greedy policy (rule on): its mean return and
+    stop rate agree with the exact forward propagation of that policy within 4 standard errors."""
+    from crl_sb3.envs.reference import simulate, table_policy
+    from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
+
+    n = 4000
+    result = run([RunSpec("crl_dynamic", seed=3, prior=prior, epochs=20, episodes_per_epoch=10, eval_episodes=2,
+                          final_episodes=n)])  # fmt: skip
+    assert result.final.shape == (1, 2, 7)
+    greedy = result.q_tables[0][:, :6].argmax(axis=1)
+    policy = np.eye(7)[greedy]
+    exact = session_model().evaluate(policy)
+    final = dict(zip(("mean_return", "early_stop_rate"), result.final[0, 0, [0, 6]]))
+    sample = simulate(ReminiscenceTherapyEnv(), table_policy(policy), 2000, seed=9)  # for the spread of returns
+    se_return = sample.returns.std(ddof=1) / np.sqrt(n)
+    se_stop = np.sqrt(exact.p_stop * (1 - exact.p_stop) / n)
+    assert abs(final["mean_return"] - exact.expected_return) < 4 * se_return
+    assert abs(final["early_stop_rate"] - exact.p_stop) < 4 * se_stop + 1e-12
+    # strategy-consistent mode at the end of the schedule explores, so it differs from RL-only
+    assert result.final[0, 1, 0] != result.final[0, 0, 0]
+    # without a final evaluation the array stays zero
+    assert not run([RunSpec("rl", seed=0, **SMALL)]).final.any()
