@@ -20,6 +20,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
@@ -44,7 +45,7 @@ class DQNProtocolResult:
     :param evaluation: ``(epochs, 2 modes, 7 metrics)`` after each epoch (:data:`MODES`, :data:`METRICS`
         order, as one run of the engine's ``BatchResult.evaluation``; ``override_rate`` per step).
     :param final: ``(2 modes, 7 metrics)`` of the final evaluation (``final_episodes`` per mode).
-    :param branch_shares: ``(epochs, 2 modes, 4)`` executed-step share per router branch
+    :param branch_shares: ``(epochs, 2 modes, 5)`` executed-step share per router branch
         (:data:`~crl_sb3.common.routing.BRANCHES` order) in the per-epoch evaluations.
     :param episodes: training episodes (``epochs x episodes_per_epoch``).
     :param steps: training steps (env steps of those episodes, all stored in the replay buffer).
@@ -216,8 +217,10 @@ def run_dqn_protocol(
 ) -> DQNProtocolResult:
     """Train ``method`` on :class:`~crl_sb3.dqn.CRLDQN` with the engine's epoch protocol.
 
-    Reproducible for a given seed on a given machine and torch thread count (the model, its env
-    and router are seeded from ``seed``; each evaluation from :func:`eval_seed`).
+    Reproducible for a given seed (the model, its env and router are seeded from ``seed``; each
+    evaluation from :func:`eval_seed`). Torch runs with one intra-op thread during the call (the
+    previous count is restored): faster for this small network, and float results -- hence the
+    curves -- change with the thread count. Run several protocols in parallel processes.
 
     :param method: ``rl``, ``dag``, ``crl_static`` or ``crl_dynamic``.
     :param seed: the run's seed (an integer >= 0).
@@ -254,14 +257,19 @@ def run_dqn_protocol(
     seed, epochs, episodes_per_epoch = int(seed), int(epochs), int(episodes_per_epoch)
     eval_episodes, final_episodes = int(eval_episodes), int(final_episodes)
 
-    env = gym.make(ENV_ID, persona=persona)
+    env = gym.make(ENV_ID, persona=persona)  # raises on an unknown persona
     eval_env = gym.make(ENV_ID, persona=persona)
     # CPU by default: faster than a GPU for a 64x64 MLP fed one step at a time, and reproducible
     kwargs = {"device": "cpu", **(dqn_kwargs or {})}
-    model = harness.make_model(method, "dqn", env=env, prior=prior, seed=seed, tensorboard_log=tensorboard_log,
-                               **kwargs)  # fmt: skip
     callback = EpochEvaluation(eval_env, seed, epochs, episodes_per_epoch, eval_episodes, progress)
+    model: Any = None
+    threads = th.get_num_threads()
+    # one intra-op thread: faster for this network size (measured 59 s vs 85 s for a run on 2
+    # idle cores; far worse when two workers share 2 cores), and the results depend on it
+    th.set_num_threads(1)
     try:
+        model = harness.make_model(method, "dqn", env=env, prior=prior, seed=seed, tensorboard_log=tensorboard_log,
+                                   **kwargs)  # fmt: skip
         harness.train(model, episodes=epochs * episodes_per_epoch, callback=callback, tb_log_name=tb_log_name)
         if callback.epochs_done != epochs:  # pragma: no cover - would be a bug in the episode budget
             raise RuntimeError(f"training stopped after {callback.epochs_done} of {epochs} epochs")
@@ -270,6 +278,7 @@ def run_dqn_protocol(
                   for mode in MODES]  # fmt: skip
         _dump_alone(model.logger, _log_values("crl/final", finals), epochs)
     finally:
+        th.set_num_threads(threads)
         logger = getattr(model, "_logger", None)  # set by learn(); absent if it failed before
         if logger is not None:
             logger.close()  # releases the event file (workers run many runs)

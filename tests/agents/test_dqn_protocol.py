@@ -3,6 +3,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3.common.logger import configure
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -67,7 +68,9 @@ def test_same_seed_same_arrays_other_seed_differs(prior):
 
 def test_exactly_epochs_times_episodes_training_episodes(prior, captured):
     done = []
+    threads = th.get_num_threads()
     r = _run("rl", 0, None, epochs=3, episodes_per_epoch=5, progress=done.append)
+    assert th.get_num_threads() == threads  # the one-thread setting of the run is undone
     model = captured[0]
     assert model._episode_num == 15 == r.episodes
     assert model.replay_buffer.pos == r.steps  # every counted step was stored, and no other
@@ -116,6 +119,7 @@ def test_dag_strategy_mode_executes_the_prior(prior):
         ({"dqn_kwargs": {"seed": 3}}, r"dqn_kwargs cannot set \['seed'\]"),
         ({"dqn_kwargs": [("gamma", 0.9)]}, "dqn_kwargs must be a dict"),
         ({"progress": 3}, "progress must be callable"),
+        ({"persona": "nope"}, "unknown persona"),
     ],
 )
 def test_bad_arguments_raise_clear_errors(prior, overrides, match):
