@@ -68,6 +68,27 @@ class _Judge:
         p, lo, hi = self.a.poi(self.t, a, b, mode, metric, stat)
         return lo > 0.5, f"P({NAMES[a]} > {NAMES[b]}) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
 
+    def listing(self, mode: str, metric: str, stat: str) -> str:
+        """Every method's IQM and interval on one statistic."""
+        return "; ".join(self.fmt(m, mode, metric, stat) for m in self.methods)
+
+    def against(
+        self, anchor: str, mode: str, metric: str, stat: str, anchor_better: bool
+    ) -> tuple[list[bool], list[str]]:
+        """``anchor`` compared with every other method: P(anchor > m), or P(m > anchor)."""
+        checks, texts = [], []
+        for m in self.methods:
+            if m == anchor:
+                continue
+            ok, text = (
+                self.better(anchor, m, mode, metric, stat)
+                if anchor_better
+                else self.better(m, anchor, mode, metric, stat)
+            )
+            checks.append(ok)
+            texts.append(text)
+        return checks, texts
+
     def has(self, *methods: str) -> bool:
         return all(m in self.methods for m in methods)
 
@@ -92,8 +113,7 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
             ev.append(text + (" (shown)" if ok else " (not shown)"))
         ev.insert(
             0,
-            "area under the RL-only return curve, early epochs: "
-            + "; ".join(j.fmt(m, "rl_only", "mean_return", "auc_early") for m in j.methods),
+            "area under the RL-only return curve, early epochs: " + j.listing("rl_only", "mean_return", "auc_early"),
         )
         vs_rl = checks[others.index("rl")]
         verdict = REPRODUCED if all(checks) else (PARTLY if vs_rl or any(checks) else NOT)
@@ -111,8 +131,7 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
 
         ok, text = j.better("crl_dynamic", "rl", "rl_only", "mean_return", "auc_all")
         ev = [
-            "area under the RL-only return curve, all epochs: "
-            + "; ".join(j.fmt(m, "rl_only", "mean_return", "auc_all") for m in j.methods),
+            "area under the RL-only return curve, all epochs: " + j.listing("rl_only", "mean_return", "auc_all"),
             text,
         ]
         out.append(
@@ -135,8 +154,7 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
         best = max(j.iv(m, "rl_only", "mean_return", "final_eval")[0] for m in j.methods)
         checks = [gap <= COMPARABLE, rl >= best - COMPARABLE * abs(opt)]
         ev = [
-            "final evaluation, RL-only return: "
-            + "; ".join(j.fmt(m, "rl_only", "mean_return", "final_eval") for m in j.methods),
+            "final evaluation, RL-only return: " + j.listing("rl_only", "mean_return", "final_eval"),
             f"|RL - CRL-Dynamic| = {gap:.1%} of the optimal value {opt:.1f} (comparable: <= {COMPARABLE:.0%})",
             f"RL is {'within' if checks[1] else 'not within'} {COMPARABLE:.0%} of the best method's final return",
         ]
@@ -153,19 +171,8 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
         )
 
     if j.has("dag"):
-        checks, ev = (
-            [],
-            [
-                "final evaluation, RL-only return: "
-                + "; ".join(j.fmt(m, "rl_only", "mean_return", "final_eval") for m in j.methods)
-            ],
-        )
-        for m in j.methods:
-            if m == "dag":
-                continue
-            ok, text = j.better(m, "dag", "rl_only", "mean_return", "final_eval")
-            checks.append(ok)
-            ev.append(text)
+        checks, texts = j.against("dag", "rl_only", "mean_return", "final_eval", anchor_better=False)
+        ev = ["final evaluation, RL-only return: " + j.listing("rl_only", "mean_return", "final_eval"), *texts]
         out.append(
             Claim(
                 "dag_limited",
@@ -178,19 +185,8 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
             )
         )
 
-    checks, ev = (
-        [],
-        [
-            "final evaluation, strategy-consistent return: "
-            + "; ".join(j.fmt(m, "strategy", "mean_return", "final_eval") for m in j.methods)
-        ],
-    )
-    for m in j.methods:
-        if m == "rl":
-            continue
-        ok, text = j.better("rl", m, "strategy", "mean_return", "final_eval")
-        checks.append(ok)
-        ev.append(text)
+    checks, texts = j.against("rl", "strategy", "mean_return", "final_eval", anchor_better=True)
+    ev = ["final evaluation, strategy-consistent return: " + j.listing("strategy", "mean_return", "final_eval"), *texts]
     out.append(
         Claim(
             "strategy_rl_highest",
@@ -276,7 +272,7 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 dtext.append(f"{NAMES[m]} {metric}: {f.format(r_val)} (RL-only) -> {f.format(s_val)} (strategy)")
         ev = [
             "final length, RL-only: "
-            + "; ".join(j.fmt(m, "rl_only", ln, "final_eval") for m in j.methods)
+            + j.listing("rl_only", ln, "final_eval")
             + f" (comparable: within {COMPARABLE:.0%} of RL)",
             f"share >= 40 steps, early epochs (converging faster): {t2}",
             "DAG-only limited: " + "; ".join(t for _, t in dag_short),

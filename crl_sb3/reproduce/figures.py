@@ -187,6 +187,11 @@ def dag_figure(causal_dir: Path, graph: str, folder: Path) -> list[Path]:
     return paths
 
 
+def _dot(ax: Any, x: float, lo: float, hi: float, y: float, colour: str, label: str | None) -> None:
+    """A point with its horizontal interval."""
+    ax.errorbar(x, y, xerr=[[x - lo], [hi - x]], fmt="o", color=colour, capsize=2, markersize=4, label=label)
+
+
 def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
     """Per setting: P(CRL > RL) on the early AUC (left) and each method's final RL-only return (right)."""
     plt = _plt()
@@ -200,29 +205,12 @@ def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
         early = df[(df.method == m) & (df.statistic == "auc_early_rl_only")].set_index("variant")
         final = df[(df.method == m) & (df.statistic == "final_rl_only")].set_index("variant")
         for i, v in enumerate(variants):
+            label = NAMES[m] if i == 0 else None
             if m != "rl":
                 r = early.loc[v]
-                ax1.errorbar(
-                    r.p_vs_rl,
-                    i + offsets[j],
-                    xerr=[[r.p_vs_rl - r.p_lo], [r.p_hi - r.p_vs_rl]],
-                    fmt="o",
-                    color=COLOURS[m],
-                    capsize=2,
-                    markersize=4,
-                    label=NAMES[m] if i == 0 else None,
-                )
+                _dot(ax1, r.p_vs_rl, r.p_lo, r.p_hi, i + offsets[j], COLOURS[m], label)
             r = final.loc[v]
-            ax2.errorbar(
-                r.iqm,
-                i + offsets[j],
-                xerr=[[r.iqm - r.lo], [r.hi - r.iqm]],
-                fmt="o",
-                color=COLOURS[m],
-                capsize=2,
-                markersize=4,
-                label=NAMES[m] if i == 0 else None,
-            )
+            _dot(ax2, r.iqm, r.lo, r.hi, i + offsets[j], COLOURS[m], label)
     ax1.axvline(0.5, color="black", linestyle="--", linewidth=0.8)
     ax1.set_xlim(0, 1)
     ax1.set_xlabel("P(method > Model-Free RL), early-epochs AUC, RL-only")

@@ -23,7 +23,7 @@ import numpy as np
 from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
-from crl_sb3.reproduce.runs import cpu_count, dqn_task, tabular_task, threads_per_task
+from crl_sb3.reproduce.runs import cpu_count, dqn_task, tabular_payload, tabular_task, threads_per_task
 
 Log = Callable[[str], None]
 
@@ -221,21 +221,8 @@ def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -
         f"episodes on the compiled engine ({len(cfg.methods) - len(todo)} methods done earlier)"
     )
     for m in tqdm(todo, disable=not progress, file=sys.stderr, desc="tabular", unit="method"):
-        payload = {
-            "methods": [m],
-            "seeds": run_seeds(cfg.seed, tab.seeds),
-            "prior": prior.tolist(),
-            "epochs": tab.epochs,
-            "episodes_per_epoch": tab.episodes_per_epoch,
-            "eval_episodes": cfg.evaluation.episodes_per_epoch,
-            "final_episodes": cfg.evaluation.final_episodes,
-            "learning_rate": tab.learning_rate,
-            "gamma": tab.gamma,
-            "exploration": tab.exploration,
-            "persona": cfg.persona,
-            "threads": None,
-            "tensorboard": str(ws.path("tensorboard", "tabular")) if cfg.tensorboard else None,
-        }
+        tb = str(ws.path("tensorboard", "tabular")) if cfg.tensorboard else None
+        payload = tabular_payload(cfg, prior, [m], run_seeds(cfg.seed, tab.seeds), tab.epochs, None, tb)
         result = {k: v[0] if v.ndim > 0 and v.shape[0] == 1 else v for k, v in tabular_task(payload).items()}
         ws.save_unit(ws.path("runs", "tabular", f"{m}.npz"), fp, result)
         out[m] = result

@@ -57,6 +57,18 @@ def _scaled(schedule: WeightSchedule, exploration: float) -> WeightSchedule:
     )
 
 
+def tabular_payload(cfg: Any, prior: np.ndarray, methods: list[str], seeds: list[int], epochs: int,
+                    threads: int | None, tensorboard: str | None) -> dict[str, Any]:  # fmt: skip
+    """The :func:`tabular_task` payload of a config's tabular settings (the sweep changes some of them)."""
+    tab = cfg.tabular
+    return {
+        "methods": list(methods), "seeds": list(seeds), "prior": np.asarray(prior).tolist(), "epochs": epochs,
+        "episodes_per_epoch": tab.episodes_per_epoch, "eval_episodes": cfg.evaluation.episodes_per_epoch,
+        "final_episodes": cfg.evaluation.final_episodes, "learning_rate": tab.learning_rate, "gamma": tab.gamma,
+        "exploration": tab.exploration, "persona": cfg.persona, "threads": threads, "tensorboard": tensorboard,
+    }  # fmt: skip
+
+
 def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """Train every seed of one configuration on the compiled engine.
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.reproduce.runs import tabular_task, threads_per_task
+from crl_sb3.reproduce.runs import tabular_payload, tabular_task, threads_per_task
 
 SCHEDULE_FACTORS = ("dynamic_start", "dynamic_end")
 HYPER_FACTORS = ("learning_rate", "gamma", "exploration")
@@ -37,22 +37,8 @@ def variants(cfg: Any) -> list[tuple[str, str | None, Any]]:
 def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any, threads: int | None) -> dict[str, Any]:
     from crl_sb3.reproduce.pipeline import run_seeds
 
-    tab = cfg.tabular
-    payload: dict[str, Any] = {
-        "methods": list(cfg.methods),
-        "seeds": run_seeds(cfg.seed, cfg.sweep.seeds),
-        "prior": prior.tolist(),
-        "epochs": cfg.sweep.epochs,
-        "episodes_per_epoch": tab.episodes_per_epoch,
-        "eval_episodes": cfg.evaluation.episodes_per_epoch,
-        "final_episodes": cfg.evaluation.final_episodes,
-        "learning_rate": tab.learning_rate,
-        "gamma": tab.gamma,
-        "exploration": tab.exploration,
-        "persona": cfg.persona,
-        "threads": threads,
-        "tensorboard": None,
-    }
+    seeds = run_seeds(cfg.seed, cfg.sweep.seeds)
+    payload = tabular_payload(cfg, prior, list(cfg.methods), seeds, cfg.sweep.epochs, threads, None)
     if factor is None:
         return payload
     if factor in HYPER_FACTORS:
