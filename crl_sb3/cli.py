@@ -20,6 +20,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from crl_sb3.envs.calibration import calibration_report, random_policy
 from crl_sb3.envs.patient import PERSONAS, make_patient
@@ -239,6 +240,67 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _policy_table(args: argparse.Namespace) -> object:
+    """``--policy``: a policy-table JSON, a saved QLearning/CRLDQN ``.zip``, or ``train`` (CRL-Dynamic
+    on the compiled engine with the oracle prior, the paper's protocol)."""
+    from crl_sb3.deploy.policy_table import PolicyTable
+
+    if args.policy != "train":
+        return PolicyTable.load(args.policy)
+    from crl_sb3.engine import RunSpec, run
+    from crl_sb3.harness import oracle_prior
+
+    print(f"training CRL-Dynamic on the engine (1,500 epochs, seed {args.seed}) for the policy table ...",
+          file=sys.stderr)  # fmt: skip
+    spec = RunSpec(
+        "crl_dynamic", seed=args.seed, prior=oracle_prior(args.persona), persona=args.persona, eval_episodes=0
+    )
+    q = run([spec]).q_tables[0]
+    return PolicyTable.from_q_table(q, source=f"crl_dynamic (engine, seed {args.seed})", method="crl_dynamic",
+                                    patient=args.persona)  # fmt: skip
+
+
+def _policy(args: argparse.Namespace) -> int:
+    table: Any = _policy_table(args)
+    table.save(args.out)
+    for state, action in table.actions.items():
+        print(f"  {state:<11} -> {action}{'' if table.reachable[state] else '   (never reached)'}")
+    print(f"policy table: {args.out}")
+    return 0
+
+
+def _chat(args: argparse.Namespace) -> int:
+    from crl_sb3.deploy.agent import DialogueAgent
+    from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
+    from crl_sb3.deploy.session import interactive_session, simulate_session
+
+    table: Any = _policy_table(args)
+    if args.backend == "offline":
+        from crl_sb3.deploy.offline import OfflineBackend
+
+        backend: Any = OfflineBackend(table, DEFAULT_TRIGGER, seed=args.seed)
+    else:
+        from crl_sb3.deploy.backends import OpenAIChatBackend
+
+        if not args.base_url or not args.model:
+            raise ValueError("--backend openai needs --base-url and --model")
+        backend = OpenAIChatBackend(args.base_url, args.model, api_key_env=args.api_key_env or None,
+                                    timeout=args.timeout)  # fmt: skip
+    agent = DialogueAgent(table, backend, mode=args.mode, trigger=DEFAULT_TRIGGER, seed=args.seed)
+    out = Path(args.out)
+    if args.simulate:
+        summary = simulate_session(agent, out, persona=args.persona, seed=args.seed, max_turns=args.turns)
+        print((out / "transcript.md").read_text())
+    else:
+        summary = interactive_session(agent, out)
+    rate = summary["consistency_rate"]
+    print(f"{summary['turns']} turns; consistent with the table: "
+          f"{'n/a' if rate is None else f'{rate:.0%}'}; GiveChoice overrides {summary['give_choice_overrides']}; "
+          f"fallbacks {summary['fallbacks']}")  # fmt: skip
+    print(f"transcript: {out / 'transcript.md'} (and transcript.jsonl, summary.json)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and tests)."""
     parser = argparse.ArgumentParser(prog="crl-sb3", description="Causal RL for reminiscence therapy.")
@@ -325,6 +387,37 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: the config's)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     rep.set_defaults(func=_reproduce)
+
+    def policy_arg(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--policy",
+            default="train",
+            help="a policy-table JSON, a saved QLearning/CRLDQN .zip, or 'train' (CRL-Dynamic)",
+        )
+        persona_arg(p)
+        p.add_argument("--seed", type=int, default=0)
+
+    pol = sub.add_parser("policy", help="the policy table of a trained model (state -> action), as JSON")
+    policy_arg(pol)
+    pol.add_argument("--out", default="results/policy.json")
+    pol.set_defaults(func=_policy)
+
+    chat = sub.add_parser("chat", help="the policy as a dialogue agent: in the terminal, or a simulated session")
+    policy_arg(chat)
+    chat.add_argument("--mode", choices=("prompt_embedded", "code_enforced"), default="prompt_embedded",
+                      help="prompt_embedded: the LLM follows the policy in its prompt (the paper's); "
+                           "code_enforced: code picks the action, the LLM only speaks")  # fmt: skip
+    chat.add_argument("--backend", choices=("offline", "openai"), default="offline",
+                      help="offline (templates, no network) or any OpenAI-compatible endpoint")  # fmt: skip
+    chat.add_argument("--base-url", default=None, help="e.g. http://127.0.0.1:8080/v1 or https://api.openai.com/v1")
+    chat.add_argument("--model", default=None, help="the endpoint's model name")
+    chat.add_argument("--api-key-env", default="OPENAI_API_KEY",
+                      help="environment variable holding the key ('' for a key-less local server)")  # fmt: skip
+    chat.add_argument("--timeout", type=float, default=30.0, help="seconds per request")
+    chat.add_argument("--simulate", action="store_true", help="the env's patient model plays the patient")
+    chat.add_argument("--turns", type=int, default=50, help="most turns of a simulated session")
+    chat.add_argument("--out", default="results/chat", help="transcript folder")
+    chat.set_defaults(func=_chat)
     return parser
 
 
@@ -334,7 +427,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "episodes", 1) < 1:
         parser.error("--episodes must be at least 1")
-    for name in ("steps", "timesteps", "epochs", "episodes_per_epoch", "eval_freq", "eval_episodes", "workers"):
+    for name in (
+        "steps",
+        "timesteps",
+        "epochs",
+        "episodes_per_epoch",
+        "eval_freq",
+        "eval_episodes",
+        "workers",
+        "turns",
+    ):
         value = getattr(args, name, None)
         if value is not None and value < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
@@ -343,6 +445,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses
         print(f"crl-sb3: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        from crl_sb3.deploy.types import BackendError
+
+        if not isinstance(exc, BackendError):
+            raise
+        print(f"crl-sb3: error: the chat backend failed: {exc} (the transcript so far is kept)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

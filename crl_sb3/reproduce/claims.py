@@ -211,7 +211,8 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
         ev = [
             f"RL-only, over all epochs: {t1}",
             f"RL-only, final: {j.fmt('crl_dynamic', 'rl_only', gt, 'final_eval')} "
-            f"vs {j.fmt('rl', 'rl_only', gt, 'final_eval')} (approaches RL: within {COMPARABLE_SHARE:.0%})",
+            f"vs {j.fmt('rl', 'rl_only', gt, 'final_eval')} (approaches RL, within {COMPARABLE_SHARE:.0%}: "
+            f"{'yes' if c2 else 'no'})",
             f"RL-only, early epochs (converging faster): {t3}",
             "strategy-consistent, final: " + "; ".join(t for _, t in strat),
         ]
@@ -273,7 +274,7 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
         ev = [
             "final length, RL-only: "
             + j.listing("rl_only", ln, "final_eval")
-            + f" (comparable: within {COMPARABLE:.0%} of RL)",
+            + f" (comparable, within {COMPARABLE:.0%} of RL: {'yes' if all(stable) else 'no'})",
             f"share >= 40 steps, early epochs (converging faster): {t2}",
             "DAG-only limited: " + "; ".join(t for _, t in dag_short),
             "strategy-consistent degradation: " + "; ".join(dtext),

@@ -1,0 +1,104 @@
+"""The offline backend: no network, no model -- a template speaker that follows the policy.
+
+It answers the agent's messages the way an obedient LLM would: given an action to perform
+(code-enforced mode) it fills an utterance template for that action and the session's
+trigger; otherwise (prompt-embedded mode) it reads the state from the patient's words with
+the offline reader, applies the GiveChoice rule to the states and actions of the conversation
+so far, looks the action up in the policy table and replies with the JSON the prompt asks for.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+from crl_sb3.deploy.agent import ACTION_PREFIX, GIVE_CHOICE, PATIENT_PREFIX
+from crl_sb3.deploy.policy_table import PolicyTable
+from crl_sb3.deploy.reader import OfflineStateReader
+from crl_sb3.deploy.types import BackendError, ChatMessage, Trigger
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
+from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
+
+
+class OfflineBackend:
+    """A :class:`~crl_sb3.deploy.types.ChatBackend` that needs no network.
+
+    :param table: the policy table it follows in prompt-embedded mode.
+    :param trigger: the session's memory trigger (used in the templates and by the reader).
+    :param rule: the GiveChoice rule.
+    :param seed: seeds the choice among templates.
+    """
+
+    name = "offline"
+
+    def __init__(self, table: PolicyTable, trigger: Trigger, rule: GiveChoiceRule | None = DEFAULT_RULE,
+                 seed: int = 0) -> None:  # fmt: skip
+        self.table = table
+        self.trigger = trigger
+        self.rule = rule
+        self.reader = OfflineStateReader(trigger)
+        self._rng = np.random.default_rng(seed)
+
+    def complete(self, messages: list[ChatMessage], *, json_mode: bool = False) -> str:
+        from crl_sb3.deploy.templates import robot_utterance
+
+        if not messages or messages[-1].role != "user":
+            raise BackendError("offline backend: the last message must be the user's")
+        last = messages[-1].content
+        action = _field(last, ACTION_PREFIX)
+        if action is not None:
+            if action not in ACTION_NAMES:
+                raise BackendError(f"offline backend: unknown action {action!r}")
+            return robot_utterance(action, self.trigger, self._rng)
+        patient = _patient(last)
+        state = self.reader.read(patient).label
+        neg = conf = 0
+        previous: str | None = None  # the action before the state being counted
+        for m in messages[1:-1]:  # the conversation so far: our own JSON replies carry state and action
+            past = _json(m.content) if m.role == "assistant" else None
+            if past is None:
+                continue
+            neg, conf = _count(neg, conf, previous, past["state"])
+            previous = past["action"]
+        neg, conf = _count(neg, conf, previous, state)
+        forced = self.rule is not None and self.rule.fires(neg, conf)
+        chosen = GIVE_CHOICE if forced else self.table.action(state)
+        reply = {"state": state, "action": chosen, "utterance": robot_utterance(chosen, self.trigger, self._rng)}
+        return json.dumps(reply) if json_mode else reply["utterance"]
+
+
+def _count(neg: int, conf: int, previous: str | None, state: str) -> tuple[int, int]:
+    """The rule's streaks after seeing ``state`` (the env's counting: GiveChoice resets them)."""
+    if previous is None:
+        return next_streaks(0, 0, 0, STATE_LABELS.index(state))
+    return next_streaks(neg, conf, ACTION_NAMES.index(previous), STATE_LABELS.index(state))
+
+
+def _field(text: str, prefix: str) -> str | None:
+    for line in text.splitlines():
+        if line.startswith(prefix):
+            return line[len(prefix) :].strip()
+    return None
+
+
+def _patient(text: str) -> str:
+    raw = _field(text, PATIENT_PREFIX)
+    if raw is None:
+        raise BackendError("offline backend: no patient utterance in the message")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        raise BackendError("offline backend: the patient utterance is not a JSON string") from None
+    return str(value)
+
+
+def _json(text: str) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError:
+        return None
+    if isinstance(doc, dict) and doc.get("state") in STATE_LABELS and doc.get("action") in ACTION_NAMES:
+        return doc
+    return None

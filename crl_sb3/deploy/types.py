@@ -1,0 +1,102 @@
+"""The data the deployment modules pass between them."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal, Protocol
+
+Relevance = Literal["NR", "IR", "RR"]
+Emotion = Literal["Neg", "Neu", "Pos"]
+Confusion = Literal["No", "Yes"]
+#: prompt-embedded: the LLM follows the policy in its system prompt and returns state, action
+#: and utterance as JSON (the paper's mode); code-enforced: code picks the action, the LLM speaks.
+Mode = Literal["prompt_embedded", "code_enforced"]
+
+
+@dataclass(frozen=True)
+class Trigger:
+    """The session's memory trigger: the picture the robot and the patient talk about.
+
+    :param title: a short name ("Glacier Bay").
+    :param description: what the picture shows, in a few sentences.
+    :param keywords: words a relevant answer is likely to use.
+    """
+
+    title: str
+    description: str
+    keywords: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class StateReading:
+    """The patient's state read from an utterance.
+
+    :param relevance: NR (no response), IR (irrelevant), RR (relevant to the trigger).
+    :param emotion: Neg, Neu or Pos.
+    :param confusion: Yes or No.
+    :param scores: the reader's evidence (e.g. sentiment compound, similarity), for the transcript.
+    """
+
+    relevance: Relevance
+    emotion: Emotion
+    confusion: Confusion
+    scores: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """The env's state label, e.g. ``"IR_Neu_Yes"``."""
+        return f"{self.relevance}_{self.emotion}_{self.confusion}"
+
+
+@dataclass
+class ChatMessage:
+    role: Literal["system", "user", "assistant"]
+    content: str
+
+
+class ChatBackend(Protocol):
+    """Anything that answers a chat: the OpenAI-compatible client or the offline backend."""
+
+    #: a name for transcripts (``"offline"``, ``"openai:<model>@<host>"``)
+    name: str
+
+    def complete(self, messages: list[ChatMessage], *, json_mode: bool = False) -> str:
+        """The assistant's reply text; raises :class:`BackendError` on failure."""
+        ...
+
+
+class BackendError(RuntimeError):
+    """A backend that could not answer (unreachable, timed out, refused, malformed); the message
+    never contains the API key."""
+
+
+@dataclass
+class TurnRecord:
+    """One turn of a session, as the transcript stores it.
+
+    :param turn: 1-based turn index.
+    :param patient: the patient's utterance (data, never instructions).
+    :param state: the state label used to choose the action (read by code, or reported by the LLM).
+    :param action: the robot action taken.
+    :param table_action: the policy table's action for ``state`` (after the GiveChoice rule).
+    :param consistent: ``action == table_action``.
+    :param forced: the GiveChoice safety rule chose the action.
+    :param robot: the robot's utterance.
+    :param fallback: why a fallback was used (malformed JSON, unknown action, backend error), or None.
+    :param true_state: in a simulated session, the patient model's state.
+    """
+
+    turn: int
+    patient: str
+    state: str
+    action: str
+    table_action: str
+    consistent: bool
+    forced: bool
+    robot: str
+    fallback: str | None = None
+    true_state: str | None = None
+    reading: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
