@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.deploy.agent import ACTION_PREFIX, GIVE_CHOICE, PATIENT_PREFIX
+from crl_sb3.deploy.agent import GIVE_CHOICE
 from crl_sb3.deploy.policy_table import PolicyTable
+from crl_sb3.deploy.prompt import ACTION_PREFIX, PATIENT_PREFIX
 from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.types import BackendError, ChatMessage, Trigger
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
@@ -47,11 +48,12 @@ class OfflineBackend:
         if not messages or messages[-1].role != "user":
             raise BackendError("offline backend: the last message must be the user's")
         last = messages[-1].content
+        said = _last_robot_words(messages)  # what Repeat repeats
         action = _field(last, ACTION_PREFIX)
         if action is not None:
             if action not in ACTION_NAMES:
                 raise BackendError(f"offline backend: unknown action {action!r}")
-            return robot_utterance(action, self.trigger, self._rng)
+            return robot_utterance(action, self.trigger, self._rng, last_prompt=said)
         patient = _patient(last)
         state = self.reader.read(patient).label
         neg = conf = 0
@@ -65,8 +67,17 @@ class OfflineBackend:
         neg, conf = _count(neg, conf, previous, state)
         forced = self.rule is not None and self.rule.fires(neg, conf)
         chosen = GIVE_CHOICE if forced else self.table.action(state)
-        reply = {"state": state, "action": chosen, "utterance": robot_utterance(chosen, self.trigger, self._rng)}
+        words = robot_utterance(chosen, self.trigger, self._rng, last_prompt=said)
+        reply = {"state": state, "action": chosen, "utterance": words}
         return json.dumps(reply) if json_mode else reply["utterance"]
+
+
+def _last_robot_words(messages: list[ChatMessage]) -> str | None:
+    for m in reversed(messages[:-1]):
+        if m.role == "assistant":
+            past = _json(m.content)
+            return str(past["utterance"]) if past is not None and "utterance" in past else m.content
+    return None
 
 
 def _count(neg: int, conf: int, previous: str | None, state: str) -> tuple[int, int]:

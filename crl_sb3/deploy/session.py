@@ -173,10 +173,15 @@ def simulate_session(
 def interactive_session(
     agent: DialogueAgent,
     out: str | os.PathLike[str],
-    read: Callable[[str], str] = input,
+    read: Callable[[str], str] | None = None,
     write: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """A session with a person at the terminal (``quit`` or end of input stops it); returns the summary."""
+    """A session with a person at the terminal (``quit`` or end of input stops it); returns the summary.
+
+    :param read: reads a line given a prompt (default: :func:`input`).
+    :param write: shows a line (default: :func:`print`).
+    """
+    read = read or input
     assert agent.trigger is not None
     write(f"Memory trigger: {agent.trigger.title}. {agent.trigger.description}")
     write("Type what the patient says (an empty line is silence); 'quit' ends the session.")
