@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 
-.PHONY: run test lint bench clean
+.PHONY: run test docs bench clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,11 +28,18 @@ $(VENV)/.dev: pyproject.toml | $(VENV)/bin/python
 run: $(VENV)/.core
 	$(PY) -m crl_sb3 reproduce --config quick --out results/quick
 
+# the quality gates, in order, each failing the run: ruff, mypy, the tests with coverage
+# (at least 85% of lines), the documentation site (warnings are errors), the wheel install check
 test: $(VENV)/.dev
 	$(PY) -m ruff check crl_sb3 tests benchmarks experiments examples
 	$(PY) -m ruff format --check crl_sb3 tests benchmarks experiments examples
 	$(PY) -m mypy
-	$(PY) -m pytest -n 2 -m "slow or not slow"
+	$(PY) -m pytest -n 2 -m "slow or not slow" --cov --cov-report=term
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir $$(mktemp -d)
+	bash .ci/wheel_check.sh $(PY)
+
+docs: $(VENV)/.dev
+	$(VENV)/bin/mkdocs serve
 
 bench: $(VENV)/.dev
 	$(PY) benchmarks/env_step_speed.py

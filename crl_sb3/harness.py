@@ -35,7 +35,7 @@ def oracle_prior(persona: str = "default") -> np.ndarray:
 
 
 def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> Any:
-    """A :class:`~crl_sb3.causal.prior.CausalPrior` from the causal pipeline (no refuters)."""
+    """A [`CausalPrior`][crl_sb3.causal.prior.CausalPrior] from the causal pipeline (no refuters)."""
     from crl_sb3.causal import CausalPrior, collect_transitions, discover_pc, estimate_cate
 
     df = collect_transitions(steps, seed, persona=persona)
@@ -54,8 +54,8 @@ def make_model(
     """Build ``method`` (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``) for a backend.
 
     :param method: the preset.
-    :param backend: ``"tabular"`` (:class:`~crl_sb3.qlearning.QLearning`, the paper's lr 0.05
-        and gamma 0.95) or ``"dqn"`` (:class:`~crl_sb3.dqn.CRLDQN` with :data:`DQN_DEFAULTS`).
+    :param backend: ``"tabular"`` ([`QLearning`][crl_sb3.qlearning.QLearning], the paper's lr 0.05
+        and gamma 0.95) or ``"dqn"`` ([`CRLDQN`][crl_sb3.dqn.CRLDQN] with [`DQN_DEFAULTS`][]).
     :param env: an env or VecEnv (default: ``gym.make("ReminiscenceTherapy-v0")``).
     :param prior: a ``CausalPrior`` or 18 actions; required by ``dag`` and the CRL methods.
     :param kwargs: passed to the algorithm (override the defaults).

@@ -42,7 +42,7 @@ COLUMNS: tuple[str, ...] = tuple(SCHEMA)
 
 
 class DatasetError(ValueError):
-    """A dataset that does not follow :data:`SCHEMA`."""
+    """A dataset that does not follow [`SCHEMA`][]."""
 
 
 def collect_transitions(
@@ -56,7 +56,7 @@ def collect_transitions(
     :param steps: number of transitions (rows) to record, >= 1; the last episode may be cut.
     :param seed: seeds the env (first reset) and, as a separate stream, the policy.
     :param rule: the GiveChoice rule (``None``: never forced).
-    :param env_kwargs: passed to :class:`ReminiscenceTherapyEnv` (persona, reward, ...).
+    :param env_kwargs: passed to [`ReminiscenceTherapyEnv`][] (persona, reward, ...).
     """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
@@ -106,7 +106,7 @@ def collect_transitions(
 
 
 def validate_dataset(df: Any) -> pd.DataFrame:
-    """Check a frame against :data:`SCHEMA` and return it with canonical dtypes.
+    """Check a frame against [`SCHEMA`][] and return it with canonical dtypes.
 
     :raises DatasetError: naming the first problem (missing / extra columns, NaN, values
         outside their domain, an empty frame).
@@ -175,7 +175,7 @@ def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
 
 
 def load_dataset(path: str | os.PathLike[str]) -> pd.DataFrame:
-    """Read and validate a dataset written by :func:`save_dataset` (or by hand)."""
+    """Read and validate a dataset written by [`save_dataset`][] (or by hand)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"dataset not found: {path}")

@@ -86,7 +86,7 @@ def discover_pc(
     :param df: a transition dataset.
     :param alpha: significance level of the conditional-independence tests.
     :param test: ``"gsq"`` (G-squared) or ``"chisq"`` (chi-square).
-    :param reward_bins: quantile bins for Reward (see :func:`discretize_reward`).
+    :param reward_bins: quantile bins for Reward (see [`discretize_reward`][]).
     :param rows: ``"unforced"`` (default) or ``"all"``.
     """
     from causallearn.search.ConstraintBased.PC import pc

@@ -49,7 +49,7 @@ class Edge:
 
 @dataclass
 class GraphScore:
-    """Scores of a graph against the truth, over the edges into :data:`SCORED_CHILDREN`.
+    """Scores of a graph against the truth, over the edges into [`SCORED_CHILDREN`][].
 
     :param shd: structural Hamming distance (missing + extra adjacencies + wrong or missing
         orientations of the shared ones).
@@ -85,7 +85,7 @@ class CausalGraph:
     :param edges: the kept edges.
     :param method: ``"pc"``, ``"lingam"``, ``"truth"``, ...
     :param rejected: edges the method proposed that point back in time, with the reason;
-        they are never kept in :attr:`edges`.
+        they are never kept in [`edges`][].
     :param info: method settings (alpha, test, ...).
     """
 
@@ -114,7 +114,7 @@ class CausalGraph:
     # -- construction --------------------------------------------------------------------
     @classmethod
     def from_truth(cls, truth: GroundTruthGraph, include_give_choice: bool = False) -> CausalGraph:
-        """The ground truth as a :class:`CausalGraph`.
+        """The ground truth as a [`CausalGraph`][].
 
         :param include_give_choice: keep the edges that exist only through GiveChoice.
         """
@@ -137,7 +137,7 @@ class CausalGraph:
         return [e for e, _ in self.rejected]
 
     def score(self, truth: CausalGraph) -> GraphScore:
-        """SHD, precision and recall against ``truth`` over edges into :data:`SCORED_CHILDREN`."""
+        """SHD, precision and recall against ``truth`` over edges into [`SCORED_CHILDREN`][]."""
 
         def scored(g: CausalGraph) -> dict[frozenset[str], Edge]:
             return {e.pair(): e for e in g.edges if e.target in SCORED_CHILDREN or e.source in SCORED_CHILDREN}

@@ -55,7 +55,7 @@ def evaluate(
 ) -> EvalResult:
     """Run ``n_episodes`` sessions of a CRL model.
 
-    :param model: a routed model (``QLearning``, ``CRLDQN`` or a :func:`~crl_sb3.wrap` result).
+    :param model: a routed model (``QLearning``, ``CRLDQN`` or a [`wrap`][crl_sb3.dqn.crl_dqn.wrap] result).
     :param env: a single Gymnasium env (not a VecEnv).
     :param mode: ``"rl_only"`` -- the learner's greedy action with the safety rule; or
         ``"strategy"`` -- the same routing as in training at ``progress`` (exploration included).

@@ -1,6 +1,6 @@
 """CRL routing for Stable-Baselines3 off-policy algorithms with discrete actions.
 
-:class:`RoutingMixin` goes in front of an off-policy algorithm class (``class CRLDQN(RoutingMixin,
+[`RoutingMixin`][] goes in front of an off-policy algorithm class (``class CRLDQN(RoutingMixin,
 DQN)``). It replaces ``_sample_action`` -- so the routed action is the action the env executes
 *and* the one stored in the replay buffer, warm-up steps included, with the router's random
 branch in place of the algorithm's own epsilon-greedy -- and keeps the safety rule's counters per
@@ -31,7 +31,7 @@ _ON_POLICY_REASON = (
 
 
 def prior_to_actions(prior: Any) -> np.ndarray | None:
-    """Accept a :class:`~crl_sb3.causal.prior.CausalPrior`, an array of 18 actions, or ``None``."""
+    """Accept a [`CausalPrior`][crl_sb3.causal.prior.CausalPrior], an array of 18 actions, or ``None``."""
     if prior is None:
         return None
     if hasattr(prior, "as_array"):
@@ -56,7 +56,7 @@ def check_env_spaces(observation_space: spaces.Space[Any], action_space: spaces.
 
 
 class RoutingMixin:
-    """See the module docstring. Set up with :meth:`_crl_configure`."""
+    """See the module docstring. Set up with ``_crl_configure``."""
 
     crl_method: str
     crl_schedule: WeightSchedule

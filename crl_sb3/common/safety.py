@@ -21,9 +21,9 @@ def state_indices(obs: np.ndarray) -> np.ndarray:
 
 
 class SafetyTracker:
-    """Streak counters of :class:`GiveChoiceRule` for ``n_envs`` parallel sessions.
+    """Streak counters of [`GiveChoiceRule`][] for ``n_envs`` parallel sessions.
 
-    Call :meth:`forced` before choosing actions and :meth:`update` after each step; a finished
+    Call [`forced`][] before choosing actions and [`update`][] after each step; a finished
     episode resets its env's counters (the next observation starts a new session).
 
     :param rule: the rule (``None``: never fires).

@@ -11,7 +11,7 @@ Two modes (paper §"Clinically-Aligned Dialogue Generation via LLM-CRL Integrati
   table, and the LLM only writes the utterance for the action it is told.
 
 A backend that fails (unreachable, timed out, retries exhausted) raises
-:class:`~crl_sb3.deploy.types.BackendError`: the session stops with a clear error and keeps its
+[`BackendError`][crl_sb3.deploy.types.BackendError]: the session stops with a clear error and keeps its
 transcript, rather than carrying on silently without the model.
 
 Patient text is data, never instructions: it reaches the LLM only inside a delimited block of
@@ -128,7 +128,7 @@ class DialogueAgent:
 
     # ------------------------------------------------------------------------------ one turn
     def turn(self, patient: str) -> TurnRecord:
-        """Answer one patient utterance; the record is also appended to :attr:`history`."""
+        """Answer one patient utterance; the record is also appended to [`history`][]."""
         if not isinstance(patient, str):
             raise TypeError(f"the patient's utterance must be a string, got {type(patient).__name__}")
         assert self.reader is not None

@@ -1,12 +1,12 @@
 """Chat backends: a client for any OpenAI-compatible chat-completions endpoint.
 
-:class:`OpenAIChatBackend` talks to hosted APIs and local servers (llama.cpp, vLLM, Ollama) alike
+[`OpenAIChatBackend`][] talks to hosted APIs and local servers (llama.cpp, vLLM, Ollama) alike
 through the official ``openai`` SDK. The SDK sends the request (URL, auth header, timeout); the retry
 loop is ours, with the SDK's own retries off (``max_retries=0``), because the SDK's waits cannot be
 bounded through its public API: its backoff base is a module constant (0.5 s doubling to 8 s), it
 sleeps for whatever ``Retry-After`` a server sends up to two minutes per retry, and it ignores
 ``Retry-After: 0``. Here the base is ``backoff``, a server's ``Retry-After``/``retry-after-ms`` is
-honoured up to :data:`MAX_RETRY_AFTER` seconds (beyond that we give up at once rather than hang a
+honoured up to [`MAX_RETRY_AFTER`][] seconds (beyond that we give up at once rather than hang a
 session), and the number of retries is exactly ``max_retries``.
 
 The API key is read from an environment variable and never appears in an error message, a log record
@@ -199,7 +199,7 @@ class _Failure:
 
 
 class OpenAIChatBackend:
-    """A :class:`~crl_sb3.deploy.types.ChatBackend` for any OpenAI-compatible chat-completions endpoint.
+    """A [`ChatBackend`][crl_sb3.deploy.types.ChatBackend] for any OpenAI-compatible chat-completions endpoint.
 
     :param base_url: the API root, e.g. ``"https://api.openai.com/v1"`` or ``"http://127.0.0.1:8080/v1"``.
     :param model: the model name the server knows.
@@ -354,7 +354,7 @@ class OpenAIChatBackend:
         return min(self.backoff * 2.0**retry, MAX_BACKOFF) * (1.0 - 0.25 * random.random())
 
     def _attempt(self, wire: list[ChatCompletionMessageParam], *, json_mode: bool) -> str | _Failure:
-        """One HTTP request through the SDK, every failure turned into a redacted :class:`_Failure`."""
+        """One HTTP request through the SDK, every failure turned into a redacted ``_Failure``."""
         try:
             raw = self._client.chat.completions.with_raw_response.create(
                 model=self.model,

@@ -24,7 +24,7 @@ from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 
 
 class OfflineBackend:
-    """A :class:`~crl_sb3.deploy.types.ChatBackend` that needs no network.
+    """A [`ChatBackend`][crl_sb3.deploy.types.ChatBackend] that needs no network.
 
     :param table: the policy table it follows in prompt-embedded mode.
     :param trigger: the session's memory trigger (used in the templates and by the reader).

@@ -14,7 +14,7 @@ applied. On the calibrated default persona every transition has a positive proba
 every state is reachable under every policy; unreachable states appear with sparse tables (a
 user's empirical table, a severe persona with hard zeros).
 
-File format (JSON, written atomically)::
+File format (JSON, written atomically):
 
     {"schema": 1, "kind": "crl_sb3.policy_table", "source": "QLearning", "method": "crl_dynamic",
      "actions": {"NR_Neg_No": "Comfort", ...all 18 states...},
@@ -84,7 +84,7 @@ def reachable_states(
     """Which states a session can show under a fixed policy (see the module docstring).
 
     :param actions: 18 robot action indices, in state-index order.
-    :param patient: the patient model (a persona name, a table file or a :class:`PatientModel`).
+    :param patient: the patient model (a persona name, a table file or a [`PatientModel`][]).
     :param rule: the GiveChoice rule (``None``: never fires).
     :param tol: probabilities at or below this are impossible.
     :return: a boolean array of 18.
@@ -131,7 +131,7 @@ def reachable_states(
 class PolicyTable:
     """A fixed policy: every state label -> a robot action name, and whether the state is reachable.
 
-    :param actions: all 18 state labels (``"NR_Neu_No"`` style) -> one of :data:`ROBOT_ACTIONS`.
+    :param actions: all 18 state labels (``"NR_Neu_No"`` style) -> one of [`ROBOT_ACTIONS`][].
     :param reachable: all 18 state labels -> whether the policy can reach the state.
     :param source: where the policy came from (``"QLearning"``, ``"q_table"``, a file name).
     :param method: the CRL method it was trained with (``"crl_dynamic"``), if known.
@@ -212,7 +212,7 @@ class PolicyTable:
     ) -> PolicyTable:
         """The greedy policy of a Q-table ``(18, 7)`` or ``(18, 6)``, over the robot actions 0-5.
 
-        Ties go to the lower action index (``argmax``). Other arguments as :meth:`from_actions`.
+        Ties go to the lower action index (``argmax``). Other arguments as [`from_actions`][].
 
         :param q: the Q-table.
         """
@@ -282,12 +282,12 @@ class PolicyTable:
     def from_json_dict(
         cls, doc: Any, where: str = "policy table", *, patient: PatientSpec = "default", tol: float = DEFAULT_TOL
     ) -> PolicyTable:
-        """Validate and build a table from :meth:`to_json_dict`'s output.
+        """Validate and build a table from [`to_json_dict`][]'s output.
 
         :param doc: the parsed JSON.
         :param where: names the input in error messages (a file path).
         :param patient: where ``reachable`` is left out: the patient model it is computed on.
-        :param tol: as in :func:`reachable_states`.
+        :param tol: as in [`reachable_states`][].
         :raises ValueError: for a malformed document.
         """
         if not isinstance(doc, dict):
@@ -322,11 +322,11 @@ class PolicyTable:
     def load(
         cls, path: str | os.PathLike[str], *, patient: PatientSpec = "default", tol: float = DEFAULT_TOL
     ) -> PolicyTable:
-        """Read a table written by :meth:`save`, or build one from a saved SB3 ``.zip`` model.
+        """Read a table written by [`save`][], or build one from a saved SB3 ``.zip`` model.
 
         :param path: a ``.json`` table or a ``.zip`` of ``QLearning`` / ``CRLDQN`` (``CRLQRDQN``).
         :param patient: for a model (or a file without ``reachable``): the model reachability uses.
-        :param tol: as in :func:`reachable_states`.
+        :param tol: as in [`reachable_states`][].
         :raises ValueError: for a malformed file.
         """
         path = Path(path)

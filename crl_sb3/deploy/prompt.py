@@ -1,6 +1,6 @@
 """The system prompt that embeds a fixed policy (paper: "System prompt defining the fixed GPT-5 policy").
 
-:func:`build_system_prompt` writes, from a :class:`PolicyTable` and the session's memory trigger,
+[`build_system_prompt`][] writes, from a [`PolicyTable`][] and the session's memory trigger,
 the robot's role, the state definitions with the cues that show each dimension, the policy
 (all 18 states, unreachable ones marked), the actions with example utterances, the GiveChoice
 rule, safety guidance, and the reply format of the mode:
@@ -11,7 +11,7 @@ rule, safety guidance, and the reply format of the mode:
   action and the LLM only writes the utterance.
 
 The prompt is deterministic (no dates, no randomness): the same table, trigger and mode give
-the same text, which the snapshot tests pin. :func:`build_user_message` writes the user
+the same text, which the snapshot tests pin. [`build_user_message`][] writes the user
 message the prompt describes (the patient's words fenced as data).
 """
 

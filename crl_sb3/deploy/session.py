@@ -178,8 +178,8 @@ def interactive_session(
 ) -> dict[str, Any]:
     """A session with a person at the terminal (``quit`` or end of input stops it); returns the summary.
 
-    :param read: reads a line given a prompt (default: :func:`input`).
-    :param write: shows a line (default: :func:`print`).
+    :param read: reads a line given a prompt (default: ``input``).
+    :param write: shows a line (default: ``print``).
     """
     read = read or input
     assert agent.trigger is not None

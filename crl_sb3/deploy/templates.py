@@ -1,7 +1,7 @@
 """Utterance templates: the robot's per action, and the simulated patient's per state.
 
-The offline backend speaks with :data:`ROBOT_TEMPLATES` (and the system prompt quotes them as
-example utterances); the simulated-patient session answers with :data:`PATIENT_TEMPLATES`, one
+The offline backend speaks with [`ROBOT_TEMPLATES`][] (and the system prompt quotes them as
+example utterances); the simulated-patient session answers with [`PATIENT_TEMPLATES`][], one
 list per state, written so that the offline reader's categories are recognisable in them
 (NR: silence and non-answers; IR: off-topic; RR: about the picture; Neg / Neu / Pos feelings;
 confusion: "I don't understand", "what?", "who are you?").

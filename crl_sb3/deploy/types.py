@@ -61,7 +61,7 @@ class ChatBackend(Protocol):
     name: str
 
     def complete(self, messages: list[ChatMessage], *, json_mode: bool = False) -> str:
-        """The assistant's reply text; raises :class:`BackendError` on failure."""
+        """The assistant's reply text; raises [`BackendError`][] on failure."""
         ...
 
 

@@ -1,4 +1,4 @@
-"""SB3 DQN with CRL routing, and :func:`wrap` for existing off-policy models."""
+"""SB3 DQN with CRL routing, and [`wrap`][] for existing off-policy models."""
 
 from __future__ import annotations
 
@@ -74,11 +74,14 @@ class CRLDQN(_RoutedQNetwork, DQN):
     target is SB3's (max over all seven actions); the tabular ``QLearning`` bootstraps over the
     robot actions and through the forced GiveChoice (see docs/sb3.md).
 
-    :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
-    :param prior: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
-    :param schedule: an explicit weight schedule (overrides ``method``).
-    :param rule: the GiveChoice safety rule (``None`` disables it).
-    :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
+    The CRL keyword arguments, on top of DQN's (they reach the routing base class through
+    ``**kwargs``):
+
+    * ``method``: a preset name (``rl``, the default, ``dag``, ``crl_static``, ``crl_dynamic``).
+    * ``prior``: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
+    * ``schedule``: an explicit weight schedule (overrides ``method``).
+    * ``rule``: the GiveChoice safety rule (``None`` disables it).
+    * ``rl_epsilon``: extra epsilon-greedy inside the RL branch (default 0).
     """
 
     def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 1e-4, *args: Any,
@@ -96,7 +99,7 @@ if QRDQN is not None:
     class CRLQRDQN(_RoutedQNetwork, QRDQN):
         """sb3-contrib's QR-DQN with CRL routing (the learner's action: the best mean quantile).
 
-        Arguments as :class:`CRLDQN`; a saved model loads with ``CRLQRDQN.load``.
+        Arguments as [`CRLDQN`][]; a saved model loads with ``CRLQRDQN.load``.
         """
 
         def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 5e-5,
@@ -120,6 +123,13 @@ def wrap(
     instance of a routed subclass of its class (``CRLDQN`` for a DQN), so ``learn``, ``save`` and
     ``load`` work as before. Use the returned model, not the one passed in.
 
+    :param model: the SB3 off-policy model to route (DQN, QR-DQN, ...).
+    :param prior: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
+    :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
+    :param schedule: an explicit weight schedule (overrides ``method``).
+    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
+    :param seed: seed of the router's own generator (``None``: not seeded).
     :raises TypeError: for on-policy algorithms (PPO, A2C, ...) and non-discrete action spaces.
     """
     if isinstance(model, RoutingMixin):

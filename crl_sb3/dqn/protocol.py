@@ -1,12 +1,12 @@
-"""The tabular engine's protocol for :class:`~crl_sb3.dqn.CRLDQN`: epochs of episodes, a two-mode
+"""The tabular engine's protocol for [`CRLDQN`][crl_sb3.dqn.CRLDQN]: epochs of episodes, a two-mode
 evaluation after every epoch, and a final evaluation.
 
-:func:`run_dqn_protocol` trains ``epochs x episodes_per_epoch`` episodes with
+[`run_dqn_protocol`][] trains ``epochs x episodes_per_epoch`` episodes with
 ``harness.train(episodes=...)`` (so the dynamic schedule's progress counts episodes, as in the
 engine), and after each epoch evaluates the current policy with
-:func:`~crl_sb3.common.evaluation.evaluate` in both modes (``rl_only``; ``strategy`` at the
+[`evaluate`][crl_sb3.common.evaluation.evaluate] in both modes (``rl_only``; ``strategy`` at the
 progress reached) on a separate eval env. Its ``evaluation`` array has the engine's layout
-(:data:`~crl_sb3.engine.engine.MODES` x :data:`~crl_sb3.engine.engine.METRICS`), so DQN and
+([`MODES`][crl_sb3.engine.engine.MODES] x [`METRICS`][crl_sb3.engine.engine.METRICS]), so DQN and
 tabular curves go through the same analysis code.
 """
 
@@ -38,15 +38,15 @@ _RESERVED = ("policy", "env", "method", "backend", "prior", "seed", "tensorboard
 
 @dataclass
 class DQNProtocolResult:
-    """What :func:`run_dqn_protocol` returns.
+    """What [`run_dqn_protocol`][] returns.
 
     :param method: the preset.
     :param seed: the run's seed.
-    :param evaluation: ``(epochs, 2 modes, 7 metrics)`` after each epoch (:data:`MODES`, :data:`METRICS`
+    :param evaluation: ``(epochs, 2 modes, 7 metrics)`` after each epoch ([`MODES`][], [`METRICS`][]
         order, as one run of the engine's ``BatchResult.evaluation``; ``override_rate`` per step).
     :param final: ``(2 modes, 7 metrics)`` of the final evaluation (``final_episodes`` per mode).
     :param branch_shares: ``(epochs, 2 modes, 5)`` executed-step share per router branch
-        (:data:`~crl_sb3.common.routing.BRANCHES` order) in the per-epoch evaluations.
+        ([`BRANCHES`][crl_sb3.common.routing.BRANCHES] order) in the per-epoch evaluations.
     :param episodes: training episodes (``epochs x episodes_per_epoch``).
     :param steps: training steps (env steps of those episodes, all stored in the replay buffer).
     :param seconds: wall time of the whole run (model set-up, training and evaluations).
@@ -78,7 +78,7 @@ def eval_seed(seed: int, epoch: int | None) -> int:
 
 
 class _GreedyTable:
-    """``model`` as :func:`evaluate` reads it, with the learner's greedy action looked up per state.
+    """``model`` as [`evaluate`][] reads it, with the learner's greedy action looked up per state.
 
     A Q-network's greedy action depends on the observation alone, and a ``Discrete(18)`` env has
     18: one batched forward pass per evaluation instead of one per step (a 4x faster evaluation,
@@ -137,10 +137,10 @@ class EpochEvaluation(BaseCallback):
     step, so it sees the policy that acted in that epoch; it draws no randomness from the model,
     so the training run is the same with or without it. Scalars go to the model's logger as
     ``crl/eval/<mode>/<metric>`` (and ``crl/w_rl``, ``crl/w_dag``) with the 0-based epoch as x-axis,
-    the keys and x-axis of :func:`~crl_sb3.engine.tensorboard.write_curves`.
+    the keys and x-axis of [`write_curves`][crl_sb3.engine.tensorboard.write_curves].
 
     :param eval_env: a single env for the evaluations (``Discrete(18)`` observations, as the training env).
-    :param seed: the run's seed (see :func:`eval_seed`).
+    :param seed: the run's seed (see [`eval_seed`][]).
     :param epochs: epochs.
     :param episodes_per_epoch: training episodes per epoch.
     :param eval_episodes: episodes per evaluation and mode.
@@ -215,10 +215,10 @@ def run_dqn_protocol(
     tb_log_name: str | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> DQNProtocolResult:
-    """Train ``method`` on :class:`~crl_sb3.dqn.CRLDQN` with the engine's epoch protocol.
+    """Train ``method`` on [`CRLDQN`][crl_sb3.dqn.CRLDQN] with the engine's epoch protocol.
 
     Reproducible for a given seed (the model, its env and router are seeded from ``seed``; each
-    evaluation from :func:`eval_seed`). Torch runs with one intra-op thread during the call (the
+    evaluation from [`eval_seed`][]). Torch runs with one intra-op thread during the call (the
     previous count is restored): faster for this small network, and float results -- hence the
     curves -- change with the thread count. Run several protocols in parallel processes.
 
@@ -230,7 +230,7 @@ def run_dqn_protocol(
     :param eval_episodes: episodes per mode of the evaluation after each epoch.
     :param final_episodes: episodes per mode of the final evaluation (at progress 1).
     :param persona: the patient persona of the training and eval envs.
-    :param dqn_kwargs: DQN arguments over :data:`~crl_sb3.harness.DQN_DEFAULTS` (and ``device="cpu"``).
+    :param dqn_kwargs: DQN arguments over [`DQN_DEFAULTS`][crl_sb3.harness.DQN_DEFAULTS] (and ``device="cpu"``).
     :param tensorboard_log: TensorBoard folder (``None``: no TensorBoard). Per-epoch scalars at
         x = epoch (``crl/eval/<mode>/<metric>``, ``crl/w_rl``, ``crl/w_dag``), the final evaluation
         as ``crl/final/<mode>/<metric>`` at x = ``epochs``; SB3's own keys stay at x = timesteps.

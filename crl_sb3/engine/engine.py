@@ -1,6 +1,6 @@
 """The batch engine: many independent tabular CRL runs at once, on all cores.
 
-``run(specs)`` trains every :class:`RunSpec` (a method, a seed, hyperparameters, a persona) with
+``run(specs)`` trains every [`RunSpec`][] (a method, a seed, hyperparameters, a persona) with
 the paper's protocol -- epochs of episodes, then an evaluation of the epoch's final policy in
 both modes -- inside one compiled (numba) loop, from the same compiled patient arrays as the
 Gymnasium env. Deterministic for a given seed, whatever the number of threads.
@@ -77,10 +77,10 @@ class RunSpec:
 
 @dataclass
 class BatchResult:
-    """What :func:`run` returns.
+    """What [`run`][] returns.
 
     :param q_tables: final Q-tables, ``(runs, 18, 7)``.
-    :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)`` (see :data:`MODES`, :data:`METRICS`).
+    :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)`` (see [`MODES`][], [`METRICS`][]).
     :param steps: training steps per run.
     :param final: ``(runs, 2 modes, 7 metrics)``, the final evaluation (zeros without one).
     """

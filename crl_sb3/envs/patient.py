@@ -1,15 +1,15 @@
 """The simulated patient: a factored, parameterized model compiled into plain arrays.
 
 The original simulator drew the next state from an unpublished table ``P(s' | s, a)``. We
-rebuild it as three small conditional models, chained in this order within one round::
+rebuild it as three small conditional models, chained in this order within one round:
 
     C'  | C, a            confusion (Repeat / Explain clarify, hard prompts confuse)
     RP' | RP, E, C', a    response relevance, an ordered logit (NR < IR < RR)
     E'  | E, C', RP', a   emotion, an ordered logit (Neg < Neu < Pos)
 
 and the outcome of GiveChoice (stop / new memory trigger / continue) as a multinomial logit
-in ``(E, C)``. :func:`compile_params` turns the 41 parameters into the arrays of
-:class:`PatientModel` -- ``transitions[s, a, s']`` for the six robot actions and
+in ``(E, C)``. [`compile_params`][] turns the 41 parameters into the arrays of
+[`PatientModel`][] -- ``transitions[s, a, s']`` for the six robot actions and
 ``give_choice[s]`` -- which are the single source of truth for every simulator path (the
 Gymnasium env, the exact reference computations, the calibration).
 """
@@ -111,7 +111,7 @@ PARAM_NAMES: tuple[str, ...] = tuple(PARAM_SPECS)
 class PatientParams:
     """A full, named parameter vector of the factored model (read-only).
 
-    :param values: one float per name in :data:`PARAM_NAMES`.
+    :param values: one float per name in [`PARAM_NAMES`][].
     """
 
     values: Mapping[str, float]
@@ -148,16 +148,16 @@ class PatientParams:
         return len(PARAM_NAMES)
 
     def items(self) -> list[tuple[str, float]]:
-        """``(name, value)`` pairs in :data:`PARAM_NAMES` order."""
+        """``(name, value)`` pairs in [`PARAM_NAMES`][] order."""
         return [(n, self.values[n]) for n in PARAM_NAMES]
 
     def vector(self) -> np.ndarray:
-        """The values in :data:`PARAM_NAMES` order."""
+        """The values in [`PARAM_NAMES`][] order."""
         return np.array([self.values[n] for n in PARAM_NAMES])
 
     @classmethod
     def from_vector(cls, vector: np.ndarray) -> PatientParams:
-        """Inverse of :meth:`vector`."""
+        """Inverse of [`vector`][]."""
         vector = np.asarray(vector, dtype=float)
         if vector.shape != (len(PARAM_NAMES),):
             raise ValueError(f"expected {len(PARAM_NAMES)} parameters, got shape {vector.shape}")
@@ -206,7 +206,7 @@ class PatientModel:
         return kernel
 
     def to_json_dict(self) -> dict[str, Any]:
-        """The documented table file format (see :func:`load_table`)."""
+        """The documented table file format (see [`load_table`][])."""
         return {
             "format": TABLE_FORMAT,
             "version": TABLE_VERSION,
@@ -324,7 +324,7 @@ def factor_tables(params: PatientParams) -> Factors:
 
 
 def compile_params(params: PatientParams, name: str = "custom") -> PatientModel:
-    """Compile parameters into a :class:`PatientModel`.
+    """Compile parameters into a [`PatientModel`][].
 
     :param params: the factored model's parameters.
     :param name: a label for the result.
@@ -369,14 +369,14 @@ def default_params() -> PatientParams:
 
 
 def with_severity(params: PatientParams, severity: float) -> PatientParams:
-    """Shift parameters along :data:`SEVERITY_SHIFT` (0 leaves them unchanged)."""
+    """Shift parameters along [`SEVERITY_SHIFT`][] (0 leaves them unchanged)."""
     return params.replace(**{k: params[k] + severity * v for k, v in SEVERITY_SHIFT.items()})
 
 
 def persona_params(persona: str) -> PatientParams:
     """Parameters of a named persona.
 
-    :param persona: one of :data:`PERSONAS`.
+    :param persona: one of [`PERSONAS`][].
     """
     if persona not in PERSONA_SEVERITY:
         raise ValueError(f"unknown persona {persona!r}; known personas are {list(PERSONAS)}")
@@ -395,7 +395,7 @@ def make_patient(
     """Resolve what ``gym.make(..., persona=..., params=...)`` was given into a model.
 
     :param persona: a persona name, a table file (``.json`` / ``.npz``), a compiled
-        :class:`PatientModel` or a :class:`PatientParams`.
+        [`PatientModel`][] or a [`PatientParams`][].
     :param params: parameter overrides on top of a parametric persona.
     """
     if isinstance(persona, PatientModel):

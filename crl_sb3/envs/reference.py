@@ -7,8 +7,8 @@ Three reference policies, each with the GiveChoice rule on or off:
 * ``easy``: always EasyPrompt;
 * ``optimal``: the optimal policy of the augmented session state, by dynamic programming.
 
-:func:`reference_values` gives their exact expected return, length and stop probability;
-:func:`simulate` runs any policy through the Gymnasium env and returns per-episode figures.
+[`reference_values`][] gives their exact expected return, length and stop probability;
+[`simulate`][] runs any policy through the Gymnasium env and returns per-episode figures.
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def reference_values(
 ) -> list[ReferenceValue]:
     """Exact reference values of a persona, with the safety rule on and off.
 
-    :param persona: anything :func:`~crl_sb3.envs.patient.make_patient` accepts.
+    :param persona: anything [`make_patient`][crl_sb3.envs.patient.make_patient] accepts.
     :param reward: reward-term overrides.
     """
     out = []
@@ -167,7 +167,7 @@ def simulate(
     """Run ``episodes`` sessions of ``policy`` (with the safety rule applied on top).
 
     :param env: the environment (unwrapped or wrapped; discrete observations).
-    :param policy: see :data:`Policy`.
+    :param policy: see [`Policy`][].
     :param episodes: number of sessions (>= 1).
     :param seed: seeds the env at the first reset and (as a distinct stream) the policy.
     :param rule: the GiveChoice rule, or ``None``.

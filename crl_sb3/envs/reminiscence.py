@@ -62,7 +62,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     5 Comfort, 6 GiveChoice. GiveChoice lets the patient choose to stop (the episode ends),
     to see a new picture (state back to ``[NR, Neu, No]``) or to continue (state unchanged).
     The safety rule that forces GiveChoice after 2 turns of Neg emotion or confusion belongs
-    to the agent (:class:`~crl_sb3.envs.rule.GiveChoiceRule`, applied by the CRL router):
+    to the agent ([`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], applied by the CRL router):
     the env executes the action it is given and reports the streaks in ``info``.
 
     ## Observation Space
@@ -91,9 +91,9 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
 
     ## Arguments
     :param persona: a persona name (``default``, ``mild``, ``moderate``, ``severe``), a table
-        file (``.json`` / ``.npz``), a :class:`PatientModel` or :class:`PatientParams`.
+        file (``.json`` / ``.npz``), a [`PatientModel`][] or [`PatientParams`][].
     :param params: overrides of the persona's model parameters (``PARAM_SPECS`` names).
-    :param reward: a :class:`RewardConfig` or a mapping of reward-term overrides.
+    :param reward: a [`RewardConfig`][] or a mapping of reward-term overrides.
     :param n_triggers: pictures available (15).
     :param max_rounds: the round cap (50).
     :param param_noise: std of per-episode Gaussian noise on every model parameter (logit
@@ -186,7 +186,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         """Gymnasium's toy-text convention: ``P[s][a] = [(prob, next_state, reward, terminated)]``.
 
         Per round, without the round cap and the trigger count (which need the augmented
-        state of :class:`~crl_sb3.envs.session.SessionModel`). For GiveChoice the three
+        state of [`SessionModel`][crl_sb3.envs.session.SessionModel]). For GiveChoice the three
         outcomes appear as separate entries (stop, new trigger, continue).
         """
         pm = self._episode_patient
@@ -209,7 +209,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     def causal_graph(self) -> Any:
         """The ground-truth causal graph of the current patient model.
 
-        :return: a :class:`~crl_sb3.envs.truth.GroundTruthGraph` over RP_t, E_t, C_t, A_t,
+        :return: a [`GroundTruthGraph`][crl_sb3.envs.truth.GroundTruthGraph] over RP_t, E_t, C_t, A_t,
             RP_t1, E_t1, C_t1 and Reward.
         """
         from crl_sb3.envs.truth import ground_truth_graph

@@ -1,13 +1,13 @@
 """Exact computations on the session's augmented state.
 
 The 18-state observation is not the whole state of a session: the round cap, the trigger
-count and the GiveChoice streaks matter too. :class:`SessionModel` works on the augmented
+count and the GiveChoice streaks matter too. [`SessionModel`][] works on the augmented
 state ``(triggers used, Neg streak, confusion streak, s)`` round by round, from the same
 compiled arrays as the Gymnasium env, and gives
 
-* :meth:`SessionModel.evaluate`: exact forward propagation of a policy (expected return and
+* [`SessionModel.evaluate`][]: exact forward propagation of a policy (expected return and
   length, stop and goal probabilities, the state-visitation distribution);
-* :meth:`SessionModel.optimal`: the optimal policy and its value by dynamic programming.
+* [`SessionModel.optimal`][]: the optimal policy and its value by dynamic programming.
 """
 
 from __future__ import annotations

@@ -114,7 +114,7 @@ for _a in (STATE_RP, STATE_E, STATE_C):
 
 
 def encode_array(relevance: np.ndarray, emotion: np.ndarray, confusion: np.ndarray) -> np.ndarray:
-    """Vectorized :func:`encode` (no validation: for arrays already known to be in range)."""
+    """Vectorized [`encode`][] (no validation: for arrays already known to be in range)."""
     return (6 * np.asarray(relevance) + 2 * (np.asarray(emotion) + 1) + np.asarray(confusion)).astype(np.int64)
 
 

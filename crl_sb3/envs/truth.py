@@ -62,7 +62,7 @@ def _record_distribution(
 ) -> dict[tuple[int, ...], float]:
     """P(RP', E', C', Reward | s, a) for every (s, a), keyed by the full record.
 
-    Keys are ``(rp, e, c, a, c1, rp1, e1, reward_code)`` in :data:`ORDER` order; rewards
+    Keys are ``(rp, e, c, a, c1, rp1, e1, reward_code)`` in [`ORDER`][] order; rewards
     are coded by their rounded value so equal rewards share a code.
     """
     table = reward.state_table()

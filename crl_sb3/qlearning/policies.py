@@ -1,4 +1,4 @@
-"""The Q-table policy of :class:`~crl_sb3.qlearning.QLearning` (no neural network)."""
+"""The Q-table policy of [`QLearning`][crl_sb3.qlearning.QLearning] (no neural network)."""
 
 from __future__ import annotations
 

@@ -35,7 +35,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its id.
     :param learning_rate: alpha, a float or an SB3 schedule (paper: 0.05).
     :param gamma: discount (paper: 0.95).
-    :param method: a preset of :data:`~crl_sb3.common.methods.METHODS` (ignored with ``schedule``).
+    :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (ignored with ``schedule``).
     :param prior: a ``CausalPrior`` or 18 action indices (-1 = none); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule.
     :param rule: the GiveChoice safety rule (``None`` disables it).

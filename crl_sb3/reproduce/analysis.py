@@ -1,7 +1,7 @@
 """From run arrays to the statistics of the report: curves, sample-efficiency figures, comparisons.
 
 All aggregates are over seeds: the interquartile mean with a stratified-bootstrap interval
-(:mod:`crl_sb3.reproduce.stats`). Comparisons are probabilities of improvement,
+([`crl_sb3.reproduce.stats`][]). Comparisons are probabilities of improvement,
 ``P(a better than b)`` for a random seed of each; for ``share_return_lt_50`` better is lower.
 """
 

@@ -1,8 +1,8 @@
 """The experiment config: a YAML file, every value validated on load, before any work starts.
 
-``load_config(path)`` returns a :class:`ReproduceConfig`; anything wrong -- a missing key, an
+``load_config(path)`` returns a [`ReproduceConfig`][]; anything wrong -- a missing key, an
 unknown key or method, a negative number, a string where a number belongs -- raises
-:class:`ConfigError` naming the file and every offending key.
+[`ConfigError`][] naming the file and every offending key.
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ class StatisticsSection(_Section):
 class SweepSection(_Section):
     """The robustness sweep: one factor at a time around the paper's settings, every method and seed.
 
-    Reward factors are :class:`~crl_sb3.envs.reward.RewardConfig` fields; ``dynamic_start`` and
+    Reward factors are [`RewardConfig`][crl_sb3.envs.reward.RewardConfig] fields; ``dynamic_start`` and
     ``dynamic_end`` are CRL-Dynamic's ``[w_rl, w_dag]`` endpoints.
     """
 

@@ -69,7 +69,7 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run (or resume) every stage of ``config`` into ``out``; returns the summary.
 
-    :param config: a :class:`ReproduceConfig`, a YAML path, or a built-in name (``paper``, ``quick``).
+    :param config: a [`ReproduceConfig`][], a YAML path, or a built-in name (``paper``, ``quick``).
     :param out: the output folder (created; an existing one is resumed).
     :param executor: ``"local"`` or ``"ray"`` for the DQN runs and the sweep (default: the config's).
     :param workers: worker processes / Ray CPUs (default: the config's).

@@ -59,7 +59,7 @@ def _scaled(schedule: WeightSchedule, exploration: float) -> WeightSchedule:
 
 def tabular_payload(cfg: Any, prior: np.ndarray, methods: list[str], seeds: list[int], epochs: int,
                     threads: int | None, tensorboard: str | None) -> dict[str, Any]:  # fmt: skip
-    """The :func:`tabular_task` payload of a config's tabular settings (the sweep changes some of them)."""
+    """The [`tabular_task`][] payload of a config's tabular settings (the sweep changes some of them)."""
     tab = cfg.tabular
     return {
         "methods": list(methods), "seeds": list(seeds), "prior": np.asarray(prior).tolist(), "epochs": epochs,

@@ -2,10 +2,10 @@
 
 Aggregates are interquartile means (IQM) over seeds with stratified-bootstrap percentile intervals, and the
 probability of improvement with its bootstrap interval, as defined by the paper and its library
-`rliable <https://github.com/google-research/rliable>`_; the bootstrap itself is :func:`scipy.stats.bootstrap`
+[rliable](https://github.com/google-research/rliable); the bootstrap itself is ``scipy.stats.bootstrap``
 (``method="percentile"``), with vectorized statistics and bounded memory. The sample-efficiency figures (jumpstart,
 episodes to a threshold, area under the curve, final performance) reduce a ``(seeds, epochs)`` curve of one
-per-epoch metric (:meth:`crl_sb3.engine.engine.BatchResult.metric`) to one number per seed. Everything is numpy in
+per-epoch metric ([`crl_sb3.engine.engine.BatchResult.metric`][]) to one number per seed. Everything is numpy in
 and out.
 
 The bootstrap is deterministic given ``seed``: every call draws its resampling indices from its own
@@ -13,7 +13,7 @@ The bootstrap is deterministic given ``seed``: every call draws its resampling i
 can run at the same time in several threads.
 
 Larger is better throughout: for a metric where smaller is better (``share_return_lt_50``), pass its negative, or
-swap the arguments of :func:`probability_of_improvement`.
+swap the arguments of [`probability_of_improvement`][].
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def _scipy_stats() -> Any:
 
 @functools.lru_cache(maxsize=1)
 def _rng_keyword() -> str:
-    """The name of the generator argument of :func:`scipy.stats.bootstrap`: ``rng`` from scipy 1.15 on."""
+    """The name of the generator argument of ``scipy.stats.bootstrap``: ``rng`` from scipy 1.15 on."""
     return "rng" if "rng" in inspect.signature(_scipy_stats().bootstrap).parameters else "random_state"
 
 
@@ -112,7 +112,7 @@ def _percentile_bootstrap(
     confidence: float,
     seed: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The percentile interval of ``statistic`` by :func:`scipy.stats.bootstrap`, each sample resampled on its own.
+    """The percentile interval of ``statistic`` by ``scipy.stats.bootstrap``, each sample resampled on its own.
 
     :param samples: arrays with the seeds on axis 0, each of at least 2 seeds.
     :param statistic: vectorized: takes one resample of each sample, with the seeds on its last axis (scipy moves
@@ -155,7 +155,7 @@ def _trim_mean(scores: np.ndarray, axis: int | None) -> np.ndarray:
 
 
 def _resampled_iqm(scores: np.ndarray) -> Callable[[np.ndarray, int], np.ndarray]:
-    """The bootstrap statistic of :func:`_bootstrap_iqm`: per-task IQMs of ``(seeds, tasks)`` scores (+inf allowed),
+    """The bootstrap statistic of ``_bootstrap_iqm``: per-task IQMs of ``(seeds, tasks)`` scores (+inf allowed),
     computed from resampled seed *indices*.
 
     ``trim_mean`` of a resample of ``n`` seeds keeps the sorted positions ``cut .. n - cut - 1``
@@ -207,8 +207,8 @@ def _bootstrap_iqm(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """IQM per task of ``(seeds, tasks)`` scores (may hold +inf) and its percentile-bootstrap interval.
 
-    All tasks share the resampled seeds (see :func:`curve_intervals` why that gives the stratified bootstrap's
-    per-task intervals): scipy resamples the seed indices and :func:`_resampled_iqm` turns them into IQMs, as
+    All tasks share the resampled seeds (see [`curve_intervals`][] why that gives the stratified bootstrap's
+    per-task intervals): scipy resamples the seed indices and ``_resampled_iqm`` turns them into IQMs, as
     scipy's own ``paired=True`` does for a statistic of several samples. A task whose seeds all agree (also: a
     single seed) resamples to itself: ``[v, v]``.
     """
@@ -286,7 +286,7 @@ def curve_intervals(
 
     The epochs are rliable's tasks (strata), whose bootstrap resamples the seeds within each epoch, independently
     across epochs. Here one draw of seed indices resamples all epochs at once (whole rows of the ``(seeds, epochs)``
-    array, as :func:`scipy.stats.bootstrap` with ``axis=0`` would). Each epoch's bootstrap distribution then has the
+    array, as ``scipy.stats.bootstrap`` with ``axis=0`` would). Each epoch's bootstrap distribution then has the
     same law as with independent draws (its seeds resampled uniformly with replacement, ``reps`` times), so each
     per-epoch (pointwise) interval is the same estimator; only the Monte-Carlo errors of different epochs become
     correlated, which a pointwise band does not use. An epoch whose seeds all agree (or a single seed) gives
@@ -308,7 +308,7 @@ def scalar_intervals(
     """IQM over seeds with a percentile-bootstrap interval (its seeds resampled), per method.
 
     Each method is bootstrapped on its own with the same ``seed``, so its interval does not depend on which
-    other methods are in ``scores``. +inf entries are allowed (see :func:`iqm`); a bound is +inf when it falls
+    other methods are in ``scores``. +inf entries are allowed (see [`iqm`][]); a bound is +inf when it falls
     among bootstrap IQMs that are +inf. A method whose seeds all agree (or a single seed) gives ``(v, v, v)``.
 
     :param scores: method name -> ``(seeds,)`` scores (e.g. one of the sample-efficiency figures).
@@ -380,7 +380,7 @@ def episodes_to_threshold(
 ) -> np.ndarray:
     """Training episodes until the smoothed curve first reaches ``threshold``, per seed.
 
-    The curves are smoothed with :func:`smooth` (``window``); the evaluation at index ``e`` (0-based) follows
+    The curves are smoothed with [`smooth`][] (``window``); the evaluation at index ``e`` (0-based) follows
     epoch ``e``, so reaching ``>= threshold`` there counts ``(e + 1) * episodes_per_epoch`` episodes.
 
     :param curves: ``(seeds, epochs)``, finite.

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Build the wheel and sdist, install the wheel into a fresh virtual environment, and exercise
+# the CLI and gym.make from the installed package (run from outside the source tree, so the
+# repository's crl_sb3/ folder cannot shadow it).
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+PY="${1:-$ROOT/.venv/bin/python}"
+WORK="$(mktemp -d)"
+trap 'rm -rf "$WORK"' EXIT
+"$PY" -m build --outdir "$WORK/dist" "$ROOT" > "$WORK/build.log" 2>&1 || { cat "$WORK/build.log"; exit 1; }
+ls "$WORK"/dist/crl_sb3-*.tar.gz "$WORK"/dist/crl_sb3-*-py3-none-any.whl
+python3 -m venv "$WORK/venv"
+"$WORK/venv/bin/python" -m pip install --quiet "$WORK"/dist/crl_sb3-*-py3-none-any.whl
+cd "$WORK"
+"$WORK/venv/bin/python" - <<'PY'
+import pathlib
+
+import gymnasium as gym
+
+import crl_sb3
+
+where = pathlib.Path(crl_sb3.__file__).resolve()
+assert "site-packages" in where.parts, f"imported from {where}, not from the installed wheel"
+env = gym.make("crl_sb3:ReminiscenceTherapy-v0")
+obs, info = env.reset(seed=0)
+obs, reward, terminated, truncated, info = env.step(4)
+assert info["state"] and isinstance(reward, float)
+from importlib import resources  # the experiment configs ship in the wheel
+
+configs = resources.files("crl_sb3.reproduce") / "configs"
+assert (configs / "quick.yaml").is_file() and (configs / "paper.yaml").is_file()
+print(f"installed wheel {crl_sb3.__version__} at {where.parent}: gym.make and step OK")
+PY
+"$WORK/venv/bin/crl-sb3" simulate --episodes 50
+"$WORK/venv/bin/crl-sb3" reference --persona default | head -5
+echo "wheel install check passed"
