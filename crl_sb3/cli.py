@@ -421,6 +421,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: the extra that brings what each command imports beyond the core
+COMMAND_EXTRAS = {"discover": "causal", "override": "causal", "train": "sb3,engine,causal", "reproduce": "reproduce",
+                  "policy": "deploy,engine", "chat": "deploy,engine", "calibration": "calibrate"}  # fmt: skip
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``crl-sb3``."""
     parser = build_parser()
@@ -442,6 +447,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
     try:
         return int(args.func(args))
+    except ModuleNotFoundError as exc:  # an optional dependency of this command is missing
+        extra = COMMAND_EXTRAS.get(args.command, "dev")
+        package = (exc.name or "a package").split(".")[0]
+        print(f"crl-sb3: error: `crl-sb3 {args.command}` needs {package!r}, which is not installed: "
+              f"pip install 'crl-sb3[{extra}]'", file=sys.stderr)  # fmt: skip
+        return 2
     except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses
         print(f"crl-sb3: error: {exc}", file=sys.stderr)
         return 2

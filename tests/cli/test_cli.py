@@ -72,3 +72,15 @@ def test_train_uses_the_compiled_engine_for_tabular_runs(tmp_path, capsys):
     assert QLearning.load(tmp_path / "q.zip").q_table.any()
     assert main(["train", "--method", "rl", "--timesteps", "100"]) == 2  # a step budget needs --engine sb3
     assert "counts epochs" in capsys.readouterr().err
+
+
+def test_a_missing_optional_dependency_names_the_extra_to_install(capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "vaderSentiment", None)  # as if the deploy extra were absent
+    monkeypatch.setitem(sys.modules, "vaderSentiment.vaderSentiment", None)
+    for name in [m for m in sys.modules if m.startswith("crl_sb3.deploy")]:
+        monkeypatch.delitem(sys.modules, name)
+    assert main(["chat", "--simulate", "--policy", "missing.json"]) == 2
+    err = capsys.readouterr().err
+    assert "`crl-sb3 chat` needs 'vaderSentiment'" in err and "pip install 'crl-sb3[deploy,engine]'" in err
