@@ -104,6 +104,7 @@ def test_tensorboard_curves_match_the_run_arrays(quick_run):
     assert len(dqn_runs) == 8
 
 
+@pytest.mark.slow  # ~20 s: redraws every figure (CI runs it: make test)
 def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
     stamps = {p: p.stat().st_mtime_ns for p in (quick_run / "runs").rglob("*.npz")}
     stamps[quick_run / "causal" / "dataset.parquet"] = (quick_run / "causal" / "dataset.parquet").stat().st_mtime_ns
@@ -155,6 +156,7 @@ def test_a_killed_run_resumes_to_the_same_results(tmp_path, tiny_config):
     assert ja["claims"] == jb["claims"]
 
 
+@pytest.mark.slow  # ~20 s: three pipeline runs (CI runs it: make test)
 def test_a_damaged_or_stale_unit_is_recomputed(tmp_path, tiny_config):
     import yaml
 
