@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import build_system_prompt, build_user_message
@@ -49,18 +49,11 @@ class LLMReply(BaseModel):
     action: str
     utterance: str
 
-    @field_validator("state")
+    @field_validator("state", "action")
     @classmethod
-    def _state(cls, v: str) -> str:
-        if v not in STATE_LABELS:
-            raise ValueError(f"unknown state {v!r}")
-        return v
-
-    @field_validator("action")
-    @classmethod
-    def _action(cls, v: str) -> str:
-        if v not in ACTION_NAMES:
-            raise ValueError(f"unknown action {v!r}")
+    def _known(cls, v: str, info: ValidationInfo) -> str:
+        if v not in (STATE_LABELS if info.field_name == "state" else ACTION_NAMES):
+            raise ValueError(f"unknown {info.field_name} {v!r}")
         return v
 
     @field_validator("utterance")
@@ -69,6 +62,14 @@ class LLMReply(BaseModel):
         if not v.strip():
             raise ValueError("empty utterance")
         return v.strip()
+
+
+def streaks_after(neg: int, conf: int, previous: str | None, state: str) -> tuple[int, int]:
+    """The GiveChoice rule's streaks once the patient shows ``state`` after the robot's ``previous``
+    action (``None``: the session's first turn); the env's counting, in which GiveChoice resets them."""
+    if previous is None:
+        return next_streaks(0, 0, 0, STATE_LABELS.index(state))
+    return next_streaks(neg, conf, ACTION_NAMES.index(previous), STATE_LABELS.index(state))
 
 
 def patient_block(utterance: str) -> str:
@@ -112,12 +113,7 @@ class DialogueAgent:
 
     # ------------------------------------------------------------------ the rule and the table
     def _streaks_after(self, state: str) -> tuple[int, int]:
-        if self._last_action is None:  # the first turn: no action yet, count the state itself
-            neg, conf = next_streaks(0, 0, 0, STATE_LABELS.index(state))
-        else:
-            neg, conf = next_streaks(self._neg, self._conf, ACTION_NAMES.index(self._last_action),
-                                     STATE_LABELS.index(state))  # fmt: skip
-        return neg, conf
+        return streaks_after(self._neg, self._conf, self._last_action, state)
 
     def table_action(self, state: str) -> tuple[str, bool]:
         """The table's action in ``state`` this turn, and whether the GiveChoice rule forced it."""

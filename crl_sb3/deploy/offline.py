@@ -14,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.deploy.agent import GIVE_CHOICE
+from crl_sb3.deploy.agent import GIVE_CHOICE, streaks_after
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import ACTION_PREFIX, PATIENT_PREFIX
 from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.types import BackendError, ChatMessage, Trigger
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 
 
@@ -62,9 +62,9 @@ class OfflineBackend:
             past = _json(m.content) if m.role == "assistant" else None
             if past is None:
                 continue
-            neg, conf = _count(neg, conf, previous, past["state"])
+            neg, conf = streaks_after(neg, conf, previous, past["state"])
             previous = past["action"]
-        neg, conf = _count(neg, conf, previous, state)
+        neg, conf = streaks_after(neg, conf, previous, state)
         forced = self.rule is not None and self.rule.fires(neg, conf)
         chosen = GIVE_CHOICE if forced else self.table.action(state)
         words = robot_utterance(chosen, self.trigger, self._rng, last_prompt=said)
@@ -78,13 +78,6 @@ def _last_robot_words(messages: list[ChatMessage]) -> str | None:
             past = _json(m.content)
             return str(past["utterance"]) if past is not None and "utterance" in past else m.content
     return None
-
-
-def _count(neg: int, conf: int, previous: str | None, state: str) -> tuple[int, int]:
-    """The rule's streaks after seeing ``state`` (the env's counting: GiveChoice resets them)."""
-    if previous is None:
-        return next_streaks(0, 0, 0, STATE_LABELS.index(state))
-    return next_streaks(neg, conf, ACTION_NAMES.index(previous), STATE_LABELS.index(state))
 
 
 def _field(text: str, prefix: str) -> str | None:

@@ -217,6 +217,17 @@ class ReproduceConfig(_Section):
             raise ValueError(f"statistics.early_epochs ({early}) exceeds tabular.epochs ({epochs})")
         return self
 
+    def unit_fingerprints(self) -> dict[str, str]:
+        """The fingerprint of each kind of saved unit: the sections its results depend on."""
+        causal = self.fingerprint("seed", "persona", "causal")
+        base = self.fingerprint("seed", "persona", "prior") + (causal if self.prior == "learned" else "")
+        return {
+            "causal": causal,
+            "tabular": base + self.fingerprint("tabular", "evaluation", "tensorboard"),
+            "dqn": base + self.fingerprint("dqn", "tensorboard"),
+            "sweep": base + self.fingerprint("tabular", "evaluation", "sweep"),
+        }
+
     def fingerprint(self, *sections: str) -> str:
         """A hash of the named sections (all when none): results computed under another hash are stale."""
         doc = self.model_dump(mode="json")

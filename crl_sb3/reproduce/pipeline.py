@@ -23,7 +23,7 @@ import numpy as np
 from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
-from crl_sb3.reproduce.runs import cpu_count, dqn_task, tabular_payload, tabular_task, threads_per_task
+from crl_sb3.reproduce.runs import cpu_count, dqn_task, run_seeds, tabular_payload, tabular_task
 
 Log = Callable[[str], None]
 
@@ -145,23 +145,12 @@ def reproduce(
     return summary
 
 
-def _fingerprints(cfg: ReproduceConfig) -> dict[str, str]:
-    causal = cfg.fingerprint("seed", "persona", "causal")
-    base = cfg.fingerprint("seed", "persona", "prior") + (causal if cfg.prior == "learned" else "")
-    return {
-        "causal": causal,
-        "tabular": base + cfg.fingerprint("tabular", "evaluation", "tensorboard"),
-        "dqn": base + cfg.fingerprint("dqn", "tensorboard"),
-        "sweep": base + cfg.fingerprint("tabular", "evaluation", "sweep"),
-    }
-
-
 def _causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
     """The causal pipeline's review folder in ``causal/`` (skipped when done with this config)."""
     from crl_sb3.causal.pipeline import run_discovery
 
     cfg, folder = ws.config, ws.path("causal")
-    fp = _fingerprints(cfg)["causal"]
+    fp = cfg.unit_fingerprints()["causal"]
     marker = folder / "fingerprint.json"
     if marker.exists() and (folder / "summary.json").exists():
         try:
@@ -197,17 +186,12 @@ def _prior(ws: Workspace) -> np.ndarray:
     return CausalPrior.load(ws.path("causal", "prior.json")).as_array()
 
 
-def run_seeds(base: int, n: int) -> list[int]:
-    """The seeds of ``n`` runs: the same for every method (common random numbers)."""
-    return [base * 1000 + k for k in range(n)]
-
-
 def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -> dict[str, dict[str, np.ndarray]]:
     from tqdm import tqdm
 
     cfg = ws.config
     tab = cfg.tabular
-    fp = _fingerprints(cfg)["tabular"]
+    fp = cfg.unit_fingerprints()["tabular"]
     out: dict[str, dict[str, np.ndarray]] = {}
     todo = []
     for m in cfg.methods:
@@ -223,7 +207,7 @@ def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -
     for m in tqdm(todo, disable=not progress, file=sys.stderr, desc="tabular", unit="method"):
         tb = str(ws.path("tensorboard", "tabular")) if cfg.tensorboard else None
         payload = tabular_payload(cfg, prior, [m], run_seeds(cfg.seed, tab.seeds), tab.epochs, None, tb)
-        result = {k: v[0] if v.ndim > 0 and v.shape[0] == 1 else v for k, v in tabular_task(payload).items()}
+        result = {k: v if k == "seconds" else v[0] for k, v in tabular_task(payload).items()}  # one method
         ws.save_unit(ws.path("runs", "tabular", f"{m}.npz"), fp, result)
         out[m] = result
     return {m: out[m] for m in cfg.methods}
@@ -237,7 +221,7 @@ def _dqn_stage(
     cfg = ws.config
     assert cfg.dqn is not None
     d = cfg.dqn
-    fp = _fingerprints(cfg)["dqn"]
+    fp = cfg.unit_fingerprints()["dqn"]
     seeds = run_seeds(cfg.seed, d.seeds)
     done: dict[tuple[str, int], dict[str, np.ndarray]] = {}
     tasks = []
@@ -279,4 +263,4 @@ def _dqn_stage(
     return out
 
 
-__all__ = ["Workspace", "reproduce", "run_seeds", "threads_per_task"]
+__all__ = ["Workspace", "reproduce"]

@@ -57,6 +57,11 @@ def _scaled(schedule: WeightSchedule, exploration: float) -> WeightSchedule:
     )
 
 
+def run_seeds(base: int, n: int) -> list[int]:
+    """The seeds of ``n`` runs: the same for every method (common random numbers)."""
+    return [base * 1000 + k for k in range(n)]
+
+
 def tabular_payload(cfg: Any, prior: np.ndarray, methods: list[str], seeds: list[int], epochs: int,
                     threads: int | None, tensorboard: str | None) -> dict[str, Any]:  # fmt: skip
     """The [`tabular_task`][] payload of a config's tabular settings (the sweep changes some of them)."""

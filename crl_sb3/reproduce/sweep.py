@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.reproduce.runs import tabular_payload, tabular_task, threads_per_task
+from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
 
 SCHEDULE_FACTORS = ("dynamic_start", "dynamic_end")
 HYPER_FACTORS = ("learning_rate", "gamma", "exploration")
@@ -35,8 +35,6 @@ def variants(cfg: Any) -> list[tuple[str, str | None, Any]]:
 
 
 def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any, threads: int | None) -> dict[str, Any]:
-    from crl_sb3.reproduce.pipeline import run_seeds
-
     seeds = run_seeds(cfg.seed, cfg.sweep.seeds)
     payload = tabular_payload(cfg, prior, list(cfg.methods), seeds, cfg.sweep.epochs, threads, None)
     if factor is None:
@@ -64,10 +62,8 @@ def run_sweep(ws: Any, prior: np.ndarray, pool: Any, workers: int, progress: boo
     """Run (or resume) every variant; returns ``{name: {"factor", "value", arrays...}}``."""
     from tqdm import tqdm
 
-    from crl_sb3.reproduce.pipeline import _fingerprints
-
     cfg = ws.config
-    fp = _fingerprints(cfg)["sweep"]
+    fp = cfg.unit_fingerprints()["sweep"]
     threads = threads_per_task(workers)
     found: dict[str, Any] = {}
     tasks = []
