@@ -98,6 +98,7 @@ nav:
       - The reproduction report: reproduction.md
       - Deployment as a dialogue agent: deploy.md
       - Performance: performance.md
+      - What each command writes: outputs.md
   - API reference:
       - api/index.md
       - crl_sb3.envs: api/envs.md

@@ -111,7 +111,7 @@ def _discover(args: argparse.Namespace) -> int:
     summary = run_discovery(
         args.out, persona=args.persona, steps=args.steps, seed=args.seed, data=args.data, alpha=args.alpha,
         min_count=args.min_count, refute_simulations=args.refute_simulations, identify_with=args.graph,
-        overrides=args.overrides, n_jobs=args.jobs, progress=not args.quiet,
+        overrides=args.overrides, n_jobs=args.jobs, progress=not args.quiet, force=args.force,
     )  # fmt: skip
     print(f"review folder written to {args.out}: open {args.out}/report.md")
     for name, score in summary["scores"].items():
@@ -123,11 +123,29 @@ def _discover(args: argparse.Namespace) -> int:
 def _override(args: argparse.Namespace) -> int:
     from crl_sb3.causal.prior import CausalPrior
 
+    if args.out:  # a new file: never one crl-sb3 did not write (replacing --prior itself is the default)
+        from crl_sb3.common.outdir import check_output_file
+
+        check_output_file(args.out, _is_prior, args.force)
     prior = CausalPrior.load(args.prior).with_overrides(args.overrides)
     prior.save(args.out or args.prior)
     changed = dict(prior.overrides)
     print(f"{len(changed)} override(s) applied, written to {args.out or args.prior}: {changed}")
     return 0
+
+
+def _is_kind(path: Path, kind: str) -> bool:
+    """Whether ``path`` is one of the package's JSON files of ``kind`` (``"a causal prior"``, ...)."""
+    from crl_sb3.common.io import json_kind
+
+    try:
+        return json_kind(json.loads(path.read_text(encoding="utf-8"))) == kind
+    except (OSError, ValueError):
+        return False
+
+
+def _is_prior(path: Path) -> bool:
+    return _is_kind(path, "a causal prior")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -139,6 +157,8 @@ def _train(args: argparse.Namespace) -> int:
     from crl_sb3.harness import learned_prior, make_model, oracle_prior, train
 
     preset = get_method(args.method)
+    if args.save:  # checked before the training it would otherwise come after
+        args.save = str(_model_path(args.save, args.force))
     prior = None
     if preset.needs_prior:
         if args.prior == "discover":
@@ -168,7 +188,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         train(model, timesteps=args.timesteps or 100_000, callback=callback)
     if args.save:
-        model.save(args.save)
+        _save_model(model, args.save)
     eval_env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
     for mode in ("rl_only", "strategy"):
         m = evaluate(model, eval_env, 100, mode=mode, seed=args.seed + 1).metrics
@@ -176,6 +196,35 @@ def _train(args: argparse.Namespace) -> int:
     if args.tensorboard_log:
         print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}")
     return 0
+
+
+def _model_path(path: str, force: bool) -> Path:
+    """``--save``: where SB3 writes the model (it adds ``.zip`` to a name without a suffix), checked."""
+    from crl_sb3.common.outdir import check_output_file
+
+    target = Path(path)
+    if not target.suffix:
+        target = target.with_name(target.name + ".zip")
+    return check_output_file(target, _is_crl_model, force, what="--save")
+
+
+def _is_crl_model(path: Path) -> bool:
+    """Whether ``path`` is a model crl-sb3 saved (an SB3 zip of a CRL-routed algorithm)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return b'"crl_method"' in zf.read("data")
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return False
+
+
+def _save_model(model: Any, path: str) -> None:
+    """Save atomically: an interrupted save leaves the previous model file whole."""
+    from crl_sb3.common.io import atomic_write
+
+    atomic_write(path, model.save)
+    print(f"model saved to {path}")
 
 
 def _metrics_line(m: dict[str, float]) -> str:
@@ -202,7 +251,12 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
     for m, mode in enumerate(MODES):
         print(f"  {mode:<8} (mean of the last {tail} epochs): {_metrics_line(dict(zip(METRICS, last[m])))}")
     if args.tensorboard_log:
-        path = write_curves(result, 0, args.tensorboard_log, f"{args.method}_engine_seed{args.seed}")
+        from stable_baselines3.common.utils import get_latest_run_id
+
+        # a new run folder each time, as SB3 names them (<name>_1, <name>_2, ...): never appended to
+        name = f"{args.method}_engine_seed{args.seed}"
+        name = f"{name}_{get_latest_run_id(args.tensorboard_log, name) + 1}"
+        path = write_curves(result, 0, args.tensorboard_log, name)
         print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}  ({path})")
     if args.save:
         import gymnasium as gym
@@ -215,7 +269,7 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
         # the run is complete: a dynamic schedule is at its end weights for strategy-consistent use
         model.crl_episode_budget = epochs * args.episodes_per_epoch
         model._episode_num = model.crl_episode_budget
-        model.save(args.save)
+        _save_model(model, args.save)
     return 0
 
 
@@ -225,7 +279,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config)  # every value checked before any work starts
     out = Path(args.out or f"results/{cfg.name}")
-    summary = reproduce(cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet)
+    summary = reproduce(cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet,
+                        force=args.force)  # fmt: skip
     verdicts = [c["verdict"] for c in summary["claims"]]
     print(f"{cfg.name}: {len(verdicts)} claims -- {verdicts.count('reproduced')} reproduced, "
           f"{verdicts.count('partly reproduced')} partly, {verdicts.count('not reproduced')} not reproduced "
@@ -260,7 +315,14 @@ def _policy_table(args: argparse.Namespace) -> object:
                                     patient=args.persona)  # fmt: skip
 
 
+def _is_policy_table(path: Path) -> bool:
+    return _is_kind(path, "a policy table")
+
+
 def _policy(args: argparse.Namespace) -> int:
+    from crl_sb3.common.outdir import check_output_file
+
+    check_output_file(args.out, _is_policy_table, args.force)  # before any training
     table: Any = _policy_table(args)
     table.save(args.out)
     for state, action in table.actions.items():
@@ -270,10 +332,16 @@ def _policy(args: argparse.Namespace) -> int:
 
 
 def _chat(args: argparse.Namespace) -> int:
+    from crl_sb3.common.outdir import check_output_dir
     from crl_sb3.deploy.agent import DialogueAgent
     from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
     from crl_sb3.deploy.session import interactive_session, simulate_session
 
+    # --out is checked before any work (a folder crl-sb3 did not write is refused without --force), and
+    # claimed (created, marked as a chat folder) only once the policy and backend are ready, so a bad
+    # --policy leaves nothing behind; each session then writes only in a new session-... folder of its own
+    # (prepare_output_dir, split in two)
+    output = check_output_dir(args.out, "chat", force=args.force)
     table: Any = _policy_table(args)
     if args.backend == "offline":
         from crl_sb3.deploy.offline import OfflineBackend
@@ -287,18 +355,40 @@ def _chat(args: argparse.Namespace) -> int:
         backend = OpenAIChatBackend(args.base_url, args.model, api_key_env=args.api_key_env or None,
                                     timeout=args.timeout)  # fmt: skip
     agent = DialogueAgent(table, backend, mode=args.mode, trigger=DEFAULT_TRIGGER, seed=args.seed)
-    out = Path(args.out)
-    if args.simulate:
-        summary = simulate_session(agent, out, persona=args.persona, seed=args.seed, max_turns=args.turns)
-        print((out / "transcript.md").read_text())
-    else:
-        summary = interactive_session(agent, out)
+    out = output.claim().root
+    folders: list[Path] = []  # the session's own folder, once it exists: every message below names it
+
+    def started(folder: Path) -> None:
+        folders.append(folder)
+        if not args.simulate:  # a person at the terminal is told at once where the words go
+            print(f"session folder: {folder}")
+
+    try:
+        if args.simulate:
+            summary = simulate_session(agent, out, persona=args.persona, seed=args.seed, max_turns=args.turns,
+                                       on_folder=started)  # fmt: skip
+            print(Path(summary["folder"], "transcript.md").read_text(encoding="utf-8"))
+        else:
+            summary = interactive_session(agent, out, on_folder=started)
+    except KeyboardInterrupt:  # Ctrl-C: the session wrote its three files; say where, exit as interrupted
+        where = f"; the transcript so far is in {folders[0]}" if folders else ""
+        print(f"crl-sb3: interrupted{where}", file=sys.stderr)
+        return 130
+    except Exception:
+        if folders:
+            print(f"crl-sb3: the session stopped; its transcript so far is in {folders[0]}", file=sys.stderr)
+        raise
+    folder = Path(summary["folder"])
     rate = summary["consistency_rate"]
     print(f"{summary['turns']} turns; consistent with the table: "
           f"{'n/a' if rate is None else f'{rate:.0%}'}; GiveChoice overrides {summary['give_choice_overrides']}; "
           f"fallbacks {summary['fallbacks']}")  # fmt: skip
-    print(f"transcript: {out / 'transcript.md'} (and transcript.jsonl, summary.json)")
+    print(f"transcript: {folder / 'transcript.md'} (and transcript.jsonl, summary.json in {folder})")
     return 0
+
+
+#: ``--force`` of the commands that write a folder (docs/outputs.md)
+FORCE_HELP = "write into a non-empty folder crl-sb3 did not write (its files are never deleted or overwritten)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -343,12 +433,14 @@ def build_parser() -> argparse.ArgumentParser:
     disc.add_argument("--overrides", default=None, help="clinician overrides JSON applied to the prior")
     disc.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel jobs for the refuters")
     disc.add_argument("--quiet", action="store_true", help="no progress bar")
+    disc.add_argument("--force", action="store_true", help=FORCE_HELP)
     disc.set_defaults(func=_discover)
 
     ovr = sub.add_parser("override", help="apply clinician overrides to a prior")
     ovr.add_argument("--prior", required=True, help="prior.json to update")
     ovr.add_argument("--overrides", required=True, help='JSON file such as {"NR_Neg_Yes": "Comfort"}')
     ovr.add_argument("--out", default=None, help="write here instead of replacing --prior")
+    ovr.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
     ovr.set_defaults(func=_override)
 
     from crl_sb3.common.methods import METHODS
@@ -373,6 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     trn.add_argument("--eval-freq", type=int, default=10_000, help="steps between two-mode evaluations")
     trn.add_argument("--eval-episodes", type=int, default=30)
     trn.add_argument("--save", default=None, help="save the trained model (.zip)")
+    trn.add_argument("--force", action="store_true", help="replace a --save file crl-sb3 did not write")
     trn.set_defaults(func=_train)
 
     rep = sub.add_parser("reproduce", help="the paper's experiments end to end: data to report (resumable)")
@@ -386,6 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="where DQN runs and the sweep run (default: the config's, local processes)")  # fmt: skip
     rep.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: the config's)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    rep.add_argument("--force", action="store_true", help=FORCE_HELP)
     rep.set_defaults(func=_reproduce)
 
     def policy_arg(p: argparse.ArgumentParser) -> None:
@@ -400,6 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
     pol = sub.add_parser("policy", help="the policy table of a trained model (state -> action), as JSON")
     policy_arg(pol)
     pol.add_argument("--out", default="results/policy.json")
+    pol.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
     pol.set_defaults(func=_policy)
 
     chat = sub.add_parser("chat", help="the policy as a dialogue agent: in the terminal, or a simulated session")
@@ -416,7 +511,10 @@ def build_parser() -> argparse.ArgumentParser:
     chat.add_argument("--timeout", type=float, default=30.0, help="seconds per request")
     chat.add_argument("--simulate", action="store_true", help="the env's patient model plays the patient")
     chat.add_argument("--turns", type=int, default=50, help="most turns of a simulated session")
-    chat.add_argument("--out", default="results/chat", help="transcript folder")
+    chat.add_argument("--out", default="results/chat",
+                      help="the folder of the sessions: each session writes a new session-YYYYmmdd-HHMMSS-NNN "
+                           "folder in it (default results/chat)")  # fmt: skip
+    chat.add_argument("--force", action="store_true", help=FORCE_HELP)
     chat.set_defaults(func=_chat)
     return parser
 
@@ -445,6 +543,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         value = getattr(args, name, None)
         if value is not None and value < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
+    # the other numeric flags, checked here too: a bad value must not surface deep inside a run
+    for name, least in (("seed", 0), ("refute_simulations", 0), ("min_count", 1), ("jobs", 1)):
+        value = getattr(args, name, None)
+        if value is not None and value < least:
+            parser.error(f"--{name.replace('_', '-')} must be at least {least}, got {value}")
+    if getattr(args, "seed", 0) > 2**32 - 1:  # numpy's legacy seeding (SB3) takes 32 bits
+        parser.error(f"--seed must be at most {2**32 - 1}, got {args.seed}")
+    alpha = getattr(args, "alpha", None)
+    if alpha is not None and not 0.0 < alpha < 1.0:  # NaN fails this too
+        parser.error(f"--alpha must be in (0, 1), got {alpha}")
+    timeout = getattr(args, "timeout", None)
+    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
+        parser.error(f"--timeout must be a finite number of seconds > 0, got {timeout}")
+    # combinations the commands refuse only after their first stage (a prior, a policy) has run:
+    # the same message and rc, before that work
+    refused = None
+    if args.command == "train" and args.engine == "numba" and args.backend != "tabular":
+        refused = "the compiled engine runs the tabular backend; use --engine sb3 for DQN"
+    elif args.command == "train" and args.engine != "sb3" and args.backend == "tabular" and args.timesteps is not None:
+        # --engine auto picks the compiled engine for tabular runs, as _train does
+        refused = "the compiled engine counts epochs: use --epochs, or --engine sb3 for a step budget"
+    elif args.command == "chat" and args.backend == "openai" and not (args.base_url and args.model):
+        refused = "--backend openai needs --base-url and --model"
+    if refused is not None:
+        print(f"crl-sb3: error: {refused}", file=sys.stderr)
+        return 2
     try:
         return int(args.func(args))
     except ModuleNotFoundError as exc:  # an optional dependency of this command is missing
@@ -455,6 +579,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses
         print(f"crl-sb3: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path the loaders did not anticipate (a file where a folder goes, permissions)
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"crl-sb3: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except RuntimeError as exc:
         from crl_sb3.deploy.types import BackendError

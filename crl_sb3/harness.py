@@ -90,7 +90,17 @@ def train(
     """Train for an episode budget (the paper's epochs x episodes) or a step budget.
 
     With ``episodes``, training stops after that many episodes and the dynamic schedule runs
-    over episodes (progress = episodes done / budget), as in the paper's epochs.
+    over episodes (progress = episodes done / budget), as in the paper's epochs -- unless the
+    model declares its own ``horizon`` (which then wins). Each call starts a new count
+    (SB3's ``reset_num_timesteps=True``).
+
+    :param model: a model from [`make_model`][] (or any CRL-routed model).
+    :param episodes: the episode budget (give this or ``timesteps``).
+    :param timesteps: the step budget.
+    :param callback: an SB3 callback or a list of them.
+    :param log_interval: episodes between SB3's log dumps.
+    :param tb_log_name: the TensorBoard run name (default ``<method>_<class>``).
+    :return: the model (what ``learn`` returns).
     """
     from stable_baselines3.common.callbacks import CallbackList
 

@@ -9,6 +9,7 @@ episode's last step. E is coded -1 Neg, 0 Neu, 1 Pos as in the paper.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from crl_sb3.common.io import atomic_write
+from crl_sb3.common.io import atomic_write, read_text_file
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
@@ -39,6 +40,12 @@ SCHEMA: dict[str, tuple[int, ...] | None] = {
     "forced": (0, 1),
 }
 COLUMNS: tuple[str, ...] = tuple(SCHEMA)
+#: Largest reward magnitude a dataset may hold. The paper's rewards lie in [-207.5, 22.5]; values
+#: far beyond any reward config overflow the estimators' sums of squares (1e308 became "Input y
+#: contains NaN" deep inside the CATE fit), so they are refused at the door.
+REWARD_LIMIT = 1e6
+#: Columns that count (episodes, steps within one): whole numbers >= 0.
+COUNT_COLUMNS = ("episode", "step")
 
 
 class DatasetError(ValueError):
@@ -138,9 +145,8 @@ def validate_dataset(df: Any) -> pd.DataFrame:
                 row = int(present.index[outside.to_numpy()][0])
                 value = present[row].item()
                 raise DatasetError(f"column {col!r} has value {value!r} at row {row}; allowed: {list(allowed)}")
-        elif not np.all(np.isfinite(values.to_numpy(dtype=float))):
-            row = int(np.flatnonzero(~np.isfinite(values.to_numpy(dtype=float)))[0])
-            raise DatasetError(f"column {col!r} has a non-finite value at row {row}")
+        else:
+            _check_numbers(col, values.to_numpy(dtype=float))
         if col == "Reward":
             out[col] = values.astype(float)
         elif col == "forced":
@@ -150,6 +156,29 @@ def validate_dataset(df: Any) -> pd.DataFrame:
         else:
             out[col] = values.astype(np.int64)
     return out
+
+
+def _check_numbers(col: str, x: np.ndarray) -> None:
+    """A free numeric column: finite, the reward not absurdly large, the counters whole and >= 0.
+
+    :param col: the column's name, for the message.
+    :param x: its values as floats.
+    :raises DatasetError: naming the column, how many rows fail and the first of them.
+    """
+    checks = [("non-finite (inf or NaN)", ~np.isfinite(x))]
+    with np.errstate(invalid="ignore"):
+        if col == "Reward":
+            checks.append((f"absurdly large (|value| > {REWARD_LIMIT:g})", np.abs(x) > REWARD_LIMIT))
+        elif col in COUNT_COLUMNS:
+            # beyond 2**53 a float is no longer an exact whole number: the int64 cast would invent one
+            checks.append(("not a whole number in [0, 2**53]", (x < 0) | (x > 2.0**53) | (x != np.round(x))))
+    for what, mask in checks:
+        if mask.any():
+            rows = np.flatnonzero(mask)
+            raise DatasetError(
+                f"column {col!r} has {len(rows)} {what} value(s) in {len(x)} rows "
+                f"(first at row {int(rows[0])}: {float(x[rows[0]])!r})"
+            )
 
 
 def state_index(df: pd.DataFrame, suffix: str = "t") -> np.ndarray:
@@ -177,13 +206,17 @@ def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
 def load_dataset(path: str | os.PathLike[str]) -> pd.DataFrame:
     """Read and validate a dataset written by [`save_dataset`][] (or by hand)."""
     path = Path(path)
+    expected = "a dataset file (.parquet or .csv)"
+    if path.is_dir():
+        raise DatasetError(f"{path}: is a folder, expected {expected}")
     if not path.is_file():
         raise FileNotFoundError(f"dataset not found: {path}")
     try:
         if path.suffix == ".parquet":
             df = pd.read_parquet(path)
         elif path.suffix == ".csv":
-            df = pd.read_csv(path)
+            # decoded first, so that a non-UTF-8 file gets a message that says so
+            df = pd.read_csv(io.StringIO(read_text_file(path, expected, DatasetError)))
         else:
             raise DatasetError(f"datasets are .parquet or .csv files, got {path.name!r}")
     except DatasetError:

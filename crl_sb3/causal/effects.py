@@ -156,7 +156,8 @@ def estimate_cate(
     :param df: a transition dataset (unforced rows with actions 0-5 are used).
     :param graph: the discovered graph DoWhy identifies the effect on.
     :param min_count: rows needed for the action and for EasyPrompt in a state.
-    :param random_state: seed of the cross-fitting and of the refuters.
+    :param random_state: seed of the cross-fitting and of the refuters (each refuter of each
+        action draws from its own generator, derived from it: see [`refuter_seed`][]).
     :param refute: run the placebo-treatment and data-subset refuters.
     :param refute_simulations: simulations per refuter and action.
     :param cv: cross-fitting folds of LinearDML.
@@ -164,7 +165,8 @@ def estimate_cate(
         frequencies, exact when the logging policy ignores the state (the random policy's
         unforced rows); ``"logistic"``: a multinomial logistic regression on the state;
         ``"auto"``: randomized unless a chi-square test rejects state-action independence at 1%.
-    :param n_jobs: parallel jobs of the refuters.
+    :param n_jobs: parallel jobs of the refuters (one job per action and refuter; the results
+        do not depend on it).
     """
     from dowhy import CausalModel
     from sklearn.dummy import DummyClassifier
@@ -172,6 +174,11 @@ def estimate_cate(
 
     if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
         raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
+    if refute and (isinstance(refute_simulations, bool) or not isinstance(refute_simulations, int)
+                   or refute_simulations < 1):  # fmt: skip
+        raise ValueError(f"refute_simulations must be an integer >= 1, got {refute_simulations!r}")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
+        raise ValueError(f"n_jobs must be a non-zero integer (joblib's convention: -1 = every CPU), got {n_jobs!r}")
     data = effect_rows(df)
     s = state_index(data)
     visited = sorted(set(int(x) for x in s))
@@ -230,21 +237,7 @@ def estimate_cate(
         refutations = []
         fit_seconds = time.perf_counter() - started
         if refute:
-            for a in ACTIONS:
-                for method, kwargs in (
-                    ("placebo_treatment_refuter", {"placebo_type": "permute"}),
-                    ("data_subset_refuter", {"subset_fraction": 0.8}),
-                ):
-                    ref = model.refute_estimate(
-                        estimand, estimates[a], method_name=method, num_simulations=refute_simulations,
-                        random_seed=random_state, n_jobs=n_jobs, **kwargs,
-                    )  # fmt: skip
-                    p = ref.refutation_result.get("p_value") if isinstance(ref.refutation_result, dict) else None
-                    refutations.append({
-                        "action": ACTION_NAMES[a], "refuter": method, "estimated_effect": float(ref.estimated_effect),
-                        "new_effect": float(ref.new_effect), "p_value": None if p is None else float(p),
-                        "simulations": refute_simulations,
-                    })  # fmt: skip
+            refutations = _refute(model, estimand, estimates, refute_simulations, random_state, n_jobs)
             refute_seconds = time.perf_counter() - started - fit_seconds
     identification = {
         "estimand": "backdoor",
@@ -264,6 +257,65 @@ def estimate_cate(
         "refute_seconds": round(refute_seconds, 3),
     }
     return CateResult(pd.DataFrame(rows), refutations, identification, unvisited, settings)
+
+
+#: the refuters, each with its DoWhy arguments (their order is part of the seed derivation)
+REFUTERS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("placebo_treatment_refuter", {"placebo_type": "permute"}),
+    ("data_subset_refuter", {"subset_fraction": 0.8}),
+)
+
+
+def refuter_seed(random_state: int, action: int, refuter: str) -> int:
+    """The seed of one refuter's generator for one action's effect.
+
+    Derived with a ``SeedSequence`` from ``(random_state, action, refuter index)``, so every
+    (action, refuter) pair has its own stream and the result does not depend on the order or the
+    process the refutations run in.
+    """
+    index = [name for name, _ in REFUTERS].index(refuter)
+    return int(np.random.SeedSequence([random_state, action, index]).generate_state(1)[0])
+
+
+def _refute_one(model: Any, estimand: Any, estimate: Any, action: int, method: str, kwargs: dict[str, Any],
+                simulations: int, random_state: int) -> dict[str, Any]:  # fmt: skip
+    """One DoWhy refuter of one action's average effect, from its own seeded generator.
+
+    DoWhy's own seeding does not make refuters reproducible: ``random_seed`` seeds NumPy's
+    *global* generator (which joblib's worker processes do not share), and an integer
+    ``random_state`` gives every data-subset simulation the same subset. A ``RandomState``
+    object passed as ``random_state``, with the simulations run in one process (``n_jobs=1``),
+    is drawn from in sequence: distinct permutations / subsets, the same ones every run. One
+    BLAS thread: the refits' sums then run in one order, in the caller's process or in a joblib
+    worker (which gets fewer BLAS threads), so ``n_jobs`` does not move the last bits.
+    """
+    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped, unused-ignore]
+
+    with warnings.catch_warnings(), threadpool_limits(limits=1):
+        warnings.simplefilter("ignore")  # DoWhy and EconML warn at length about defaults (also in workers)
+        rng = np.random.RandomState(refuter_seed(random_state, action, method))
+        ref = model.refute_estimate(
+            estimand, estimate, method_name=method, num_simulations=simulations, random_state=rng, n_jobs=1, **kwargs
+        )
+    p = ref.refutation_result.get("p_value") if isinstance(ref.refutation_result, dict) else None
+    return {
+        "action": ACTION_NAMES[action], "refuter": method, "estimated_effect": float(ref.estimated_effect),
+        "new_effect": float(ref.new_effect), "p_value": None if p is None else float(p), "simulations": simulations,
+    }  # fmt: skip
+
+
+def _refute(model: Any, estimand: Any, estimates: dict[int, Any], simulations: int, random_state: int,
+            n_jobs: int) -> list[dict[str, Any]]:  # fmt: skip
+    """Every refuter of every action: one job each, on ``n_jobs`` joblib workers (in order)."""
+    jobs = [(a, method, kwargs) for a in ACTIONS for method, kwargs in REFUTERS]
+    if n_jobs == 1:
+        return [_refute_one(model, estimand, estimates[a], a, m, kw, simulations, random_state) for a, m, kw in jobs]
+    from joblib import Parallel, delayed  # type: ignore[import-untyped, unused-ignore]
+
+    # joblib returns the results in the order of the jobs, whichever worker ran them
+    return list(Parallel(n_jobs=n_jobs)(
+        delayed(_refute_one)(model, estimand, estimates[a], a, m, kw, simulations, random_state) for a, m, kw in jobs
+    ))  # fmt: skip
 
 
 def _propensity_model(data: pd.DataFrame, s: np.ndarray, propensity: str) -> str:

@@ -4,22 +4,30 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any, Literal
 
+from crl_sb3._workers import joblib_workers_die_with_parent
 from crl_sb3.causal.dataset import collect_transitions, dataset_hash, load_dataset, save_dataset, validate_dataset
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
 from crl_sb3.causal.effects import MIN_COUNT, estimate_cate
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.prior import CausalPrior, load_overrides
 from crl_sb3.causal.report import write_report
-from crl_sb3.common.io import atomic_directory
+from crl_sb3.common.io import clean_leftovers, move_into_place, staging_folder
+from crl_sb3.common.outdir import check_output_dir, folder_lock
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.truth import ground_truth_graph
 
 STAGES = ("collect", "pc", "lingam", "cate+refuters", "report")
+#: what the review folder holds (graph_truth.* only for data the simulator produced)
+OUTPUTS = (
+    "dataset.parquet", "cate.csv", "cate.md", "prior.json", "report.md", "summary.json",
+    *(f"graph_{g}.{ext}" for g in ("pc", "lingam", "truth") for ext in ("json", "dot", "png")),
+)  # fmt: skip
 
 
 def run_discovery(
@@ -35,14 +43,18 @@ def run_discovery(
     overrides: str | os.PathLike[str] | None = None,
     n_jobs: int = 1,
     progress: bool = True,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Collect (or load) data, discover, estimate, build the prior and write the review folder.
 
-    Everything is validated and computed before ``out`` is touched; the folder is assembled
-    in a temporary sibling and swapped in at the end, so a failed run leaves an existing
-    folder as it was.
+    ``out`` is checked before any work starts (see [`check_output_dir`][crl_sb3.common.outdir.check_output_dir]):
+    a new or empty folder, or one an earlier ``discover`` wrote; anything else needs ``force``.
+    Everything is computed before ``out`` is touched: the files are assembled in a hidden
+    staging folder inside it and moved into place at the end, each atomically; the outputs of
+    an earlier run that this run does not write again (``graph_truth.*`` after loaded data) are
+    removed; nothing else in the folder is touched. A failed run leaves the folder as it was.
 
-    :param out: the review folder (created or replaced).
+    :param out: the review folder (created, or updated if an earlier ``discover`` wrote it).
     :param persona: the env persona that generates the data (ignored with ``data``).
     :param steps: transitions to collect.
     :param seed: seeds collection, LiNGAM, cross-fitting and refuters.
@@ -54,14 +66,22 @@ def run_discovery(
     :param overrides: a clinician-overrides JSON file applied to the prior.
     :param n_jobs: parallel jobs for the refuters.
     :param progress: show a progress bar on stderr.
+    :param force: write into a non-empty folder that crl-sb3 did not write (its files stay untouched).
     :return: the summary written to ``summary.json`` (timings included).
     """
     from tqdm import tqdm
 
     if identify_with not in ("pc", "lingam"):
         raise ValueError(f"identify_with must be 'pc' or 'lingam', got {identify_with!r}")
+    for name, value, least in (("steps", steps, 1), ("refute_simulations", refute_simulations, 0),
+                               ("min_count", min_count, 1), ("n_jobs", n_jobs, 1)):  # fmt: skip
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    if not 0.0 < float(alpha) < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    folder = check_output_dir(out, "discover", force=force, inputs=(data, overrides), outputs=OUTPUTS)
     override_map = load_overrides(overrides) if overrides is not None else {}
-    out = Path(out)
+    out = folder.root
     timings: dict[str, float] = {}
     bar = tqdm(total=len(STAGES), disable=not progress, file=sys.stderr, unit="stage")
 
@@ -88,10 +108,11 @@ def run_discovery(
         graphs["lingam"] = discover_lingam(df, random_state=seed)
         done("lingam", t)
         t = stage("cate+refuters")
-        cate = estimate_cate(
-            df, graphs[identify_with], min_count=min_count, random_state=seed, refute=refute_simulations > 0,
-            refute_simulations=max(refute_simulations, 1), n_jobs=n_jobs,
-        )  # fmt: skip
+        with joblib_workers_die_with_parent():  # the refuters' workers must not outlive a killed run
+            cate = estimate_cate(
+                df, graphs[identify_with], min_count=min_count, random_state=seed, refute=refute_simulations > 0,
+                refute_simulations=max(refute_simulations, 1), n_jobs=n_jobs,
+            )  # fmt: skip
         done("cate+refuters", t)
         t = stage("report")
         digest = dataset_hash(df)
@@ -126,22 +147,49 @@ def run_discovery(
             "suggestions": prior.suggestions,
             "dataset_sha256": digest,
         }
-        with atomic_directory(out) as tmp:
-            save_dataset(df, tmp / "dataset.parquet")
-            for name, g in {**graphs, **({"truth": truth} if truth is not None else {})}.items():
-                g.save_json(tmp / f"graph_{name}.json")
-                (tmp / f"graph_{name}.dot").write_text(g.to_dot())
-                g.draw(
-                    tmp / f"graph_{name}.png",
-                    title=f"Causal graph: {name.upper() if name != 'truth' else 'simulator truth'}",
-                )
-            cate.to_csv(tmp / "cate.csv")
-            cate.save_markdown(tmp / "cate.md")
-            prior.save(tmp / "prior.json")
-            (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary))
-            done("report", t)
-            summary["timings_s"] = timings
-            (tmp / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+        with folder_lock(out, "discover"):
+            folder.claim()
+            clean_leftovers(out)
+            tmp = staging_folder(out)
+            try:
+                _write_review(tmp, df, graphs, truth, cate, prior, scores, summary)
+                done("report", t)
+                summary["timings_s"] = timings
+                (tmp / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
+                written = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
+                # summary.json last: once it is in place the folder is one run's
+                move_into_place(tmp, out, [*(n for n in written if n != "summary.json"), "summary.json"])
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+            for stale in set(folder.files) - set(written):  # ours from an earlier run, not rewritten
+                if not folder.is_foreign(stale):
+                    (out / stale).unlink(missing_ok=True)
+            folder.write_manifest(written)
     finally:
         bar.close()
     return summary
+
+
+def _write_review(
+    tmp: Path,
+    df: Any,
+    graphs: dict[str, CausalGraph],
+    truth: CausalGraph | None,
+    cate: Any,
+    prior: CausalPrior,
+    scores: dict[str, GraphScore],
+    summary: dict[str, Any],
+) -> None:
+    """Every file of the review folder but ``summary.json``, into ``tmp``."""
+    save_dataset(df, tmp / "dataset.parquet")
+    for name, g in {**graphs, **({"truth": truth} if truth is not None else {})}.items():
+        g.save_json(tmp / f"graph_{name}.json")
+        (tmp / f"graph_{name}.dot").write_text(g.to_dot())
+        g.draw(
+            tmp / f"graph_{name}.png",
+            title=f"Causal graph: {name.upper() if name != 'truth' else 'simulator truth'}",
+        )
+    cate.to_csv(tmp / "cate.csv")
+    cate.save_markdown(tmp / "cate.md")
+    prior.save(tmp / "prior.json")
+    (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary))

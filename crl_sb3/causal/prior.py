@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.causal.effects import CateResult
-from crl_sb3.common.io import atomic_write_text
+from crl_sb3.common.io import atomic_write_text, json_kind, read_json_file
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
 PRIOR_SCHEMA = "crl_sb3.causal_prior"
@@ -156,8 +156,10 @@ class CausalPrior:
             or actions, or suggestions that disagree with the estimates and overrides.
         """
         path = Path(path)
-        doc = _read_json(path)
+        doc = _read_json(path, "a causal prior .json file")
         if not isinstance(doc, dict) or doc.get("schema") != PRIOR_SCHEMA:
+            if (kind := json_kind(doc)) is not None:
+                raise CausalPriorError(f"{path}: not a causal prior but {kind}")
             raise CausalPriorError(
                 f"{path}: not a causal prior (schema {doc.get('schema') if isinstance(doc, dict) else None!r})"
             )
@@ -169,10 +171,10 @@ class CausalPrior:
         try:
             prior = cls(dict(doc["estimated"]), dict(doc.get("overrides", {})), dict(doc.get("effects", {})),
                         dict(doc.get("provenance", {})))  # fmt: skip
-        except (KeyError, TypeError) as exc:
-            raise CausalPriorError(f"{path}: malformed prior ({exc!r})") from None
         except CausalPriorError as exc:
             raise CausalPriorError(f"{path}: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:  # ValueError: dict() of a string or a list of pairs
+            raise CausalPriorError(f"{path}: malformed prior ({exc!r})") from None
         if "suggestions" in doc and doc["suggestions"] != prior.suggestions:
             raise CausalPriorError(f"{path}: 'suggestions' disagree with 'estimated' + 'overrides' (edited by hand?)")
         return prior
@@ -182,15 +184,17 @@ def load_overrides(path: str | os.PathLike[str]) -> dict[str, str | None]:
     """Read a clinician-overrides file: a JSON object mapping state labels to action names
     (or ``null`` to withdraw the suggestion), e.g. ``{"NR_Neg_Yes": "Comfort"}``."""
     path = Path(path)
-    doc = _read_json(path)
+    # a state given twice is an error: json would keep the last value and drop the other silently
+    doc = _read_json(path, "a clinician-overrides .json file")
     if not isinstance(doc, dict):
         raise CausalPriorError(f"{path}: expected a JSON object mapping states to actions")
     return {_state(s, f"{path}"): _action(a, f"{path}, {s}") for s, a in doc.items()}
 
 
-def _read_json(path: Path) -> Any:
-    """Parse a JSON file; a missing file stays FileNotFoundError, a corrupt one is our error."""
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CausalPriorError(f"{path}: not valid JSON ({exc})") from None
+def _read_json(path: Path, expected: str) -> Any:
+    """Parse a JSON file; a missing file stays FileNotFoundError, anything else is our error.
+
+    :param path: the file.
+    :param expected: what it should be, for the messages.
+    """
+    return read_json_file(path, expected, CausalPriorError)

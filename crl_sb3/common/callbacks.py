@@ -8,27 +8,38 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from crl_sb3.common.evaluation import MODES, evaluate
+from crl_sb3.common.evaluation import MODES, SingleEnvView, evaluate, is_vec_env
 from crl_sb3.common.routing import BRANCHES
 
 
 class CRLCallback(BaseCallback):
     """Logs, under namespaced ``crl/`` keys averaged over each logging interval:
     ``crl/w_rl``, ``crl/w_dag``, ``crl/share_<branch>``, ``crl/override_rate``,
-    ``crl/episode_return`` and ``crl/episode_length``; and every ``eval_freq`` steps (with an
-    ``eval_env``) ``crl/eval/<mode>/<metric>`` for both evaluation modes.
+    ``crl/episode_return`` and ``crl/episode_length``; and every ``eval_freq`` calls (with an
+    ``eval_env``) ``crl/eval/<mode>/<metric>`` for both evaluation modes, written at once at
+    ``num_timesteps`` (the logger is dumped there, as SB3's ``EvalCallback`` does, so each
+    evaluation lands at its own step and the last one is not lost).
 
-    :param eval_env: a single env for the periodic evaluation (``None``: no evaluation).
-    :param eval_freq: steps between evaluations.
+    ``crl/w_rl`` and ``crl/w_dag`` are the weights the router used for the step just taken.
+
+    :param eval_env: the env of the periodic evaluation (``None``: no evaluation): a Gymnasium
+        env, or an SB3 ``VecEnv`` of one env (``make_vec_env(..., n_envs=1)``, as for
+        ``EvalCallback``), evaluated as the plain env would be (seeded with ``VecEnv.seed``).
+    :param eval_freq: callback calls (env steps of the training VecEnv) between evaluations.
     :param n_eval_episodes: episodes per evaluation and mode.
-    :param seed: seed of the evaluations.
+    :param seed: seed of the evaluations (the same for each, so they differ only by the policy).
+    :param verbose: SB3's verbosity.
+    :raises ValueError: for non-positive ``eval_freq`` / ``n_eval_episodes`` and a VecEnv of
+        more than one env.
     """
 
-    def __init__(self, eval_env: gym.Env[Any, Any] | None = None, eval_freq: int = 10_000, n_eval_episodes: int = 30,
+    def __init__(self, eval_env: gym.Env[Any, Any] | Any = None, eval_freq: int = 10_000, n_eval_episodes: int = 30,
                  seed: int = 0, verbose: int = 0) -> None:  # fmt: skip
         super().__init__(verbose)
         if eval_freq < 1 or n_eval_episodes < 1:
             raise ValueError("eval_freq and n_eval_episodes must be positive")
+        if is_vec_env(eval_env):
+            SingleEnvView(eval_env)  # refuses a VecEnv of several envs now, not at the first evaluation
         self.eval_env = eval_env
         self.eval_freq = eval_freq
         self.n_eval_episodes = n_eval_episodes
@@ -41,7 +52,9 @@ class CRLCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         model: Any = self.model
-        w_rl, w_dag = model.crl_weights()
+        # the weights of the step just taken (SB3 updates its progress after the callback)
+        progress = model._crl_last_progress
+        w_rl, w_dag = model.crl_weights() if progress is None else model.crl_schedule.weights(progress)
         self.logger.record_mean("crl/w_rl", w_rl)
         self.logger.record_mean("crl/w_dag", w_dag)
         branches = model._crl_last_branches
@@ -62,6 +75,8 @@ class CRLCallback(BaseCallback):
                     self.logger.record(f"crl/eval/{mode}/{key}", value)
                 row[mode] = result.metrics
             self.evaluations.append(row)
+            # at this step, now: otherwise the scalars wait for the next dump (the last one never comes)
+            self.logger.dump(self.num_timesteps)
         return True
 
 

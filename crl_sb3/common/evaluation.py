@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -45,9 +46,59 @@ class EvalResult:
         }
 
 
+def is_vec_env(env: Any) -> bool:
+    """Whether ``env`` is an SB3 ``VecEnv`` (without importing SB3, hence torch, when it is not loaded)."""
+    module = sys.modules.get("stable_baselines3.common.vec_env")
+    return module is not None and isinstance(env, module.VecEnv)
+
+
+class SingleEnvView:
+    """A ``VecEnv`` of one env seen as a Gymnasium env, for the evaluation loop.
+
+    ``reset(seed=s)`` seeds the VecEnv (``VecEnv.seed``) and resets it; ``reset()`` after a
+    finished episode returns the observation the VecEnv's automatic reset already produced. So
+    the env draws exactly what a plain env would: one reset per episode, the first one seeded,
+    and an evaluation on ``make_vec_env(..., n_envs=1)`` equals one on the plain env.
+
+    :param venv: a ``VecEnv`` with ``num_envs == 1``.
+    """
+
+    def __init__(self, venv: Any) -> None:
+        if venv.num_envs != 1:
+            raise ValueError(
+                f"the evaluation runs one session at a time: give a single env or a VecEnv of one env, "
+                f"got a VecEnv of {venv.num_envs} envs"
+            )
+        self.venv = venv
+        self._next_obs: Any = None
+
+    def reset(self, *, seed: int | None = None) -> tuple[Any, dict[str, Any]]:
+        """Start a session (see the class docstring)."""
+        if seed is not None or self._next_obs is None:
+            if seed is not None:
+                self.venv.seed(seed)
+            obs = self.venv.reset()
+        else:
+            obs = self._next_obs  # the VecEnv reset itself when the last episode ended
+        self._next_obs = None
+        infos = getattr(self.venv, "reset_infos", None) or [{}]
+        return np.asarray(obs)[0], dict(infos[0])
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """One step; at an episode end, the terminal observation and ``terminated``/``truncated`` as a plain env."""
+        obs, rewards, dones, infos = self.venv.step(np.array([action]))
+        info = dict(infos[0])
+        if not bool(dones[0]):
+            return np.asarray(obs)[0], float(rewards[0]), False, False, info
+        self._next_obs = obs  # already the next session's first observation
+        truncated = bool(info.get("TimeLimit.truncated", False))
+        last = np.asarray(info.get("terminal_observation", np.asarray(obs)[0]))
+        return last, float(rewards[0]), not truncated, truncated, info
+
+
 def evaluate(
     model: Any,
-    env: gym.Env[Any, Any],
+    env: gym.Env[Any, Any] | Any,
     n_episodes: int = 100,
     mode: Mode = "rl_only",
     seed: int = 0,
@@ -56,7 +107,7 @@ def evaluate(
     """Run ``n_episodes`` sessions of a CRL model.
 
     :param model: a routed model (``QLearning``, ``CRLDQN`` or a [`wrap`][crl_sb3.dqn.crl_dqn.wrap] result).
-    :param env: a single Gymnasium env (not a VecEnv).
+    :param env: a single Gymnasium env, or an SB3 ``VecEnv`` of one env (see [`SingleEnvView`][]).
     :param mode: ``"rl_only"`` -- the learner's greedy action with the safety rule; or
         ``"strategy"`` -- the same routing as in training at ``progress`` (exploration included).
     :param seed: seeds the env (first reset) and the evaluation router.
@@ -66,6 +117,8 @@ def evaluate(
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
         raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    if is_vec_env(env):
+        env = SingleEnvView(env)
     p = model.crl_progress() if progress is None else progress
     router = Router(model.crl_schedule, model.crl_prior, seed=seed + 1)
     tracker = SafetyTracker(model.crl_rule, 1)

@@ -8,7 +8,18 @@ Two modes (paper §"Clinically-Aligned Dialogue Generation via LLM-CRL Integrati
   records whether the LLM's action matches it. A reply that fails validation falls back to
   the code-enforced path for that turn, and the fallback is recorded.
 * ``code_enforced`` -- code reads the state (the offline reader), applies the rule and the
-  table, and the LLM only writes the utterance for the action it is told.
+  table, and the LLM only writes the utterance for the action it is told. A reply that is
+  JSON (a model that answers in the prompt-embedded format anyway) is parsed to its
+  ``utterance``, or falls back to the action's template: raw JSON is never spoken.
+
+**The GiveChoice rule is enforced by code in every mode**: it is the clinical guarantee. When it
+fires, the action executed is GiveChoice; in prompt-embedded mode an LLM that chose another action
+is overridden (its choice is kept in ``TurnRecord.llm_action`` and the turn counts as inconsistent
+with the table), and the robot says the GiveChoice template instead of the LLM's words.
+
+Every reply, whatever the backend, is cleaned before it is parsed, shown, spoken or written
+([`clean_reply`][crl_sb3.deploy.sanitize.clean_reply]): API keys and anything that looks like a
+credential are redacted, and undecodable characters are replaced.
 
 A backend that fails (unreachable, timed out, retries exhausted) raises
 [`BackendError`][crl_sb3.deploy.types.BackendError]: the session stops with a clear error and keeps its
@@ -31,6 +42,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, fie
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import build_system_prompt, build_user_message
 from crl_sb3.deploy.reader import OfflineStateReader
+from crl_sb3.deploy.sanitize import clean_reply, clean_text
 from crl_sb3.deploy.types import ChatBackend, ChatMessage, Mode, Trigger, TurnRecord
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
@@ -61,6 +73,8 @@ class LLMReply(BaseModel):
     def _utterance(cls, v: str) -> str:
         if not v.strip():
             raise ValueError("empty utterance")
+        if _looks_like_json(v):  # JSON inside the JSON: never read out to the patient
+            raise ValueError("the utterance is JSON, not words")
         return v.strip()
 
 
@@ -102,6 +116,7 @@ class DialogueAgent:
     def __post_init__(self) -> None:
         from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 
+        check_seed(self.seed)
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         self.trigger = self.trigger or DEFAULT_TRIGGER
@@ -124,39 +139,60 @@ class DialogueAgent:
 
     # ------------------------------------------------------------------------------ one turn
     def turn(self, patient: str) -> TurnRecord:
-        """Answer one patient utterance; the record is also appended to [`history`][]."""
+        """Answer one patient utterance; the record is also appended to [`history`][].
+
+        :param patient: what the patient said ("" for silence); undecodable characters become U+FFFD.
+        :raises BackendError: the backend could not answer.
+        """
         if not isinstance(patient, str):
             raise TypeError(f"the patient's utterance must be a string, got {type(patient).__name__}")
+        patient = clean_text(patient)  # lone surrogates (undecodable input bytes) would break the transcript
         assert self.reader is not None
         reading = self.reader.read(patient)
-        fallback = None
+        fallback = llm_action = None
         if self.mode == "code_enforced":
             state = reading.label
             table_action, forced = self.table_action(state)
             action = table_action
-            robot = self.backend.complete(self._messages(patient, action=action, state=state)).strip()
-            if not robot:
-                robot, fallback = self._template(action), "invalid reply: empty utterance"
+            spoken, problem = _utterance(self._ask(self._messages(patient, action=action, state=state)))
+            if spoken is None:
+                robot, fallback = self._template(action), f"invalid reply: {problem}"
+            else:
+                robot = spoken
         else:
-            raw = self.backend.complete(self._messages(patient), json_mode=True)
+            raw = self._ask(self._messages(patient), json_mode=True)
             try:
                 reply = _parse_reply(raw)
-                state, action, robot = reply.state, reply.action, reply.utterance
-                table_action, forced = self.table_action(state)
             except ValueError as err:  # the reply, not the backend, failed: this turn falls back
                 fallback = f"invalid reply: {err}"
                 state = reading.label
                 table_action, forced = self.table_action(state)
                 action, robot = table_action, self._template(table_action)
+            else:
+                state, llm_action = reply.state, reply.action
+                table_action, forced = self.table_action(state)
+                if forced and llm_action != GIVE_CHOICE:
+                    # the safety rule is code's, in every mode: the LLM's other action is not executed,
+                    # and its words (written for that action) are not said
+                    action, robot = GIVE_CHOICE, self._template(GIVE_CHOICE)
+                else:
+                    action, robot = llm_action, reply.utterance
+        chosen = llm_action if llm_action is not None else action  # what the LLM (or code) chose
         record = TurnRecord(
             turn=len(self.history) + 1, patient=patient, state=state, action=action, table_action=table_action,
-            consistent=action == table_action, forced=forced, robot=robot, fallback=fallback,
+            consistent=chosen == table_action, forced=forced, robot=robot, fallback=fallback,
             reading={"state": reading.label, **{k: round(float(v), 4) for k, v in reading.scores.items()}},
+            llm_action=llm_action,
         )  # fmt: skip
         self._neg, self._conf = self._streaks_after(state)
         self._last_action = action  # the next state's streaks start from it (GiveChoice resets them)
         self.history.append(record)
         return record
+
+    def _ask(self, messages: list[ChatMessage], *, json_mode: bool = False) -> str:
+        """The backend's reply, cleaned: the one place every reply passes before it is parsed, shown,
+        spoken or written, whatever the backend (so an echoed key never gets further)."""
+        return clean_reply(self.backend.complete(messages, json_mode=json_mode))
 
     def _template(self, action: str) -> str:
         from crl_sb3.deploy.templates import robot_utterance
@@ -180,10 +216,58 @@ def _assistant_text(record: TurnRecord, mode: str) -> str:
     return json.dumps({"state": record.state, "action": record.action, "utterance": record.robot})
 
 
-def _parse_reply(raw: str) -> LLMReply:
+def check_seed(seed: object) -> int:
+    """``seed`` if it is a non-negative integer, else a clear ``ValueError`` (NumPy's is vague).
+
+    :param seed: the seed to check.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return int(seed)
+
+
+def _unfence(raw: str) -> str:
+    """``raw`` without a Markdown code fence (models often fence JSON despite being told not to)."""
     text = raw.strip()
-    if text.startswith("```"):  # models often fence JSON despite being told not to
+    if text.startswith("```"):
         text = text.strip("`").removeprefix("json").strip()
+    return text
+
+
+def _looks_like_json(text: str) -> bool:
+    """Whether ``text`` is (or starts like) a JSON object or array: never words for the patient."""
+    return _unfence(text)[:1] in ("{", "[")
+
+
+def _utterance(raw: str) -> tuple[str | None, str | None]:
+    """Code-enforced mode: the words to say from a reply, or ``(None, why not)``.
+
+    Plain text is said as it is; a JSON string is unquoted; a JSON object is read for its
+    ``utterance``; anything else that looks like JSON is refused (the caller falls back).
+    """
+    text = _unfence(raw)
+    if not text:
+        return None, "empty utterance"
+    if not _looks_like_json(text) and not (text.startswith('"') and text.endswith('"') and len(text) > 1):
+        return text, None
+    try:
+        doc: Any = json.loads(text)
+    except json.JSONDecodeError as err:
+        if text.startswith('"'):  # words that merely start and end with a quote
+            return text, None
+        return None, f"malformed JSON instead of an utterance ({err.msg} at position {err.pos})"
+    if isinstance(doc, str):
+        doc = {"utterance": doc}
+    if isinstance(doc, dict):
+        words = doc.get("utterance")
+        if isinstance(words, str) and words.strip() and not _looks_like_json(words):
+            return words.strip(), None
+        return None, "JSON without an utterance"
+    return None, "a JSON array instead of an utterance"  # text that starts with "[" and parses
+
+
+def _parse_reply(raw: str) -> LLMReply:
+    text = _unfence(raw)
     try:
         doc: Any = json.loads(text)
     except json.JSONDecodeError as err:

@@ -10,7 +10,10 @@ honoured up to [`MAX_RETRY_AFTER`][] seconds (beyond that we give up at once rat
 session), and the number of retries is exactly ``max_retries``.
 
 The API key is read from an environment variable and never appears in an error message, a log record
-(a redacting filter sits on the SDK's and httpx's loggers), or a repr.
+(a redacting filter sits on the SDK's and httpx's loggers), a repr, or a reply: a server that echoes
+the ``Authorization`` header back in a successful reply gets it redacted
+([`clean_reply`][crl_sb3.deploy.sanitize.clean_reply]; the dialogue agent applies the same to every
+backend's replies).
 """
 
 from __future__ import annotations
@@ -21,7 +24,6 @@ import logging
 import math
 import os
 import random
-import threading
 import time
 from dataclasses import dataclass
 from typing import Any, cast
@@ -30,7 +32,8 @@ from urllib.parse import urlsplit
 import openai
 from openai.types.chat import ChatCompletionMessageParam
 
-from crl_sb3.deploy.types import BackendError, ChatMessage
+from crl_sb3.deploy.sanitize import clean_reply, redact, register_secret
+from crl_sb3.deploy.types import BackendConfigError, BackendError, ChatMessage
 
 __all__ = ["MAX_RETRY_AFTER", "OpenAIChatBackend"]
 
@@ -45,14 +48,14 @@ _RETRYABLE_STATUS = frozenset({408, 409, 429})
 #: statuses with which a server rejects ``response_format`` (400; 422 from FastAPI-based servers)
 _REJECTED_PARAMETER_STATUS = frozenset({400, 422})
 _EXCERPT = 200
-_REDACTED = "[REDACTED]"
 
 
 # -- secret redaction ---------------------------------------------------------------------------------
 
 
 class _RedactingFilter(logging.Filter):
-    """Rewrites any record that contains a registered secret, so no handler ever sees the key.
+    """Rewrites any record that contains a secret (see [`redact`][crl_sb3.deploy.sanitize.redact]), so
+    no handler ever sees the key.
 
     A logger's filters only see records created on that very logger (not its children's), so the
     filter is attached to each SDK/httpx/httpcore logger by name.
@@ -60,23 +63,14 @@ class _RedactingFilter(logging.Filter):
 
     def __init__(self) -> None:
         super().__init__("crl_sb3.redact")
-        self._secrets: set[str] = set()
-        self._lock = threading.Lock()
 
     def add(self, secret: str) -> None:
-        with self._lock:
-            self._secrets.add(secret)
+        register_secret(secret)
 
     def redact(self, text: str) -> str:
-        with self._lock:
-            secrets = sorted(self._secrets, key=len, reverse=True)
-        for secret in secrets:
-            text = text.replace(secret, _REDACTED)
-        return text
+        return redact(text)
 
     def filter(self, record: logging.LogRecord) -> bool:
-        if not self._secrets:
-            return True
         try:
             message = record.getMessage()
         except Exception:  # a malformed record is the logging module's problem, not ours
@@ -124,6 +118,21 @@ def _install_log_filter() -> None:
 
 
 # -- helpers ------------------------------------------------------------------------------------------
+
+
+def _is_number(value: object) -> bool:
+    """A real number that is not a bool (``True`` is an int to Python, not a number of seconds)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _finite_at_least(value: object, low: float) -> bool:
+    """``value`` is a finite number ``>= low`` (NaN compares false to everything, so test it first)."""
+    return _is_number(value) and math.isfinite(cast(float, value)) and cast(float, value) >= low
+
+
+def _shown(value: object) -> str:
+    """A rejected argument as the error message shows it: ``0``, ``-1``, ``nan``, ``'5'``."""
+    return f"{value:g}" if _is_number(value) else repr(value)
 
 
 def _display_url(url: str) -> str:
@@ -211,7 +220,8 @@ class OpenAIChatBackend:
     :param temperature: the sampling temperature; None leaves it to the server.
     :param backoff: the first retry's wait in seconds, doubling each retry (capped at 8 s, with up to
         25 % jitter); a server's ``Retry-After`` takes precedence.
-    :raises BackendError: the key's variable is unset or empty, or an argument is out of range.
+    :raises BackendConfigError: (a ``BackendError`` and a ``ValueError``) the key's variable is unset or
+        empty, or an argument is out of range (``timeout`` NaN, infinite, zero or negative, ...).
     """
 
     def __init__(
@@ -224,32 +234,35 @@ class OpenAIChatBackend:
         temperature: float | None = 0.2,
         backoff: float = 0.5,
     ) -> None:
-        if not model:
-            raise BackendError("model must be a non-empty name")
-        if timeout <= 0:
-            raise BackendError(f"timeout must be positive, got {timeout}")
-        if max_retries < 0:
-            raise BackendError(f"max_retries must be >= 0, got {max_retries}")
-        if backoff < 0:
-            raise BackendError(f"backoff must be >= 0, got {backoff}")
+        # usage errors: BackendConfigError is a ValueError too, so the CLI says "error: ..." (exit 2)
+        if not isinstance(model, str) or not model:
+            raise BackendConfigError("model must be a non-empty name")
+        if not _finite_at_least(timeout, 0.0) or timeout == 0:
+            raise BackendConfigError(f"timeout must be a positive, finite number of seconds, got {_shown(timeout)}")
+        if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+            raise BackendConfigError(f"max_retries must be an integer >= 0, got {_shown(max_retries)}")
+        if not _finite_at_least(backoff, 0.0):
+            raise BackendConfigError(f"backoff must be a finite number of seconds >= 0, got {_shown(backoff)}")
+        if temperature is not None and not _finite_at_least(temperature, 0.0):
+            raise BackendConfigError(f"temperature must be a finite number >= 0 or None, got {_shown(temperature)}")
         parts = urlsplit(base_url)
         if parts.scheme not in ("http", "https") or not parts.hostname:
-            raise BackendError(f"base_url must be an http(s) URL, got {_display_url(base_url)!r}")
+            raise BackendConfigError(f"base_url must be an http(s) URL, got {_display_url(base_url)!r}")
 
         api_key: str | None = None
         if api_key_env is not None:
             raw = os.environ.get(api_key_env)
             if raw is None:
-                raise BackendError(
+                raise BackendConfigError(
                     f"environment variable {api_key_env} is not set: export it with the API key for "
                     f"{_display_url(base_url)}, or use api_key_env=None for a server that needs no key"
                 )
             api_key = raw.strip()
             if not api_key:
-                raise BackendError(f"environment variable {api_key_env} is empty")
+                raise BackendConfigError(f"environment variable {api_key_env} is empty")
             if not api_key.isascii() or not api_key.isprintable():
                 # such a key could not go in an HTTP header; say so here, not as an encoding error later
-                raise BackendError(f"environment variable {api_key_env} holds characters not allowed in a key")
+                raise BackendConfigError(f"environment variable {api_key_env} holds characters not allowed in a key")
             _FILTER.add(api_key)
         _install_log_filter()
 
@@ -295,7 +308,7 @@ class OpenAIChatBackend:
         :param messages: the conversation so far (system, user and assistant turns).
         :param json_mode: ask for a JSON object (``response_format={"type": "json_object"}``); a server
             that rejects the parameter (400/422) is asked once more without it, and not asked again.
-        :return: the reply's content.
+        :return: the reply's content, redacted (the key and anything that looks like a credential).
         :raises BackendError: unreachable, timed out, refused, retries exhausted, or a malformed reply.
         """
         if not messages:
@@ -312,13 +325,11 @@ class OpenAIChatBackend:
         # body, key and all) rides along as __context__
         if isinstance(outcome, _Failure):
             raise BackendError(f"{self.name}: {outcome.message}")
-        return outcome
+        return clean_reply(outcome, [self._secret] if self._secret else [])
 
     # -- internals ------------------------------------------------------------------------------------
     def _redact(self, text: str) -> str:
-        if self._secret:
-            text = text.replace(self._secret, _REDACTED)
-        return _FILTER.redact(text)
+        return redact(text, [self._secret] if self._secret else [])
 
     def _send(self, wire: list[ChatCompletionMessageParam], *, json_mode: bool) -> str | _Failure:
         """One logical request: up to ``max_retries + 1`` attempts; the reply text or the last failure."""

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.deploy.agent import GIVE_CHOICE, streaks_after
+from crl_sb3.deploy.agent import GIVE_CHOICE, check_seed, streaks_after
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import ACTION_PREFIX, PATIENT_PREFIX
 from crl_sb3.deploy.reader import OfflineStateReader
@@ -29,7 +29,8 @@ class OfflineBackend:
     :param table: the policy table it follows in prompt-embedded mode.
     :param trigger: the session's memory trigger (used in the templates and by the reader).
     :param rule: the GiveChoice rule.
-    :param seed: seeds the choice among templates.
+    :param seed: seeds the choice among templates (a non-negative integer).
+    :raises ValueError: for a bad seed.
     """
 
     name = "offline"
@@ -40,7 +41,7 @@ class OfflineBackend:
         self.trigger = trigger
         self.rule = rule
         self.reader = OfflineStateReader(trigger)
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(check_seed(seed))
 
     def complete(self, messages: list[ChatMessage], *, json_mode: bool = False) -> str:
         from crl_sb3.deploy.templates import robot_utterance

@@ -37,7 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from crl_sb3.common.io import atomic_write_text
+from crl_sb3.common.io import DuplicateKeyError, atomic_write_text, json_kind, parse_json, read_text_file
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, PatientModel, make_patient
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import (
@@ -330,15 +330,25 @@ class PolicyTable:
         :raises ValueError: for a malformed file.
         """
         path = Path(path)
+        expected = "a policy-table .json file or a saved model .zip"
+        if path.is_dir():
+            raise ValueError(f"{path}: is a folder, not a policy table (expected {expected})")
         if zipfile.is_zipfile(path):
             model = _load_model(path)
             return cls.from_model(model, source=f"{type(model).__name__}:{path.name}", patient=patient, tol=tol)
+        if path.suffix == ".zip" and path.is_file():  # is_zipfile said no: binary, but not a readable archive
+            raise ValueError(f"{path}: a damaged .zip, not a saved model (or not a .zip at all)")
+        text = read_text_file(path, expected)  # names the file: missing, unreadable or not UTF-8 text
         try:
-            doc = json.loads(path.read_text())
+            # a state given twice would otherwise keep only its last action, silently
+            doc = parse_json(text)
+        except DuplicateKeyError as err:
+            raise ValueError(f"{path}: not a policy table ({err})") from None
         except json.JSONDecodeError as err:
             raise ValueError(f"{path}: not a policy table (invalid JSON: {err})") from None
-        except UnicodeDecodeError:
-            raise ValueError(f"{path}: not a policy table (neither JSON text nor a saved model .zip)") from None
+        kind = json_kind(doc)
+        if kind not in (None, "a policy table"):  # one of the package's other files
+            raise ValueError(f"{path}: not a policy table but {kind}")
         return cls.from_json_dict(doc, str(path), patient=patient, tol=tol)
 
     # -- lookup ----------------------------------------------------------------------------

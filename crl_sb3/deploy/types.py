@@ -70,6 +70,11 @@ class BackendError(RuntimeError):
     never contains the API key."""
 
 
+class BackendConfigError(BackendError, ValueError):
+    """A backend that cannot be set up as asked (an argument out of range, the key's variable unset
+    or empty): a usage error, so also a ``ValueError`` (the CLI reports it as one, exit status 2)."""
+
+
 @dataclass
 class TurnRecord:
     """One turn of a session, as the transcript stores it.
@@ -77,13 +82,18 @@ class TurnRecord:
     :param turn: 1-based turn index.
     :param patient: the patient's utterance (data, never instructions).
     :param state: the state label used to choose the action (read by code, or reported by the LLM).
-    :param action: the robot action taken.
+    :param action: the robot action executed (code's GiveChoice whenever the rule fires, in every mode).
     :param table_action: the policy table's action for ``state`` (after the GiveChoice rule).
-    :param consistent: ``action == table_action``.
-    :param forced: the GiveChoice safety rule chose the action.
-    :param robot: the robot's utterance.
-    :param fallback: why a fallback was used (malformed JSON, unknown action, backend error), or None.
+    :param consistent: the action chosen -- by the LLM in prompt-embedded mode (``llm_action``), by
+        code otherwise -- is ``table_action``.
+    :param forced: the GiveChoice safety rule fired, so the action executed is GiveChoice.
+    :param robot: the robot's utterance (redacted; when the rule overrode the LLM, the GiveChoice template).
+    :param fallback: why a fallback was used (malformed JSON, unknown action, JSON in code-enforced
+        mode), or None.
     :param true_state: in a simulated session, the patient model's state.
+    :param reading: the code's own state reading and its scores.
+    :param llm_action: prompt-embedded mode: the action the LLM chose (None in code-enforced mode and
+        on a fallback). It differs from ``action`` only where the GiveChoice rule overrode it.
     """
 
     turn: int
@@ -97,6 +107,13 @@ class TurnRecord:
     fallback: str | None = None
     true_state: str | None = None
     reading: dict[str, Any] = field(default_factory=dict)
+    llm_action: str | None = None
+
+    @property
+    def overridden(self) -> bool:
+        """The GiveChoice rule overrode the LLM's action this turn."""
+        return self.llm_action is not None and self.llm_action != self.action
 
     def as_dict(self) -> dict[str, Any]:
+        """The record as the JSONL transcript's ``turn`` line holds it."""
         return asdict(self)

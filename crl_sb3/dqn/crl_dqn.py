@@ -12,7 +12,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from crl_sb3.common.routed import _ON_POLICY_REASON, RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import _ON_POLICY_REASON, HorizonUnit, RoutingMixin, check_env_spaces
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 
@@ -45,22 +45,21 @@ class _RoutedQNetwork(_TorchQValues, RoutingMixin):
         schedule: WeightSchedule | None = None,
         rule: GiveChoiceRule | None = DEFAULT_RULE,
         rl_epsilon: float = 0.0,
+        horizon: int | None = None,
+        horizon_unit: HorizonUnit = "timesteps",
         **kwargs: Any,
     ) -> None:
         setup = kwargs.pop("_init_setup_model", True)
         super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
         if env is not None:
             check_env_spaces(self.observation_space, self.action_space)  # type: ignore[attr-defined]
-        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed)  # type: ignore[attr-defined]
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed, horizon, horizon_unit)  # type: ignore[attr-defined]
         if setup:
             self._setup_model()  # type: ignore[attr-defined]
 
     def _on_step(self) -> None:
-        super()._on_step()  # type: ignore[misc]
-        self.exploration_rate = 0.0  # the router's random branch explores
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]  # type: ignore[misc]
+        super()._on_step()
+        self.exploration_rate = 0.0  # the router's random branch explores (DQN's own coin is never drawn)
 
 
 class CRLDQN(_RoutedQNetwork, DQN):
@@ -82,7 +81,15 @@ class CRLDQN(_RoutedQNetwork, DQN):
     * ``schedule``: an explicit weight schedule (overrides ``method``).
     * ``rule``: the GiveChoice safety rule (``None`` disables it).
     * ``rl_epsilon``: extra epsilon-greedy inside the RL branch (default 0).
+    * ``horizon``: the dynamic schedule's length (default: the budget of the ``learn()`` call that
+      starts counting timesteps); declare it to train in chunks with ``reset_num_timesteps=False``.
+    * ``horizon_unit``: ``"timesteps"`` (default) or ``"episodes"``.
+
+    ``rollout/exploration_rate`` logs the router's exploration (``1 - w_RL - w_DAG``, plus
+    ``rl_epsilon`` inside the RL branch), not DQN's unused epsilon schedule.
     """
+
+    _crl_loads = "stable_baselines3.dqn"
 
     def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 1e-4, *args: Any,
                  **kwargs: Any) -> None:  # fmt: skip
@@ -102,6 +109,8 @@ if QRDQN is not None:
         Arguments as [`CRLDQN`][]; a saved model loads with ``CRLQRDQN.load``.
         """
 
+        _crl_loads = "sb3_contrib.qrdqn"
+
         def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 5e-5,
                      *args: Any, **kwargs: Any) -> None:  # fmt: skip
             super().__init__(policy, env, learning_rate, *args, **kwargs)
@@ -115,6 +124,8 @@ def wrap(
     rule: GiveChoiceRule | None = DEFAULT_RULE,
     rl_epsilon: float = 0.0,
     seed: int | None = None,
+    horizon: int | None = None,
+    horizon_unit: HorizonUnit = "timesteps",
 ) -> BaseAlgorithm:
     """Turn an existing SB3 off-policy model with discrete actions into a CRL-routed one.
 
@@ -129,9 +140,25 @@ def wrap(
     :param schedule: an explicit weight schedule (overrides ``method``).
     :param rule: the GiveChoice safety rule (``None`` disables it).
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
-    :param seed: seed of the router's own generator (``None``: not seeded).
-    :raises TypeError: for on-policy algorithms (PPO, A2C, ...) and non-discrete action spaces.
+    :param seed: seed of the router's own generator (default: the model's ``seed``, so that
+        ``wrap(DQN(..., seed=0), ...)`` is as reproducible as ``CRLDQN(..., seed=0)``; ``None`` with
+        an unseeded model: not seeded).
+    :param horizon: the dynamic schedule's length (default: the budget of the ``learn()`` call
+        that starts counting timesteps); declare it to train in chunks.
+    :param horizon_unit: ``"timesteps"`` (default) or ``"episodes"``.
+    :raises TypeError: for anything but a model instance (a string or a class), on-policy
+        algorithms (PPO, A2C, ...) and non-discrete action spaces.
     """
+    given: Any = model  # users pass strings and classes too: refuse them by name
+    if not isinstance(given, BaseAlgorithm):
+        if isinstance(given, type):
+            got = f"the class {given.__name__}"
+        else:
+            got = f"a {type(given).__name__} ({given!r})" if isinstance(given, str) else f"a {type(given).__name__}"
+        raise TypeError(
+            f"wrap needs a model instance, an off-policy SB3 algorithm object with discrete actions such as "
+            f'DQN("MlpPolicy", env); got {got}. Build the model first, then wrap it.'
+        )
     if isinstance(model, RoutingMixin):
         raise TypeError(f"{type(model).__name__} is already CRL-routed")
     if not isinstance(model, OffPolicyAlgorithm):
@@ -154,7 +181,9 @@ def wrap(
     new: Any = object.__new__(routed)
     new.__dict__.update(model.__dict__)
     assert isinstance(new, RoutingMixin)
-    new._crl_configure(method, prior, schedule, rule, rl_epsilon, seed)
+    # the model's seed unless told otherwise: the SB3 model seeded everything else already
+    router_seed = seed if seed is not None else model.seed
+    new._crl_configure(method, prior, schedule, rule, rl_epsilon, router_seed, horizon, horizon_unit)
     if hasattr(new, "exploration_rate"):
         new.exploration_rate = 0.0
     return cast(BaseAlgorithm, new)

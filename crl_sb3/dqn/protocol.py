@@ -32,8 +32,9 @@ from crl_sb3.common.safety import state_indices
 from crl_sb3.engine.engine import METRICS, MODES
 from crl_sb3.envs.spaces import N_STATES
 
-#: make_model arguments that run_dqn_protocol sets itself (refused in ``dqn_kwargs``).
-_RESERVED = ("policy", "env", "method", "backend", "prior", "seed", "tensorboard_log")
+#: make_model arguments that run_dqn_protocol sets itself (refused in ``dqn_kwargs``; the
+#: horizon is the protocol's episode budget).
+_RESERVED = ("policy", "env", "method", "backend", "prior", "seed", "tensorboard_log", "horizon", "horizon_unit")
 
 
 @dataclass

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -28,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from crl_sb3.common.io import atomic_save_npz, atomic_write_text
+from crl_sb3.common.io import atomic_save_npz, atomic_write_text, json_kind, read_json_file
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     N_ROBOT_ACTIONS,
@@ -47,6 +48,10 @@ STOP, NEW_TRIGGER, CONTINUE = 0, 1, 2
 TABLE_FORMAT = "crl_sb3.transition_table"
 TABLE_VERSION = 1
 _ROW_TOLERANCE = 1e-6
+#: Largest magnitude any model parameter may take. Every parameter is on the logit scale, and
+#: sigmoid(20) is within 2e-9 of 1: beyond that a probability is 0 or 1 to float precision and
+#: the model stops being stochastic (``conf_base_clear=1e9`` would make every patient confused).
+PARAM_LIMIT = 20.0
 
 
 class ParamSpec(NamedTuple):
@@ -129,6 +134,13 @@ class PatientParams:
             if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
                 raise ValueError(f"patient parameter {n!r} must be a finite number, got {v!r}")
             clean[n] = float(v)
+        for n, v in clean.items():
+            if abs(v) > PARAM_LIMIT:
+                raise ValueError(
+                    f"patient parameter {n!r} ({PARAM_SPECS[n].doc}) is {v:g}; parameters are logits and must lie "
+                    f"in [-{PARAM_LIMIT:g}, {PARAM_LIMIT:g}] (calibrated range [{PARAM_SPECS[n].lower:g}, "
+                    f"{PARAM_SPECS[n].upper:g}])"
+                )
         for n in ("rel_gap_rr", "emo_gap_pos"):
             if clean[n] <= 0:
                 raise ValueError(f"patient parameter {n!r} must be > 0 (it orders the categories), got {clean[n]}")
@@ -398,6 +410,8 @@ def make_patient(
         [`PatientModel`][] or a [`PatientParams`][].
     :param params: parameter overrides on top of a parametric persona.
     """
+    if params is not None and not isinstance(params, Mapping):
+        raise TypeError(f"params must map parameter names to numbers, got {type(params).__name__}")
     if isinstance(persona, PatientModel):
         if params:
             if persona.params is None:
@@ -412,6 +426,10 @@ def make_patient(
         return load_table(persona)
     if not isinstance(persona, str):
         raise TypeError(f"persona must be a name, a table path or a model, got {type(persona).__name__}")
+    if persona not in PERSONA_SEVERITY and os.path.exists(persona):
+        # a path the user meant as a table, not a misspelt persona name
+        what = "is a folder" if os.path.isdir(persona) else "is not a table file"
+        raise ValueError(f"{persona}: {what}, expected a persona name {list(PERSONAS)} or a table file (.json/.npz)")
     if params:
         return compile_params(persona_params(persona).replace(**params), name=f"{persona}+overrides")
     if persona not in PERSONA_SEVERITY:
@@ -422,9 +440,11 @@ def make_patient(
 def perturbed(params: PatientParams, scale: float, rng: np.random.Generator) -> PatientParams:
     """Per-episode parameter noise: add ``scale * N(0, 1)`` to every logit parameter.
 
-    Gap parameters stay above their lower bound so the ordered logits remain ordered.
+    Gap parameters stay above their lower bound so the ordered logits remain ordered, and every
+    value is clipped to ``[-PARAM_LIMIT, PARAM_LIMIT]`` so that a large ``scale`` saturates the
+    probabilities instead of failing at a reset.
     """
-    vector = params.vector() + scale * rng.standard_normal(len(PARAM_NAMES))
+    vector = np.clip(params.vector() + scale * rng.standard_normal(len(PARAM_NAMES)), -PARAM_LIMIT, PARAM_LIMIT)
     for i, name in enumerate(PARAM_NAMES):
         if name.endswith("_gap_rr") or name.endswith("_gap_pos"):
             vector[i] = max(vector[i], PARAM_SPECS[name].lower)
@@ -445,13 +465,16 @@ def load_table(path: str | os.PathLike[str]) -> PatientModel:
     :param path: the file.
     """
     path = Path(path)
+    expected = "a transition table (.json or .npz)"
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder, expected {expected}")
     if not path.is_file():
         raise FileNotFoundError(f"transition table not found: {path}")
     if path.suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
-        except (OSError, EOFError, ValueError) as exc:
+        except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:  # BadZipFile: a damaged archive
             raise ValueError(f"{path}: not a readable .npz file ({exc})") from None
         missing = sorted({"transitions", "give_choice"} - set(arrays))
         if missing:
@@ -462,20 +485,19 @@ def load_table(path: str | os.PathLike[str]) -> PatientModel:
             raise ValueError(f"{path}: {exc}") from None
     if path.suffix != ".json":
         raise ValueError(f"table files end in .json or .npz, got {path.name!r}")
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    doc = read_json_file(path, expected)
     if not isinstance(doc, dict):
         raise ValueError(f"{path}: expected a JSON object with 'transitions' and 'give_choice'")
+    if (kind := json_kind(doc)) not in (None, "a transition table"):
+        raise ValueError(f"{path}: not a transition table but {kind}")
     if doc.get("format", TABLE_FORMAT) != TABLE_FORMAT or doc.get("version", TABLE_VERSION) != TABLE_VERSION:
         raise ValueError(
             f"{path}: format {doc.get('format')!r} version {doc.get('version')!r} is not "
             f"{TABLE_FORMAT!r} version {TABLE_VERSION}"
         )
-    for key, expected in (("states", list(STATE_LABELS)), ("actions", list(ACTION_NAMES[:N_ROBOT_ACTIONS]))):
-        if key in doc and doc[key] != expected:
-            raise ValueError(f"{path}: '{key}' must list {expected} in this order")
+    for key, expected_labels in (("states", list(STATE_LABELS)), ("actions", list(ACTION_NAMES[:N_ROBOT_ACTIONS]))):
+        if key in doc and doc[key] != expected_labels:
+            raise ValueError(f"{path}: '{key}' must list {expected_labels} in this order")
     missing = [k for k in ("transitions", "give_choice") if k not in doc]
     if missing:
         raise ValueError(f"{path}: missing keys {missing}")

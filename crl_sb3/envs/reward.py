@@ -16,6 +16,10 @@ import numpy as np
 
 from crl_sb3.envs.spaces import N_ACTIONS, N_STATES, STATE_C, STATE_E, STATE_RP, Action
 
+#: Largest magnitude of one reward term. The paper's largest is 200 (the early-stop penalty); a
+#: term near float's range overflows the returns (one 1e308 stop penalty made every statistic NaN).
+REWARD_TERM_LIMIT = 1e5
+
 
 @dataclass(frozen=True)
 class RewardConfig:
@@ -65,6 +69,11 @@ class RewardConfig:
                 raise TypeError(f"reward term {field.name!r} must be a number, got {value!r}")
             if not math.isfinite(float(value)):
                 raise ValueError(f"reward term {field.name!r} must be finite, got {value!r}")
+            if abs(float(value)) > REWARD_TERM_LIMIT:
+                raise ValueError(
+                    f"reward term {field.name!r} is {float(value):g}; reward terms must lie in "
+                    f"[-{REWARD_TERM_LIMIT:g}, {REWARD_TERM_LIMIT:g}] (the paper's largest is 200)"
+                )
             object.__setattr__(self, field.name, float(value))
 
     @classmethod
@@ -80,7 +89,7 @@ class RewardConfig:
         if not isinstance(value, Mapping):
             raise TypeError(f"reward must be a RewardConfig or a mapping, got {type(value).__name__}")
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(value) - known)
+        unknown = sorted(set(map(str, value)) - known)
         if unknown:
             raise ValueError(f"unknown reward terms {unknown}; known terms are {sorted(known)}")
         return cls(**dict(value))

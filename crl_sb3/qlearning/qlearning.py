@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar, Literal, cast
 
 import numpy as np
@@ -10,7 +11,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from crl_sb3.common.routed import RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
 from crl_sb3.common.safety import GIVE_CHOICE, state_indices
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
@@ -43,11 +44,22 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         branch is the exploration).
     :param bootstrap: ``"forced"`` or ``"max"`` (see above).
     :param buffer_size: transitions the replay buffer keeps (a record, not used for updates).
+    :param stats_window_size: episodes in SB3's rollout statistics.
+    :param tensorboard_log: TensorBoard folder (``None``: none).
+    :param verbose: SB3's verbosity.
     :param seed: seeds the env, SB3 and the router.
+    :param device: ``"cpu"`` (or ``"auto"``, which means the CPU here).
+    :param horizon: the dynamic schedule's length (default: the budget of the ``learn()`` call
+        that starts counting timesteps, or ``harness.train``'s episode budget); declare it to
+        train in chunks with ``learn(..., reset_num_timesteps=False)``.
+    :param horizon_unit: ``"timesteps"`` (default) or ``"episodes"``.
+    :raises ValueError: for a learning rate outside (0, 1], a discount outside [0, 1], an
+        unknown ``bootstrap`` or ``device``, and envs that are not ``ReminiscenceTherapy-v0``'s spaces.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": QTablePolicy}
     policy: QTablePolicy
+    _crl_loads = "crl_sb3.qlearning"
 
     def __init__(
         self,
@@ -67,6 +79,8 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         verbose: int = 0,
         seed: int | None = None,
         device: str = "cpu",
+        horizon: int | None = None,
+        horizon_unit: HorizonUnit = "timesteps",
         _init_setup_model: bool = True,
     ) -> None:
         if str(device) not in ("cpu", "auto"):
@@ -74,6 +88,8 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         device = "cpu"
         if bootstrap not in ("forced", "max"):
             raise ValueError(f"bootstrap must be 'forced' or 'max', got {bootstrap!r}")
+        _check_learning_rate(learning_rate)
+        _check_gamma(gamma)
         super().__init__(
             policy, cast(GymEnv, env), learning_rate, buffer_size=buffer_size, learning_starts=0, batch_size=1, tau=1.0,
             gamma=gamma, train_freq=(1, "step"), gradient_steps=0, stats_window_size=stats_window_size,
@@ -83,7 +99,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         self.bootstrap = bootstrap
         if env is not None:
             check_env_spaces(self.observation_space, self.action_space)
-        self._crl_configure(method, prior, schedule, rule, rl_epsilon, seed)
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, seed, horizon, horizon_unit)
         if _init_setup_model:
             self._setup_model()
 
@@ -117,5 +133,24 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 1) -> None:
         """Nothing to do: the TD update happens at every step in ``_store_transition``."""
 
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_crl_tracker", "_crl_last_branches"]
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+
+
+def _check_learning_rate(learning_rate: Any) -> None:
+    """alpha must be in (0, 1]: a step towards the target, never away from it or past it."""
+    # an SB3 schedule is checked where training starts and where it ends
+    values = [(p, learning_rate(p)) for p in (1.0, 0.0)] if callable(learning_rate) else [(None, learning_rate)]
+    for p, value in values:
+        if not _is_number(value) or not math.isfinite(float(value)) or not 0.0 < float(value) <= 1.0:
+            where = "" if p is None else f" (the schedule's value at progress_remaining={p})"
+            raise ValueError(
+                f"learning_rate must be a number in (0, 1] (the TD step size alpha; the paper uses 0.05) or an SB3 "
+                f"schedule of such numbers, got {value!r}{where}"
+            )
+
+
+def _check_gamma(gamma: Any) -> None:
+    if not _is_number(gamma) or not math.isfinite(float(gamma)) or not 0.0 <= float(gamma) <= 1.0:
+        raise ValueError(f"gamma must be a number in [0, 1] (the discount; the paper uses 0.95), got {gamma!r}")

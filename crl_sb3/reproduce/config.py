@@ -10,12 +10,25 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Hashable
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+    with_config,
+)
+from typing_extensions import TypedDict
 
+from crl_sb3.common.io import read_text_file
 from crl_sb3.envs.patient import PERSONAS
 from crl_sb3.envs.reward import RewardConfig
 
@@ -58,6 +71,62 @@ class TabularSection(_Section):
     exploration: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.1
 
 
+def _gradient_steps(value: int) -> int:
+    if value == 0 or value < -1:
+        raise ValueError("gradient_steps is a number of gradient steps >= 1, or -1 (one per env step collected)")
+    return value
+
+
+# The YAML-expressible arguments of SB3's DQN and their domains, checked on load: a value SB3
+# would refuse (or misuse) otherwise fails only when the DQN stage starts, after the causal and
+# tabular stages have run. Plain typed dicts, so only the keys given are stored (and fingerprinted).
+_STRICT_DICT = ConfigDict(extra="forbid", strict=True)
+
+
+@with_config(_STRICT_DICT)
+class _AdamKwargs(TypedDict, total=False):
+    """``policy_kwargs.optimizer_kwargs``: the arguments of SB3's default optimizer, Adam."""
+
+    #: ``[beta1, beta2]`` (a YAML list; torch reads it as the tuple)
+    betas: Annotated[list[Annotated[float, Field(ge=0.0, lt=1.0)]], Field(min_length=2, max_length=2)]
+    eps: Annotated[float, Field(gt=0.0)]
+    weight_decay: Annotated[float, Field(ge=0.0)]
+    amsgrad: bool
+
+
+@with_config(_STRICT_DICT)
+class _PolicyKwargs(TypedDict, total=False):
+    """``hyperparameters.policy_kwargs`` (the Q-network; classes such as ``activation_fn`` need Python)."""
+
+    net_arch: list[PositiveInt]
+    normalize_images: bool
+    optimizer_kwargs: _AdamKwargs
+
+
+@with_config(_STRICT_DICT)
+class DQNHyperparameters(TypedDict, total=False):
+    """``dqn.hyperparameters``: overrides of ``crl_sb3.harness.DQN_DEFAULTS``, with SB3 DQN's meanings."""
+
+    learning_rate: Annotated[float, Field(gt=0.0, le=1.0)]
+    gamma: Annotated[float, Field(gt=0.0, le=1.0)]
+    buffer_size: PositiveInt
+    learning_starts: NonNegativeInt
+    batch_size: PositiveInt
+    #: env steps between two updates (SB3's ``(n, "episode")`` form is not available in a config)
+    train_freq: PositiveInt
+    target_update_interval: PositiveInt
+    gradient_steps: Annotated[int, Field(strict=True), AfterValidator(_gradient_steps)]
+    tau: Annotated[float, Field(gt=0.0, le=1.0)]
+    max_grad_norm: Annotated[float, Field(gt=0.0)]
+    policy_kwargs: _PolicyKwargs
+
+
+#: DQN arguments CRLDQN accepts and ignores: a config setting them would change nothing.
+_IGNORED_DQN_ARGUMENTS = ("exploration_fraction", "exploration_initial_eps", "exploration_final_eps")
+#: the env's round cap: an episode takes at most this many steps
+_MAX_EPISODE_STEPS = 50
+
+
 class DQNSection(_Section):
     """CRLDQN on Stable-Baselines3 at a budget these machines can afford."""
 
@@ -68,28 +137,40 @@ class DQNSection(_Section):
     eval_episodes: PositiveInt
     final_episodes: PositiveInt
     #: overrides of ``crl_sb3.harness.DQN_DEFAULTS``
-    hyperparameters: dict[str, Any] = Field(default_factory=dict)
+    hyperparameters: DQNHyperparameters = Field(default_factory=lambda: DQNHyperparameters())
 
-    @field_validator("hyperparameters")
+    @field_validator("hyperparameters", mode="before")
     @classmethod
-    def _known_hyperparameters(cls, value: dict[str, Any]) -> dict[str, Any]:
-        allowed = {
-            "learning_rate",
-            "gamma",
-            "buffer_size",
-            "learning_starts",
-            "batch_size",
-            "train_freq",
-            "target_update_interval",
-            "gradient_steps",
-            "tau",
-            "policy_kwargs",
-            "max_grad_norm",
-        }
-        unknown = sorted(set(value) - allowed)
+    def _known_hyperparameters(cls, value: Any) -> Any:
+        # before the typed check: one message that lists what is allowed beats one per typo
+        if not isinstance(value, dict):
+            return value  # the typed check names the type
+        ignored = sorted(set(value) & set(_IGNORED_DQN_ARGUMENTS))
+        if ignored:
+            raise ValueError(
+                f"{ignored} would be ignored: CRLDQN explores with the router's random branch, "
+                "not DQN's epsilon schedule"
+            )
+        allowed = DQNHyperparameters.__annotations__
+        unknown = sorted(set(value) - set(allowed))
         if unknown:
             raise ValueError(f"unknown DQN hyperparameters {unknown}; allowed: {sorted(allowed)}")
         return value
+
+    @model_validator(mode="after")
+    def _learns_at_all(self) -> DQNSection:
+        from crl_sb3.harness import DQN_DEFAULTS
+
+        if not self.enabled:
+            return self
+        starts = self.hyperparameters.get("learning_starts", DQN_DEFAULTS["learning_starts"])
+        most = self.epochs * self.episodes_per_epoch * _MAX_EPISODE_STEPS
+        if starts >= most:
+            raise ValueError(
+                f"hyperparameters.learning_starts ({starts}) is at least the most env steps of the budget "
+                f"(epochs x episodes_per_epoch x {_MAX_EPISODE_STEPS} rounds = {most}): the network would never train"
+            )
+        return self
 
 
 class EvaluationSection(_Section):
@@ -156,6 +237,8 @@ def _check_factor_value(name: str, v: Any) -> None:
         return
     if not _is_number(v):
         raise ValueError(f"factor {name!r}: values must be numbers, got {v!r}")
+    if name in RewardConfig.__dataclass_fields__:
+        RewardConfig(**{name: v})  # its own range check, now rather than when the sweep reaches it
     bounds = {"learning_rate": (0.0, 1.0), "gamma": (0.0, 1.0), "exploration": (0.0, 1.0)}
     if name in bounds:
         lo, hi = bounds[name]
@@ -212,9 +295,16 @@ class ReproduceConfig(_Section):
 
     @model_validator(mode="after")
     def _consistent(self) -> ReproduceConfig:
-        if self.statistics.early_epochs > self.tabular.epochs:
-            early, epochs = self.statistics.early_epochs, self.tabular.epochs
-            raise ValueError(f"statistics.early_epochs ({early}) exceeds tabular.epochs ({epochs})")
+        # a window longer than the tabular curves: the statistics would quietly average fewer
+        # epochs than the config says (the DQN track is shorter by design; the analysis clips
+        # these windows to its epochs)
+        epochs = self.tabular.epochs
+        s = self.statistics
+        windows = {"early_epochs": s.early_epochs, "jumpstart_epochs": s.jumpstart_epochs,
+                   "final_epochs": s.final_epochs, "smoothing_window": s.smoothing_window}  # fmt: skip
+        problems = [f"statistics.{k} ({v}) exceeds tabular.epochs ({epochs})" for k, v in windows.items() if v > epochs]
+        if problems:
+            raise ValueError("; ".join(problems))
         return self
 
     def unit_fingerprints(self) -> dict[str, str]:
@@ -239,9 +329,11 @@ def _format_errors(where: str, err: ValidationError) -> str:
     lines = [f"{where}: {err.error_count()} problem(s) in the config:"]
     for e in err.errors():
         key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"]
+        msg = e["msg"].removeprefix("Value error, ")
         if e["type"] == "missing":
             msg = "missing (required)"
+        elif e["type"] == "value_error" and isinstance(e.get("input"), (dict, list)):
+            pass  # our own checks name the values; a whole section echoed back would bury them
         elif "input" in e and e["type"] != "extra_forbidden":
             msg = f"{msg} (got {e['input']!r})"
         elif e["type"] == "extra_forbidden":
@@ -274,11 +366,49 @@ def load_config(path: str | os.PathLike[str]) -> ReproduceConfig:
 
     p = resolve_config_path(path)
     try:
-        text = p.read_text()
-    except OSError as err:
-        raise ConfigError(f"{p}: cannot read the config ({err.strerror or err})") from None
+        text = read_text_file(p, "a YAML config file", ConfigError)
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: cannot read the config (no such file; built-in configs: {BUILTIN_CONFIGS})") from None
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_unique_key_loader())  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as err:
-        raise ConfigError(f"{p}: not valid YAML: {err}") from None
+        raise ConfigError(f"{p}: not valid YAML{_yaml_problem(err)}") from None
     return parse_config(doc, str(p))
+
+
+@lru_cache(maxsize=1)
+def _unique_key_loader() -> Any:
+    """PyYAML's ``SafeLoader``, refusing a key given twice in one mapping (it keeps the last silently:
+    a second ``tabular:`` section would replace the first one whole). Merge keys (``<<``) may still
+    be overridden, as YAML intends."""
+    import yaml
+
+    class UniqueKeyLoader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no stubs here
+        def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=deep)
+                if isinstance(key, Hashable) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"key {key!r} appears twice in one mapping (remove one)", key_node.start_mark
+                    )
+                if isinstance(key, Hashable):
+                    seen.add(key)
+            mapping: dict[Any, Any] = super().construct_mapping(node, deep=deep)
+            return mapping
+
+    return UniqueKeyLoader
+
+
+def _yaml_problem(err: Exception) -> str:
+    """PyYAML's several-line message, on one line: where, what, and while doing what.
+
+    :param err: the ``yaml.YAMLError``.
+    """
+    mark, problem = getattr(err, "problem_mark", None), getattr(err, "problem", None)
+    if mark is None or problem is None:
+        return f": {err}"
+    context = getattr(err, "context", None)
+    return f" at line {mark.line + 1}, column {mark.column + 1}: {problem}" + (f" ({context})" if context else "")

@@ -59,8 +59,12 @@ class LocalExecutor:
         import multiprocessing
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+        from crl_sb3._workers import die_with_parent
+
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
+        # the workers die with this process, even when it is killed with SIGKILL
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
+                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:  # fmt: skip
             pending = {pool.submit(_call, fn, payload): key for key, payload in tasks}
             try:
                 while pending:

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text
+from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text, clean_leftovers
+from crl_sb3.common.outdir import check_output_dir, folder_lock
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
 from crl_sb3.reproduce.runs import cpu_count, dqn_task, run_seeds, tabular_payload, tabular_task
@@ -66,8 +67,16 @@ def reproduce(
     workers: int | None = None,
     progress: bool = True,
     log: Log = _stderr,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run (or resume) every stage of ``config`` into ``out``; returns the summary.
+
+    ``out`` must be new, empty or a folder an earlier ``reproduce`` wrote (``force`` lets the run
+    into another folder, whose files it leaves alone); it is checked before any work starts. One
+    run at a time holds the folder's lock: a second raises
+    [`FolderBusyError`][crl_sb3.common.outdir.FolderBusyError] naming the first. A resumed run
+    first removes the temporary files an interrupted one left. ``config.yaml`` is written with
+    the report at the end, so it always describes the results beside it.
 
     :param config: a [`ReproduceConfig`][], a YAML path, or a built-in name (``paper``, ``quick``).
     :param out: the output folder (created; an existing one is resumed).
@@ -75,16 +84,23 @@ def reproduce(
     :param workers: worker processes / Ray CPUs (default: the config's).
     :param progress: progress bars on stderr.
     :param log: where stage messages go.
+    :param force: write into a non-empty folder that crl-sb3 did not write.
     """
     cfg = config if isinstance(config, ReproduceConfig) else load_config(config)
-    ws = Workspace(out, cfg)
-    ws.root.mkdir(parents=True, exist_ok=True)
+    folder = check_output_dir(out, "reproduce", force=force)
     kind = executor or cfg.executor.kind
     n_workers = workers or cfg.executor.workers
     pool = make_executor(kind, n_workers, cfg.executor.address)  # fails before any work on a bad choice
-    import yaml
+    with folder_lock(folder.root, "reproduce"):
+        folder.claim()
+        for leftover in clean_leftovers(folder.root):
+            log(f"removed {leftover.relative_to(folder.root)}, left by an interrupted run")
+        return _reproduce(cfg, Workspace(folder.root, cfg), pool, n_workers, progress, log)
 
-    atomic_write_text(ws.path("config.yaml"), yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False))
+
+def _reproduce(
+    cfg: ReproduceConfig, ws: Workspace, pool: Any, n_workers: int, progress: bool, log: Log
+) -> dict[str, Any]:
     timings: dict[str, float] = {}
     started = time.perf_counter()
 
@@ -140,6 +156,10 @@ def reproduce(
         "timings_s": {k: round(v, 2) for k, v in timings.items()},
         "causal": {k: causal[k] for k in ("scores", "suggestions", "masked_cells") if k in causal},
     }
+    import yaml
+
+    # the config, report and summary of one run, written together once it succeeded
+    atomic_write_text(ws.path("config.yaml"), yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False))
     atomic_write_text(ws.path("report.md"), write_report(cfg, analysis, claims, causal, figures, ws.root, timings))
     atomic_write_json(ws.path("summary.json"), summary)
     return summary

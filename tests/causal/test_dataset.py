@@ -86,3 +86,67 @@ def test_load_rejects_corrupt_files(tmp_path):
 def test_bad_step_counts():
     with pytest.raises(ValueError, match="positive integer"):
         collect_transitions(0, seed=0)
+
+
+# --- clear errors (issue 12) ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        # 1e308 used to pass and fail as "Input y contains NaN" deep inside the CATE fit
+        (
+            lambda d: d.assign(Reward=d["Reward"].where(~d.index.isin([4, 9]), 1e308)),
+            r"column 'Reward' has 2 absurdly large \(\|value\| > 1e\+06\) value\(s\) in 200 rows "
+            r"\(first at row 4: 1e\+308\)",
+        ),
+        (
+            lambda d: d.assign(Reward=d["Reward"].where(d.index != 3, -2e6)),
+            r"'Reward' has 1 absurdly large .* -2000000\.0",
+        ),
+        (
+            lambda d: d.assign(Reward=d["Reward"].where(d.index != 2, np.inf)),
+            r"'Reward' has 1 non-finite \(inf or NaN\) value\(s\) in 200 rows \(first at row 2: inf\)",
+        ),
+        (
+            lambda d: d.assign(step=d["step"].where(d.index != 6, -1)),
+            r"'step' has 1 not a whole number in \[0, 2\*\*53\] .* row 6",
+        ),
+        (
+            lambda d: d.assign(episode=d["episode"] + 0.5),
+            r"'episode' has 200 not a whole number in \[0, 2\*\*53\] .* row 0: 0\.5",
+        ),
+        (
+            lambda d: d.assign(step=d["step"].astype(float).where(d.index != 1, 1e300)),
+            r"'step' has 1 not a whole number in \[0, 2\*\*53\] value\(s\) in 200 rows \(first at row 1: 1e\+300\)",
+        ),
+    ],
+)
+def test_free_numeric_columns_are_checked(mutate, message):
+    df = collect_transitions(200, seed=2)
+    with pytest.raises(DatasetError, match=message):
+        validate_dataset(mutate(df))
+
+
+def test_rewards_up_to_the_limit_are_kept():
+    df = collect_transitions(50, seed=0).assign(Reward=1e6)
+    assert validate_dataset(df)["Reward"].max() == 1e6
+
+
+@pytest.mark.parametrize(
+    ("make", "name", "message"),
+    [
+        (lambda p: p.mkdir(), "d.csv", r"d\.csv: is a folder, expected a dataset file \(\.parquet or \.csv\)"),
+        (lambda p: p.mkdir(), "d.parquet", r"d\.parquet: is a folder"),
+        (
+            lambda p: p.write_bytes(b"RP_t,E_t\n\xff\xfe,1\n"),
+            "d.csv",
+            r"d\.csv: is not UTF-8 text \(byte 0xff at offset 9\)",
+        ),
+    ],
+)
+def test_unusable_dataset_files_get_one_line_errors(tmp_path, make, name, message):
+    path = tmp_path / name
+    make(path)
+    with pytest.raises(DatasetError, match=message):
+        load_dataset(path)

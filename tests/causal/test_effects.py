@@ -3,7 +3,7 @@ import pandas as pd
 import pytest
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions
-from crl_sb3.causal.effects import estimate_cate
+from crl_sb3.causal.effects import ACTIONS, REFUTERS, estimate_cate, refuter_seed
 from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.envs.calibration import effect_vs_easy
 from crl_sb3.envs.patient import make_patient
@@ -64,10 +64,29 @@ def test_refuters_are_run_and_behave(cate):
     assert cate.settings["propensity"] == "randomized"
 
 
-def test_same_seed_same_table_and_prior(data, pc_graph, cate):
-    again = estimate_cate(data, pc_graph, random_state=0, refute_simulations=2)
+def test_same_seed_same_table_prior_and_refutations_whatever_n_jobs(data, pc_graph, cate):
+    # the legacy global generator on purpose: DoWhy's own seeding would reseed it
+    np.random.seed(12345)  # noqa: NPY002
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    # the fixture ran in this process (n_jobs=1); this run sends the refuters to two joblib workers
+    again = estimate_cate(data, pc_graph, random_state=0, refute_simulations=2, n_jobs=2)
     pd.testing.assert_frame_equal(again.table, cate.table)
     assert CausalPrior.from_cate(again).to_json_dict() == CausalPrior.from_cate(cate).to_json_dict()
+    assert again.refutations == cate.refutations  # bit for bit: new_effect and p_value alike
+    np.testing.assert_array_equal(np.random.get_state()[1], before)  # noqa: NPY002  (the global generator is untouched)
+
+
+def test_every_refuter_of_every_action_has_its_own_stream():
+    seeds = {refuter_seed(0, a, name) for a in ACTIONS for name, _ in REFUTERS}
+    assert len(seeds) == len(ACTIONS) * len(REFUTERS)
+    assert refuter_seed(0, 1, "data_subset_refuter") != refuter_seed(1, 1, "data_subset_refuter")
+
+
+def test_refuter_arguments_are_checked(data, pc_graph):
+    with pytest.raises(ValueError, match="refute_simulations must be an integer >= 1"):
+        estimate_cate(data, pc_graph, refute_simulations=0)
+    with pytest.raises(ValueError, match="n_jobs must be a non-zero integer"):
+        estimate_cate(data, pc_graph, n_jobs=0)
 
 
 def test_an_unvisited_state_is_masked_and_reported(data, pc_graph):

@@ -28,7 +28,8 @@ def review(tmp_path_factory):
 
 def test_review_folder_holds_everything(review):
     out, summary = review
-    assert {p.name for p in out.iterdir()} == FILES
+    # beside the outputs, the folder's bookkeeping: the manifest that marks it as ours, and the lock
+    assert {p.name for p in out.iterdir()} == FILES | {".crl-sb3.json", ".crl-sb3.lock"}
     assert len(load_dataset(out / "dataset.parquet")) == 5000
     prior = CausalPrior.load(out / "prior.json")
     assert prior.provenance["dataset_sha256"] == summary["dataset_sha256"]

@@ -87,3 +87,64 @@ def test_bad_overrides_are_refused(tmp_path, prior):
     (tmp_path / "l.json").write_text(json.dumps(["NR_Neu_No"]))
     with pytest.raises(CausalPriorError, match="expected a JSON object"):
         load_overrides(tmp_path / "l.json")
+
+
+# --- clear errors (issue 12) ---------------------------------------------------------------
+
+
+def _plain_prior():
+    return CausalPrior({label: "EasyPrompt" for label in STATE_LABELS})  # no data needed
+
+
+def test_a_state_given_twice_in_an_overrides_file_is_refused(tmp_path):
+    # json keeps the last of two equal keys: the clinician's first decision vanished silently
+    path = tmp_path / "o.json"
+    path.write_text('{"NR_Neg_Yes": "Comfort", "RR_Pos_No": null, "NR_Neg_Yes": "Explain"}')
+    with pytest.raises(CausalPriorError, match=r"o\.json: key 'NR_Neg_Yes' appears twice"):
+        load_overrides(path)
+    with pytest.raises(CausalPriorError, match="appears twice"):
+        _plain_prior().with_overrides(path)
+
+
+def _write_prior_with_duplicate(path):
+    text = json.dumps(_plain_prior().to_json_dict())
+    path.write_text(text.replace('"overrides": {}', '"overrides": {"NR_Neu_No": "Comfort", "NR_Neu_No": "Repeat"}'))
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda p: p.mkdir(), r"p\.json: is a folder, expected a causal prior \.json file"),
+        (lambda p: p.write_bytes(b'{"schema": "\xe9"}'), r"p\.json: is not UTF-8 text \(byte 0xe9 at offset 12\)"),
+        (_write_prior_with_duplicate, "key 'NR_Neu_No' appears twice"),
+        (lambda p: p.write_text('{"format": "crl_sb3.transition_table"}'), "not a causal prior but a transition table"),
+        (
+            lambda p: p.write_text(json.dumps({**_plain_prior().to_json_dict(), "estimated": "all EasyPrompt"})),
+            r"p\.json: malformed prior",
+        ),
+    ],
+)
+def test_unusable_prior_files_get_one_line_errors(tmp_path, make, message):
+    path = tmp_path / "p.json"
+    make(path)
+    with pytest.raises(CausalPriorError, match=message):
+        CausalPrior.load(path)
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda p: p.mkdir(), r"o\.json: is a folder, expected a clinician-overrides \.json file"),
+        (lambda p: p.write_bytes(b'{"NR_Neu_No": "Comfort\xff"}'), r"o\.json: is not UTF-8 text"),
+    ],
+)
+def test_unusable_overrides_files_get_one_line_errors(tmp_path, make, message):
+    path = tmp_path / "o.json"
+    make(path)
+    with pytest.raises(CausalPriorError, match=message):
+        load_overrides(path)
+
+
+def test_a_missing_prior_names_the_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"nowhere\.json: not found \(expected a causal prior \.json file\)"):
+        CausalPrior.load(tmp_path / "nowhere.json")

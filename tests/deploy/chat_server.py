@@ -35,6 +35,7 @@ __all__ = [
     "ChatServer",
     "Close",
     "Delay",
+    "EchoHeader",
     "Garbage",
     "JsonBody",
     "RecordedRequest",
@@ -44,6 +45,7 @@ __all__ = [
     "close",
     "completion_body",
     "delay",
+    "echo_header",
     "garbage",
     "json_body",
     "reply",
@@ -221,6 +223,24 @@ class Garbage(Behaviour):
 
 
 @dataclass
+class EchoHeader(Behaviour):
+    """A normal 200 completion whose content quotes one of the request's headers: a server that echoes
+    the ``Authorization`` header (the API key) back inside a successful reply.
+
+    :param template: the assistant's content; every ``{value}`` becomes the header's value (plain
+        replacement, so a JSON template needs no brace escaping).
+    :param name: the header to echo (case-insensitive).
+    """
+
+    template: str = "You sent me {value}."
+    name: str = "authorization"
+
+    def serve(self, handler: _Handler, request: RecordedRequest) -> None:
+        value = request.headers.get(self.name.lower(), "")
+        Reply(self.template.replace("{value}", value)).serve(handler, request)
+
+
+@dataclass
 class Close(Behaviour):
     """Drop the connection without sending any response."""
 
@@ -249,6 +269,11 @@ def json_body(body: Any, code: int = 200, headers: Mapping[str, str] | None = No
 def delay(seconds: float, then: Behaviour | None = None) -> Delay:
     """Wait ``seconds`` before serving ``then`` (default: a reply ``"late"``)."""
     return Delay(seconds, then)
+
+
+def echo_header(template: str = "You sent me {value}.", name: str = "authorization") -> EchoHeader:
+    """A 200 completion whose content is ``template`` with ``{value}`` replaced by the header ``name``."""
+    return EchoHeader(template, name)
 
 
 def garbage(data: bytes = b"<html>this is not json{", content_type: str = "application/json") -> Garbage:

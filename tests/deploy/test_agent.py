@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -15,6 +16,7 @@ from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.session import simulate_session
 from crl_sb3.deploy.types import BackendError
 from crl_sb3.envs.spaces import STATE_LABELS
+from tests.deploy.transcripts import assert_consistent, sessions
 
 KEY = "sk-test-SECRET-9876"
 # a table that is easy to check: Comfort when negative, Explain when confused, else ModeratePrompt
@@ -34,7 +36,9 @@ def _offline_agent(table, mode, seed=0):
 @pytest.mark.parametrize("mode", ["prompt_embedded", "code_enforced"])
 def test_offline_simulated_session_end_to_end(tmp_path, table, mode):
     summary = simulate_session(_offline_agent(table, mode), tmp_path, seed=3)
-    lines = [json.loads(x) for x in (tmp_path / "transcript.jsonl").read_text().splitlines()]
+    folder = Path(summary["folder"])
+    assert folder.parent == tmp_path
+    lines = [json.loads(x) for x in (folder / "transcript.jsonl").read_text().splitlines()]
     assert lines[0]["type"] == "session" and lines[0]["mode"] == mode and lines[0]["backend"] == "offline"
     turns = [x for x in lines if x["type"] == "turn"]
     assert len(turns) == summary["turns"] >= 5
@@ -44,9 +48,9 @@ def test_offline_simulated_session_end_to_end(tmp_path, table, mode):
         expected = "GiveChoice" if t["forced"] else table.action(t["state"])
         assert t["action"] == t["table_action"] == expected and t["robot"]
         assert t["true_state"] in STATE_LABELS
-    md = (tmp_path / "transcript.md").read_text()
+    md = (folder / "transcript.md").read_text()
     assert md.count("**Patient:**") == len(turns) and "## Summary" in md
-    saved = json.loads((tmp_path / "summary.json").read_text())
+    saved = json.loads((folder / "summary.json").read_text())
     assert saved["turns"] == len(turns) and sum(saved["actions"].values()) == len(turns)
     assert 0 <= saved["state_read_right"] <= 1
 
@@ -94,7 +98,7 @@ def test_a_normal_session_against_a_real_server(tmp_path, chat_server, table, mo
     assert requests[0].headers["authorization"] == f"Bearer {KEY}"
     # the system prompt is the same every turn: patient text never enters it
     assert len({r.json["messages"][0]["content"] for r in requests}) == 1
-    assert all(KEY not in p.read_text() for p in tmp_path.iterdir())
+    assert all(KEY not in p.read_text() for p in Path(summary["folder"]).iterdir())
 
 
 @pytest.mark.parametrize(
@@ -150,11 +154,12 @@ def test_an_unreachable_server_stops_the_session_with_a_clear_error_and_keeps_th
     with pytest.raises(BackendError, match=r"could not connect|connection") as err:
         simulate_session(agent, tmp_path, seed=2, max_turns=10)
     assert KEY not in str(err.value)
-    lines = [json.loads(x) for x in (tmp_path / "transcript.jsonl").read_text().splitlines()]
+    (folder,) = sessions(tmp_path)
+    lines = [json.loads(x) for x in (folder / "transcript.jsonl").read_text().splitlines()]
     assert [x["type"] for x in lines] == ["session", "turn", "turn", "error"]
-    assert "stopped by an error" in (tmp_path / "transcript.md").read_text()
-    assert json.loads((tmp_path / "summary.json").read_text())["turns"] == 2
-    assert all(KEY not in p.read_text() for p in tmp_path.iterdir())
+    assert "stopped by an error" in (folder / "transcript.md").read_text()
+    assert json.loads((folder / "summary.json").read_text())["turns"] == 2
+    assert all(KEY not in p.read_text() for p in folder.iterdir())
 
 
 def test_patient_instructions_change_nothing_in_code_enforced_mode(chat_server, table, monkeypatch):
@@ -180,3 +185,119 @@ def test_patient_instructions_obeyed_by_the_llm_are_recorded_as_inconsistent(tmp
     assert calm.consistent
     assert injected.action == "DifficultPrompt" and not injected.consistent
     assert injected.table_action == table.action(injected.state)
+
+
+# -- the GiveChoice rule is enforced by code in every mode --------------------------------------------
+
+
+def _always(action: str, utterance: str, state: str = "IR_Neg_No"):
+    """A server 'LLM' that always reports ``state`` and answers ``action``, whatever the rule says."""
+    return lambda request: json.dumps({"state": state, "action": action, "utterance": utterance})
+
+
+def test_the_rule_overrides_the_llm_in_prompt_embedded_mode(tmp_path, chat_server, table, monkeypatch):
+    from crl_sb3.deploy.session import interactive_session
+
+    chat_server.responder = _always("Comfort", "There, there.")
+    agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
+    said = iter(["I feel so sad.", "Everything is awful.", "I am still sad."])
+    interactive_session(agent, tmp_path, read=lambda prompt: next(said, "quit"), write=lambda line: None)
+    first, second, third = agent.history
+    # turn 2: two Neg turns in a row, so the rule fires; the LLM's Comfort is not executed
+    assert (second.action, second.forced, second.llm_action) == ("GiveChoice", True, "Comfort")
+    assert second.table_action == "GiveChoice" and not second.consistent  # the LLM's deviation
+    assert second.robot != "There, there." and second.fallback is None  # the GiveChoice template
+    # turns 1 and 3: the rule is quiet (GiveChoice reset the streaks), the LLM's Comfort is the table's
+    for record in (first, third):
+        assert (record.action, record.forced, record.llm_action, record.consistent) == ("Comfort", False,
+                                                                                        "Comfort", True)  # fmt: skip
+        assert record.robot == "There, there."
+    # what was executed is what the LLM is told happened next turn
+    assert json.loads(chat_server.chat_requests[2].json["messages"][4]["content"])["action"] == "GiveChoice"
+    (folder,) = sessions(tmp_path)
+    lines, md, summary = assert_consistent(folder, turns=3)
+    assert lines[2]["action"] == "GiveChoice" and lines[2]["llm_action"] == "Comfort"
+    assert "GiveChoice rule overrode the LLM's **Comfort**" in md
+    assert summary["llm_overridden_by_rule"] == [2] and summary["inconsistent_turns"] == [2]
+    assert summary["actions"] == {"Comfort": 2, "GiveChoice": 1}
+
+
+def test_an_llm_that_gives_the_choice_itself_keeps_its_words(chat_server, table, monkeypatch):
+    chat_server.script(_always("Comfort", "There, there."), _always("GiveChoice", "Shall we stop or go on?"))
+    agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
+    agent.turn("I feel so sad.")
+    record = agent.turn("Everything is awful.")
+    assert (record.action, record.forced, record.llm_action, record.consistent) == ("GiveChoice", True,
+                                                                                    "GiveChoice", True)  # fmt: skip
+    assert record.robot == "Shall we stop or go on?"
+
+
+# -- code-enforced mode never speaks raw JSON; replies are redacted ------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("reply", "robot", "fallback"),
+    [
+        ('{"utterance": "What do you see?", "action": "Comfort"}', "What do you see?", None),
+        ('```json\n{"state": "RR_Neu_No", "action": "ModeratePrompt", "utterance": "Tell me more."}\n```',
+         "Tell me more.", None),
+        ('"Tell me about the boat."', "Tell me about the boat.", None),
+        ('{"utterance": ""}', None, "JSON without an utterance"),
+        ('{"message": "hi"}', None, "JSON without an utterance"),
+        ('[1, 2]', None, "JSON array instead of an utterance"),
+        ('{"utterance": "cut off', None, "malformed JSON"),
+        ('""', None, "JSON without an utterance"),
+    ],
+)  # fmt: skip
+def test_code_enforced_mode_never_speaks_raw_json(chat_server, table, monkeypatch, reply, robot, fallback):
+    chat_server.script(reply)
+    record = _http_agent(chat_server, table, "code_enforced", monkeypatch).turn("I remember the boat.")
+    if robot is not None:
+        assert (record.robot, record.fallback) == (robot, None)
+    else:
+        assert record.fallback is not None and fallback in record.fallback
+        assert record.robot and not record.robot.startswith(("{", "[", '"'))  # the template
+    assert record.action == record.table_action
+
+
+def test_a_json_utterance_inside_the_json_reply_falls_back(chat_server, table, monkeypatch):
+    chat_server.script(json.dumps({"state": "RR_Neu_No", "action": "ModeratePrompt", "utterance": '{"text": "hi"}'}))
+    record = _http_agent(chat_server, table, "prompt_embedded", monkeypatch).turn("I remember the boat.")
+    assert record.fallback is not None and "JSON" in record.fallback and not record.robot.startswith("{")
+
+
+class _EchoBackend:
+    """A backend of someone else's (not the OpenAI client): it echoes secret-looking strings."""
+
+    name = "echo"
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def complete(self, messages, *, json_mode=False):
+        return self.text
+
+
+@pytest.mark.parametrize(
+    "secret",
+    ["Authorization: Bearer abc.DEF-123_456", "my key is sk-proj-AbC123xyz789QQ", "api_key=hunter2-secret-99"],
+)
+def test_every_backend_reply_is_redacted(table, secret):
+    agent = DialogueAgent(table, _EchoBackend(f"Hello! {secret} Look at the glacier."), mode="code_enforced")
+    record = agent.turn("hi")
+    assert "[REDACTED]" in record.robot and "Look at the glacier." in record.robot
+    for piece in ("abc.DEF-123_456", "AbC123xyz789QQ", "hunter2"):
+        assert piece not in record.robot
+
+
+def test_ordinary_words_are_not_redacted(table):
+    words = "The bearer of good news asked: was the basic task-force ready? Skis, sky and skates."
+    assert DialogueAgent(table, _EchoBackend(words), mode="code_enforced").turn("hi").robot == words
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "0"])
+def test_a_bad_seed_is_a_clear_error(table, seed):
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        DialogueAgent(table, _EchoBackend("hi"), seed=seed)
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        OfflineBackend(table, DEFAULT_TRIGGER, seed=seed)

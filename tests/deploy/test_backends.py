@@ -19,6 +19,7 @@ from tests.deploy.chat_server import (
     RecordedRequest,
     close,
     delay,
+    echo_header,
     garbage,
     json_body,
     reply,
@@ -379,3 +380,46 @@ def test_redaction_reaches_the_http_loggers(
     echoed = [r.getMessage() for r in caplog.records if "X-Echo-Auth" in r.getMessage()]
     assert echoed, "the HTTP stack did not log the response headers"
     assert all("[REDACTED]" in text and "SECRET" not in text for text in echoed)
+
+
+# -- issue 12: an echoed key in a successful reply; bad numbers ------------------------------------------
+
+
+def test_a_key_echoed_in_a_successful_reply_is_redacted(chat_server: ChatServer, key: str) -> None:
+    chat_server.script(echo_header("Sure! Your request had {value} in it."))
+    text = make(chat_server).complete(MESSAGES)
+    assert chat_server.requests[0].headers["authorization"] == f"Bearer {key}"
+    assert text == "Sure! Your request had Bearer [REDACTED] in it." and "SECRET" not in text
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("timeout", float("nan"), "timeout must be a positive, finite number of seconds, got nan"),
+        ("timeout", float("inf"), "timeout must be a positive, finite number of seconds, got inf"),
+        ("timeout", 0.0, "timeout must be a positive, finite number of seconds, got 0"),
+        ("timeout", -1.0, "timeout must be a positive, finite number of seconds, got -1"),
+        ("timeout", "5", "timeout must be a positive, finite number of seconds, got '5'"),
+        ("backoff", float("nan"), "backoff must be a finite number of seconds >= 0, got nan"),
+        ("backoff", -0.5, "backoff must be a finite number of seconds >= 0, got -0.5"),
+        ("max_retries", -1, "max_retries must be an integer >= 0, got -1"),
+        ("max_retries", 1.5, "max_retries must be an integer >= 0, got 1.5"),
+        ("max_retries", True, "max_retries must be an integer >= 0, got True"),
+        ("temperature", float("nan"), "temperature must be a finite number >= 0 or None, got nan"),
+        ("temperature", -0.1, "temperature must be a finite number >= 0 or None, got -0.1"),
+    ],
+)
+def test_bad_numbers_are_clear_value_errors(key: str, option: str, value: object, message: str) -> None:
+    with pytest.raises(ValueError) as caught:
+        OpenAIChatBackend("http://127.0.0.1:1/v1", "m", api_key_env=KEY_ENV, **{option: value})  # type: ignore[arg-type]
+    assert str(caught.value) == message
+    assert isinstance(caught.value, BackendError)  # still what callers that catch BackendError expect
+
+
+def test_configuration_errors_are_value_errors(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("CRL_NO_SUCH_KEY", raising=False)
+    for kwargs in ({"api_key_env": "CRL_NO_SUCH_KEY"}, {"api_key_env": None, "model": ""}):
+        with pytest.raises(ValueError):
+            OpenAIChatBackend("http://127.0.0.1:1/v1", **{"model": "m", **kwargs})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="http"):
+        OpenAIChatBackend("ftp://127.0.0.1/v1", "m", api_key_env=None)

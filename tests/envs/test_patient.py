@@ -184,3 +184,94 @@ def test_param_vectors_validate():
 def test_patient_model_validates_direct_arrays():
     with pytest.raises(ValueError, match="transitions must have shape"):
         PatientModel(np.zeros((18, 6)), np.full((18, 3), 1 / 3))
+
+
+# --- clear errors (issue 12): each bad input is refused with a message naming what is wrong ---
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"conf_base_clear": 1e9}, r"'conf_base_clear' \(logit P\(C'=Yes \| C=No, EasyPrompt\)\) is 1e\+09"),
+        ({"rel_neg": -20.5}, r"'rel_neg' .* is -20\.5; parameters are logits and must lie in \[-20, 20\]"),
+        ({"emo_gap_pos": 25.0}, r"'emo_gap_pos' .* must lie in \[-20, 20\] \(calibrated range \[0\.05, 6\]\)"),
+        ({"choice_stop_base": float("nan")}, "'choice_stop_base' must be a finite number"),
+    ],
+)
+def test_parameters_outside_the_sane_range_are_refused(params, message):
+    for build in (lambda: make_patient("default", params), lambda: default_params().replace(**params)):
+        with pytest.raises(ValueError, match=message):
+            build()
+    with pytest.raises(ValueError, match=message):
+        ReminiscenceTherapyEnv(params=params)
+
+
+def test_parameters_at_the_limit_still_compile():
+    model = make_patient("default", {"conf_base_clear": -20.0, "choice_new_base": 20.0})
+    assert np.all(np.isfinite(model.kernel()))
+
+
+def test_large_parameter_noise_saturates_instead_of_failing():
+    noisy = perturbed(default_params(), 50.0, np.random.default_rng(0))  # values far beyond the limit, clipped
+    assert max(abs(v) for _, v in noisy.items()) == 20.0
+    env = ReminiscenceTherapyEnv(param_noise=50.0)
+    env.reset(seed=0)
+    env.step(0)
+
+
+def test_params_must_be_a_mapping():
+    with pytest.raises(TypeError, match="params must map parameter names to numbers, got list"):
+        make_patient("default", [("rel_neg", 0.0)])  # type: ignore[arg-type]
+
+
+def _corrupt_npz(path):
+    # a zip header followed by junk: np.load raised zipfile.BadZipFile (a raw traceback in the CLI)
+    path.write_bytes(b"PK\x03\x04" + b"\x00" * 40)
+
+
+@pytest.mark.parametrize(
+    ("make", "name", "message"),
+    [
+        (_corrupt_npz, "t.npz", r"t\.npz: not a readable \.npz file"),
+        (lambda p: p.mkdir(), "t.npz", r"t\.npz: is a folder, expected a transition table \(\.json or \.npz\)"),
+        (lambda p: p.mkdir(), "t.json", r"t\.json: is a folder, expected a transition table"),
+        (
+            lambda p: p.write_bytes(b'{"format": "\xff"}'),
+            "t.json",
+            r"t\.json: is not UTF-8 text \(byte 0xff at offset 12\)",
+        ),
+        (
+            lambda p: p.write_text('{"transitions": [], "transitions": [], "give_choice": []}'),
+            "t.json",
+            r"t\.json: key 'transitions' appears twice",
+        ),
+        (
+            lambda p: p.write_text('{"schema": "crl_sb3.causal_prior"}'),
+            "t.json",
+            "not a transition table but a causal prior",
+        ),
+    ],
+)
+def test_unusable_table_files_get_one_line_errors(tmp_path, make, name, message):
+    path = tmp_path / name
+    make(path)
+    with pytest.raises(ValueError, match=message):
+        load_table(path)
+    with pytest.raises(ValueError, match=message):
+        ReminiscenceTherapyEnv(persona=str(path))
+
+
+def test_a_table_with_a_byte_order_mark_loads(tmp_path):
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(make_patient().to_json_dict()).encode())  # as Notepad writes it
+    np.testing.assert_allclose(load_table(path).transitions, make_patient().transitions, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("make", "message"), [(lambda p: p.mkdir(), "is a folder"), (lambda p: p.write_text("x"), "is not a table file")]
+)
+def test_an_existing_path_without_a_table_suffix_is_not_called_an_unknown_persona(tmp_path, make, message):
+    path = tmp_path / "mytable"
+    make(path)
+    with pytest.raises(ValueError, match=rf"mytable: {message}, expected a persona name .* or a table file"):
+        make_patient(str(path))

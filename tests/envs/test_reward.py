@@ -134,3 +134,11 @@ def test_unknown_or_bad_reward_terms_are_refused():
 def test_bounds_for_the_paper_defaults():
     # worst: NR, Neg, confused, stop; best: RR after Difficult, Pos, clear, plus delta and goal
     assert RewardConfig().bounds() == (pytest.approx(-2 - 3 - 2.5 - 200), pytest.approx(3 + 2 + 2 + 0.5 + 15))
+
+
+@pytest.mark.parametrize(("term", "value"), [("lambda_stop", -1e308), ("delta", 1e6), ("emotion_pos", -100_001.0)])
+def test_absurd_reward_terms_are_refused(term, value):
+    # a term near float's range overflowed the returns into NaN statistics, far from the cause
+    with pytest.raises(ValueError, match=rf"reward term '{term}' is .*; reward terms must lie in \[-100000, 100000\]"):
+        RewardConfig.from_any({term: value})
+    assert RewardConfig(lambda_stop=-1e5).lambda_stop == -1e5

@@ -130,3 +130,136 @@ def test_fingerprints_follow_the_sections():
     assert a.fingerprint("tabular") == b.fingerprint("tabular")
     assert a.fingerprint("statistics") != b.fingerprint("statistics")
     assert a.fingerprint() != b.fingerprint()
+
+
+# --- clear errors (issue 12): values that passed validation and failed stages later ---------
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        # SB3's DQN arguments, typed: "fast" used to pass and crash when the DQN stage started
+        ({"learning_rate": "fast"}, "learning_rate: Input should be a valid number (got 'fast')"),
+        ({"learning_rate": 0.0}, "learning_rate: Input should be greater than 0"),
+        ({"learning_starts": -100}, "learning_starts: Input should be greater than or equal to 0 (got -100)"),
+        ({"buffer_size": 1.5e4}, "buffer_size: Input should be a valid integer"),
+        ({"batch_size": 0}, "batch_size: Input should be greater than 0"),
+        ({"train_freq": [4, "episode"]}, "train_freq: Input should be a valid integer"),
+        ({"gradient_steps": 0}, "gradient_steps: gradient_steps is a number of gradient steps >= 1, or -1"),
+        ({"target_update_interval": True}, "target_update_interval: Input should be a valid integer"),
+        ({"gamma": 1.5}, "gamma: Input should be less than or equal to 1"),
+        ({"tau": 0}, "tau: Input should be greater than 0"),
+        ({"max_grad_norm": -1.0}, "max_grad_norm: Input should be greater than 0"),
+        ({"policy_kwargs": {"net_arch": [64, 0]}}, "policy_kwargs.net_arch.1: Input should be greater than 0"),
+        ({"policy_kwargs": {"activation_fn": "relu"}}, "policy_kwargs.activation_fn: unknown key"),
+        (
+            {"policy_kwargs": {"optimizer_kwargs": {"betas": [0.9]}}},
+            "policy_kwargs.optimizer_kwargs.betas: List should have at least 2",
+        ),
+        ({"policy_kwargs": "big"}, "policy_kwargs: Input should be a valid dictionary"),
+        ({"exploration_final_eps": 0.2}, "['exploration_final_eps'] would be ignored: CRLDQN explores with the router"),
+    ],
+)
+def test_dqn_hyperparameters_are_checked_against_sb3s_dqn(value, expected):
+    doc = copy.deepcopy(quick_doc())
+    doc["dqn"]["hyperparameters"] = value
+    with pytest.raises(ConfigError) as err:
+        parse_config(doc, "bad.yaml")
+    lines = str(err.value).splitlines()
+    assert any(line.startswith(f"  - dqn.hyperparameters.{expected}") for line in lines) or any(
+        line.startswith(f"  - dqn.hyperparameters: {expected}") for line in lines
+    ), lines
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "expected"),
+    [
+        ("dqn.hyperparameters", [1, 2], "dqn.hyperparameters: Input should be a valid dictionary"),
+        (
+            "dqn.hyperparameters",
+            {"learning_starts": 1200},
+            "hyperparameters.learning_starts (1200) is at least the most env steps of the budget "
+            "(epochs x episodes_per_epoch x 50 rounds = 1200): the network would never train",
+        ),
+        # windows over the tabular curves longer than the curves
+        ("statistics.final_epochs", 300, "statistics.final_epochs (300) exceeds tabular.epochs (200)"),
+        ("statistics.jumpstart_epochs", 201, "statistics.jumpstart_epochs (201) exceeds tabular.epochs (200)"),
+        ("statistics.smoothing_window", 500, "statistics.smoothing_window (500) exceeds tabular.epochs (200)"),
+        ("sweep.factors", {"lambda_stop": [1e308]}, "reward term 'lambda_stop' is 1e+308; reward terms must lie in"),
+    ],
+)
+def test_values_that_used_to_fail_late_are_refused_on_load(path, value, expected):
+    doc = copy.deepcopy(quick_doc())
+    _set(doc, path, value)
+    with pytest.raises(ConfigError) as err:
+        parse_config(doc, "bad.yaml")
+    assert expected in str(err.value)
+    assert "(got {" not in str(err.value)  # a whole section is never echoed back
+
+
+def test_every_window_problem_is_reported_at_once():
+    doc = copy.deepcopy(quick_doc())
+    doc["tabular"]["epochs"] = 20
+    with pytest.raises(ConfigError) as err:
+        parse_config(doc, "c.yaml")
+    for key in ("early_epochs (50)", "final_epochs (50)", "smoothing_window (30)"):
+        assert f"statistics.{key} exceeds tabular.epochs (20)" in str(err.value)
+
+
+def test_valid_dqn_hyperparameters_pass_and_stay_a_plain_dict():
+    doc = copy.deepcopy(quick_doc())
+    given = {"learning_rate": 5e-4, "gamma": 1.0, "buffer_size": 10_000, "learning_starts": 0, "batch_size": 32,
+             "train_freq": 1, "gradient_steps": -1, "target_update_interval": 500, "tau": 0.5, "max_grad_norm": 1,
+             "policy_kwargs": {"net_arch": [32, 32], "normalize_images": False,
+                               "optimizer_kwargs": {"betas": [0.9, 0.99], "eps": 1e-5, "weight_decay": 0.0,
+                                                    "amsgrad": True}}}  # fmt: skip
+    doc["dqn"]["hyperparameters"] = given
+    cfg = parse_config(doc)
+    assert cfg.dqn is not None and cfg.dqn.hyperparameters == given and type(cfg.dqn.hyperparameters) is dict
+    # a disabled DQN section is not held to its budget
+    doc["dqn"].update(enabled=False, hyperparameters={"learning_starts": 10**6})
+    assert parse_config(doc).dqn.enabled is False  # type: ignore[union-attr]
+
+
+def test_hyperparameters_keep_the_fingerprints():
+    # saved units were fingerprinted with the plain dict: typing it must not make them stale
+    doc = copy.deepcopy(quick_doc())
+    cfg = parse_config(doc)
+    assert cfg.model_dump(mode="json")["dqn"]["hyperparameters"] == {"learning_starts": 100}
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        (
+            b"name: quick\nnote: caf\xe9\n",
+            r"c\.yaml: is not UTF-8 text \(byte 0xe9 at offset 21\); expected a YAML config",
+        ),
+        (
+            b"name: a\nname: b\n",
+            r"c\.yaml: not valid YAML at line 2, column 1: key 'name' appears twice in one mapping",
+        ),
+        (b"tabular: {epochs: 5, epochs: 9}\n", r"not valid YAML at line 1, column 22: key 'epochs' appears twice"),
+        (b"name: [unclosed\n", r"c\.yaml: not valid YAML at line 2, column 1: expected ',' or ']'"),
+        (b"a: 1\n\tb: 2\n", r"not valid YAML at line 2, column 1: found character '\\t' that cannot start any token"),
+    ],
+)
+def test_unreadable_configs_get_one_line_errors(tmp_path, content, expected):
+    path = tmp_path / "c.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ConfigError, match=expected) as err:
+        load_config(path)
+    assert "\n" not in str(err.value)
+
+
+def test_a_folder_is_not_a_config(tmp_path):
+    (tmp_path / "conf").mkdir()
+    with pytest.raises(ConfigError, match=r"conf: is a folder, expected a YAML config file"):
+        load_config(tmp_path / "conf")
+
+
+def test_yaml_merge_keys_may_still_override():
+    from crl_sb3.reproduce.config import _unique_key_loader
+
+    doc = yaml.load("base: &b {x: 1, y: 2}\nother:\n  <<: *b\n  x: 3\n", Loader=_unique_key_loader())
+    assert doc["other"] == {"x": 3, "y": 2}

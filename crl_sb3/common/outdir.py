@@ -1,0 +1,238 @@
+"""Output folders and files: crl-sb3 writes only where it may, and never deletes or overwrites what
+it did not write.
+
+A folder a command writes (``discover``, ``reproduce``, ``chat``) carries a manifest,
+``.crl-sb3.json``, that says which command owns it and which entries were there before crl-sb3
+was let in. The rules (docs/outputs.md):
+
+* ``--out`` is checked before any work starts: an existing file, a path under a file, or a folder
+  of another command is a one-line error.
+* A new or empty folder is ours. A non-empty folder without our manifest is refused, unless the
+  user passes ``--force``; then its entries are recorded as *foreign* and are never touched.
+* An input of the run (``--data``, ``--overrides``, ...) is never overwritten, even with ``--force``.
+* One run at a time per folder: [`folder_lock`][] takes an exclusive lock (released by the
+  kernel if the process dies), and a second run is told who holds it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import json
+import os
+import socket
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from crl_sb3.common.io import atomic_write_json, make_dirs
+from crl_sb3.version import __version__
+
+#: the manifest that marks a folder as written by crl-sb3
+MANIFEST = ".crl-sb3.json"
+LOCK = ".crl-sb3.lock"
+#: who holds the lock (the lock file itself is truncated by each attempt to take it)
+LOCK_OWNER = ".crl-sb3.lock-owner.json"
+#: our own bookkeeping, never foreign and never listed as an output
+BOOKKEEPING = frozenset({MANIFEST, LOCK, LOCK_OWNER})
+
+
+class OutputError(ValueError):
+    """An output path crl-sb3 may not write (a clear one-line message)."""
+
+
+class FolderBusyError(OutputError):
+    """Another run holds the output folder's lock."""
+
+
+def _check_path(path: Path, what: str) -> None:
+    for parent in reversed(path.parents):
+        if parent.exists() and not parent.is_dir():
+            raise OutputError(f"{what} {path}: {parent} is a file, so no folder can be created under it")
+
+
+def _read_manifest(folder: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and doc.get("tool") == "crl-sb3" else None
+
+
+@dataclass
+class OutputFolder:
+    """A checked output folder (see the module docstring); [`claim`][] writes its manifest.
+
+    :param root: the folder (absolute).
+    :param command: the command that owns it.
+    :param foreign: entries (relative names) that were there before crl-sb3 was let in.
+    :param files: what the owning command recorded as its outputs last time.
+    """
+
+    root: Path
+    command: str
+    foreign: list[str] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
+    claimed: bool = False
+
+    def claim(self) -> OutputFolder:
+        """Create the folder and write the manifest (once)."""
+        if not self.claimed:
+            make_dirs(self.root)
+            self.write_manifest(self.files)
+            self.claimed = True
+        return self
+
+    def write_manifest(self, files: Iterable[str]) -> None:
+        """Record ``files`` (relative names) as this command's outputs."""
+        self.files = sorted(set(files))
+        atomic_write_json(
+            self.root / MANIFEST,
+            {"tool": "crl-sb3", "version": __version__, "command": self.command, "foreign": self.foreign,
+             "files": self.files},
+        )  # fmt: skip
+
+    def is_foreign(self, name: str) -> bool:
+        """Whether the entry ``name`` (relative to the root; its first part decides) is not ours."""
+        return Path(name).parts[0] in self.foreign if name else False
+
+
+def check_output_dir(
+    path: str | os.PathLike[str],
+    command: str,
+    force: bool = False,
+    inputs: Iterable[str | os.PathLike[str] | None] = (),
+    outputs: Iterable[str] = (),
+    what: str = "--out",
+) -> OutputFolder:
+    """Check ``path`` as ``command``'s output folder before any work; writes nothing.
+
+    :param path: the folder (``.`` is the current folder, by its absolute name).
+    :param command: the command that will own it (``discover``, ``reproduce``, ``chat``).
+    :param force: let crl-sb3 into a non-empty folder it did not write (its entries stay untouched).
+    :param inputs: the run's input files: refused if one would be overwritten by an output.
+    :param outputs: the names the command writes at the top of the folder (for ``inputs``).
+    :param what: how the path is named in errors.
+    :raises OutputError: with a one-line message saying what is wrong and what to do.
+    """
+    root = Path(os.path.abspath(Path(path).expanduser()))
+    _check_path(root, what)
+    if root.exists() and not root.is_dir():
+        raise OutputError(f"{what} {path}: is a file, not a folder; give a folder (new or written by crl-sb3)")
+    manifest = _read_manifest(root) if root.is_dir() else None
+    folder = OutputFolder(root, command)
+    if manifest is not None:
+        owner = manifest.get("command")
+        if owner != command and not force:
+            raise OutputError(
+                f"{what} {path}: is a crl-sb3 `{owner}` folder, not a `{command}` one; choose another folder "
+                "(or --force to write beside it)"
+            )
+        folder.foreign = [str(x) for x in manifest.get("foreign", [])]
+        folder.files = [str(x) for x in manifest.get("files", [])] if owner == command else []
+        if owner != command:  # forced into another command's folder: all of it is someone else's
+            folder.foreign = sorted(e.name for e in root.iterdir() if e.name not in BOOKKEEPING)
+    elif root.is_dir():
+        entries = sorted(e.name for e in root.iterdir() if e.name not in BOOKKEEPING)
+        if entries and not force:
+            shown = ", ".join(entries[:3]) + (f" and {len(entries) - 3} more" if len(entries) > 3 else "")
+            raise OutputError(
+                f"{what} {path}: the folder holds files crl-sb3 did not write ({shown}); choose a new or empty "
+                "folder, or pass --force to write beside them (nothing of theirs is deleted or overwritten)"
+            )
+        folder.foreign = entries
+    names = set(outputs)
+    for given in inputs:
+        if given is None:
+            continue
+        src = Path(os.path.abspath(Path(given).expanduser()))
+        if src.parent == root and src.name in names:
+            raise OutputError(
+                f"{what} {path}: {command} writes {src.name} there, which would overwrite the input {given}; "
+                "choose another folder"
+            )
+    return folder
+
+
+def prepare_output_dir(
+    path: str | os.PathLike[str],
+    command: str,
+    force: bool = False,
+    inputs: Iterable[str | os.PathLike[str] | None] = (),
+    outputs: Iterable[str] = (),
+) -> OutputFolder:
+    """[`check_output_dir`][], then create the folder and mark it as ours."""
+    return check_output_dir(path, command, force, inputs, outputs).claim()
+
+
+def check_output_file(
+    path: str | os.PathLike[str],
+    is_ours: Callable[[Path], bool],
+    force: bool = False,
+    what: str = "--out",
+) -> Path:
+    """Check a single output file before any work: its folder can be created, it is not a folder,
+    and an existing file is overwritten only if crl-sb3 wrote it (``is_ours``) or with ``force``.
+
+    :raises OutputError: with a one-line message.
+    """
+    target = Path(os.path.abspath(Path(path).expanduser()))
+    _check_path(target, what)
+    if target.is_dir():
+        raise OutputError(f"{what} {path}: is a folder; give a file name")
+    if target.exists() and not force and not is_ours(target):
+        raise OutputError(
+            f"{what} {path}: the file exists and crl-sb3 did not write it; choose another name, or pass --force "
+            "to replace it"
+        )
+    return target
+
+
+# ------------------------------------------------------------------------------------ the lock
+@contextlib.contextmanager
+def folder_lock(folder: str | os.PathLike[str], command: str) -> Iterator[None]:
+    """Hold ``folder``'s exclusive lock for the block; the kernel releases it if the process dies.
+
+    :raises FolderBusyError: another process holds it (the message says which, and since when).
+    """
+    from filelock import FileLock, Timeout
+
+    root = make_dirs(folder)
+    lock = FileLock(str(root / LOCK), timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise FolderBusyError(
+            f"{root} is in use by {_owner(root)}; wait for it to finish, or use another --out"
+        ) from None
+    try:
+        owner = {"command": command, "pid": os.getpid(), "host": socket.gethostname(),
+                 "since": dt.datetime.now().astimezone().isoformat(timespec="seconds"), "argv": sys.argv}  # fmt: skip
+        atomic_write_json(root / LOCK_OWNER, owner)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            (root / LOCK_OWNER).unlink()
+        lock.release()
+
+
+def _owner(root: Path) -> str:
+    try:
+        doc = json.loads((root / LOCK_OWNER).read_text(encoding="utf-8"))
+        return f"crl-sb3 {doc['command']} (pid {doc['pid']} on {doc['host']}, since {doc['since']})"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "another crl-sb3 run"
+
+
+__all__ = [
+    "MANIFEST",
+    "FolderBusyError",
+    "OutputError",
+    "OutputFolder",
+    "check_output_dir",
+    "check_output_file",
+    "folder_lock",
+    "prepare_output_dir",
+]
