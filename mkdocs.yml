@@ -110,3 +110,4 @@ nav:
       - crl_sb3.reproduce: api/reproduce.md
       - crl_sb3.deploy: api/deploy.md
       - crl_sb3.harness and crl_sb3.cli: api/harness.md
+      - Utilities: api/utilities.md

@@ -124,7 +124,7 @@ def _override(args: argparse.Namespace) -> int:
     from crl_sb3.causal.prior import CausalPrior
 
     if args.out:  # a new file: never one crl-sb3 did not write (replacing --prior itself is the default)
-        from crl_sb3.common.outdir import check_output_file
+        from crl_sb3._outdir import check_output_file
 
         check_output_file(args.out, _is_prior, args.force)
     prior = CausalPrior.load(args.prior).with_overrides(args.overrides)
@@ -136,7 +136,7 @@ def _override(args: argparse.Namespace) -> int:
 
 def _is_kind(path: Path, kind: str) -> bool:
     """Whether ``path`` is one of the package's JSON files of ``kind`` (``"a causal prior"``, ...)."""
-    from crl_sb3.common.io import json_kind
+    from crl_sb3._io import json_kind
 
     try:
         return json_kind(json.loads(path.read_text(encoding="utf-8"))) == kind
@@ -200,7 +200,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _model_path(path: str, force: bool) -> Path:
     """``--save``: where SB3 writes the model (it adds ``.zip`` to a name without a suffix), checked."""
-    from crl_sb3.common.outdir import check_output_file
+    from crl_sb3._outdir import check_output_file
 
     target = Path(path)
     if not target.suffix:
@@ -221,7 +221,7 @@ def _is_crl_model(path: Path) -> bool:
 
 def _save_model(model: Any, path: str) -> None:
     """Save atomically: an interrupted save leaves the previous model file whole."""
-    from crl_sb3.common.io import atomic_write
+    from crl_sb3._io import atomic_write
 
     atomic_write(path, model.save)
     print(f"model saved to {path}")
@@ -320,7 +320,7 @@ def _is_policy_table(path: Path) -> bool:
 
 
 def _policy(args: argparse.Namespace) -> int:
-    from crl_sb3.common.outdir import check_output_file
+    from crl_sb3._outdir import check_output_file
 
     check_output_file(args.out, _is_policy_table, args.force)  # before any training
     table: Any = _policy_table(args)
@@ -332,7 +332,7 @@ def _policy(args: argparse.Namespace) -> int:
 
 
 def _chat(args: argparse.Namespace) -> int:
-    from crl_sb3.common.outdir import check_output_dir
+    from crl_sb3._outdir import check_output_dir
     from crl_sb3.deploy.agent import DialogueAgent
     from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
     from crl_sb3.deploy.session import interactive_session, simulate_session

@@ -1,4 +1,4 @@
-"""The atomic writes do what crl_sb3.common.io says: umask permissions, old-or-new content, no leftovers."""
+"""The atomic writes do what crl_sb3._io says: umask permissions, old-or-new content, no leftovers."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crl_sb3.common.io import (
+from crl_sb3._io import (
     atomic_save_npz,
     atomic_write,
     atomic_write_json,
@@ -97,8 +97,8 @@ def test_make_dirs_names_the_file_in_the_way(tmp_path):
 
 
 def test_json_kind_knows_each_file_the_package_writes():
+    from crl_sb3._io import json_kind
     from crl_sb3.causal.prior import PRIOR_SCHEMA
-    from crl_sb3.common.io import json_kind
     from crl_sb3.deploy.policy_table import POLICY_TABLE_KIND
     from crl_sb3.envs.patient import TABLE_FORMAT
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from crl_sb3.common.io import atomic_write, read_text_file
+from crl_sb3._io import atomic_write, read_text_file
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array

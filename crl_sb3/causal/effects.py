@@ -18,9 +18,9 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from crl_sb3._io import atomic_write, atomic_write_text
 from crl_sb3.causal.dataset import DatasetError, state_index, validate_dataset
 from crl_sb3.causal.graph import CausalGraph
-from crl_sb3.common.io import atomic_write, atomic_write_text
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
 ACTIONS = tuple(range(1, N_ROBOT_ACTIONS))  # contrasts vs EasyPrompt (0)

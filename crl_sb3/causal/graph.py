@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from crl_sb3.common.io import atomic_write_text
+from crl_sb3._io import atomic_write_text
 from crl_sb3.envs.truth import NODES, GroundTruthGraph
 
 #: Temporal tiers: the state at t, the action, the state at t+1, the reward.

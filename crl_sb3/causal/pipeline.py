@@ -10,6 +10,8 @@ import time
 from pathlib import Path
 from typing import Any, Literal
 
+from crl_sb3._io import clean_leftovers, move_into_place, staging_folder
+from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3._workers import joblib_workers_die_with_parent
 from crl_sb3.causal.dataset import collect_transitions, dataset_hash, load_dataset, save_dataset, validate_dataset
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
@@ -17,8 +19,6 @@ from crl_sb3.causal.effects import MIN_COUNT, estimate_cate
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.prior import CausalPrior, load_overrides
 from crl_sb3.causal.report import write_report
-from crl_sb3.common.io import clean_leftovers, move_into_place, staging_folder
-from crl_sb3.common.outdir import check_output_dir, folder_lock
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.truth import ground_truth_graph
 
@@ -47,7 +47,7 @@ def run_discovery(
 ) -> dict[str, Any]:
     """Collect (or load) data, discover, estimate, build the prior and write the review folder.
 
-    ``out`` is checked before any work starts (see [`check_output_dir`][crl_sb3.common.outdir.check_output_dir]):
+    ``out`` is checked before any work starts (see [`check_output_dir`][crl_sb3._outdir.check_output_dir]):
     a new or empty folder, or one an earlier ``discover`` wrote; anything else needs ``force``.
     Everything is computed before ``out`` is touched: the files are assembled in a hidden
     staging folder inside it and moved into place at the end, each atomically; the outputs of

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from crl_sb3._io import atomic_write_text, json_kind, read_json_file
 from crl_sb3.causal.effects import CateResult
-from crl_sb3.common.io import atomic_write_text, json_kind, read_json_file
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
 PRIOR_SCHEMA = "crl_sb3.causal_prior"

@@ -37,7 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from crl_sb3.common.io import DuplicateKeyError, atomic_write_text, json_kind, parse_json, read_text_file
+from crl_sb3._io import DuplicateKeyError, atomic_write_text, json_kind, parse_json, read_text_file
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, PatientModel, make_patient
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import (

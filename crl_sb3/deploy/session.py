@@ -32,7 +32,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from crl_sb3.common.io import atomic_write_json, atomic_write_text
+from crl_sb3._io import atomic_write_json, atomic_write_text
 from crl_sb3.deploy.agent import DialogueAgent
 from crl_sb3.deploy.sanitize import clean_text
 from crl_sb3.deploy.types import TurnRecord

@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from crl_sb3.common.io import atomic_save_npz, atomic_write_text, json_kind, read_json_file
+from crl_sb3._io import atomic_save_npz, atomic_write_text, json_kind, read_json_file
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     N_ROBOT_ACTIONS,

@@ -121,7 +121,7 @@ class Analysis:
 
     def save(self, folder: str | os.PathLike[str]) -> list[Path]:
         """``curves.csv``, ``summary.csv``, ``improvement.csv`` (and ``sweep.csv``), written atomically."""
-        from crl_sb3.common.io import atomic_write
+        from crl_sb3._io import atomic_write
 
         folder = Path(folder)
         tables = {"curves": self.curves, "summary": self.summary, "improvement": self.improvement_table()}

@@ -28,7 +28,7 @@ from pydantic import (
 )
 from typing_extensions import TypedDict
 
-from crl_sb3.common.io import read_text_file
+from crl_sb3._io import read_text_file
 from crl_sb3.envs.patient import PERSONAS
 from crl_sb3.envs.reward import RewardConfig
 

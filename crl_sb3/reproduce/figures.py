@@ -32,7 +32,7 @@ def _plt() -> Any:
 
 
 def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
-    from crl_sb3.common.io import atomic_write
+    from crl_sb3._io import atomic_write
 
     paths = []
     for ext in ("png", "svg"):
@@ -175,8 +175,8 @@ def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
 
 def dag_figure(causal_dir: Path, graph: str, folder: Path) -> list[Path]:
     """The learned DAG (the paper draws LiNGAM's)."""
+    from crl_sb3._io import atomic_write
     from crl_sb3.causal.graph import CausalGraph
-    from crl_sb3.common.io import atomic_write
 
     g = CausalGraph.load_json(causal_dir / f"graph_{graph}.json")
     paths = []

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.common.io import atomic_save_npz, atomic_write_json, atomic_write_text, clean_leftovers
-from crl_sb3.common.outdir import check_output_dir, folder_lock
+from crl_sb3._io import atomic_save_npz, atomic_write_json, atomic_write_text, clean_leftovers
+from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
 from crl_sb3.reproduce.runs import cpu_count, dqn_task, run_seeds, tabular_payload, tabular_task
@@ -74,7 +74,7 @@ def reproduce(
     ``out`` must be new, empty or a folder an earlier ``reproduce`` wrote (``force`` lets the run
     into another folder, whose files it leaves alone); it is checked before any work starts. One
     run at a time holds the folder's lock: a second raises
-    [`FolderBusyError`][crl_sb3.common.outdir.FolderBusyError] naming the first. A resumed run
+    [`FolderBusyError`][crl_sb3._outdir.FolderBusyError] naming the first. A resumed run
     first removes the temporary files an interrupted one left. ``config.yaml`` is written with
     the report at the end, so it always describes the results beside it.
 

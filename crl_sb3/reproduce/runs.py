@@ -139,12 +139,12 @@ def _pair(value: Any) -> tuple[float, float] | None:
 
 
 def dqn_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
-    """One CRLDQN run of the epoch protocol (``crl_sb3.dqn.protocol``).
+    """One CRLDQN run of the epoch protocol (``crl_sb3.reproduce.dqn_protocol``).
 
     ``payload``: ``method``, ``seed``, ``prior``, ``epochs``, ``episodes_per_epoch``,
     ``eval_episodes``, ``final_episodes``, ``persona``, ``hyperparameters``, ``tensorboard``.
     """
-    from crl_sb3.dqn.protocol import run_dqn_protocol
+    from crl_sb3.reproduce.dqn_protocol import run_dqn_protocol
 
     tb = payload.get("tensorboard")
     name = f"{payload['method']}_seed{payload['seed']}"

@@ -11,8 +11,8 @@ from crl_sb3 import harness
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.routing import BRANCHES
-from crl_sb3.dqn.protocol import DQNProtocolResult, _dump_alone, _GreedyTable, eval_seed, run_dqn_protocol
 from crl_sb3.engine.engine import METRICS, MODES
+from crl_sb3.reproduce.dqn_protocol import DQNProtocolResult, _dump_alone, _GreedyTable, eval_seed, run_dqn_protocol
 
 # tiny budgets: 12 training episodes, a few hundred steps, under a second or two per run
 SMALL = {"epochs": 3, "episodes_per_epoch": 4, "eval_episodes": 3, "final_episodes": 5}

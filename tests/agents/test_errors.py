@@ -112,7 +112,7 @@ def test_wrap_of_a_string_or_a_class_asks_for_a_model_instance():
 
 
 def test_the_dqn_protocol_keeps_its_own_horizon(prior):
-    from crl_sb3.dqn.protocol import run_dqn_protocol
+    from crl_sb3.reproduce.dqn_protocol import run_dqn_protocol
 
     # the protocol's progress is its episode budget: a horizon in dqn_kwargs would split the schedule
     with pytest.raises(ValueError, match=r"dqn_kwargs cannot set \['horizon'\]"):

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from crl_sb3._outdir import MANIFEST, FolderBusyError, OutputError, check_output_dir, folder_lock
 from crl_sb3.cli import main
-from crl_sb3.common.outdir import MANIFEST, FolderBusyError, OutputError, check_output_dir, folder_lock
 
 ROOT = Path(__file__).parents[2]
 FAST = ["--steps", "2000", "--refute-simulations", "0", "--quiet"]
@@ -163,7 +163,7 @@ def test_policy_and_train_never_replace_a_file_they_did_not_write(tmp_path, caps
 HOLDER = textwrap.dedent(
     """
     import sys, time
-    from crl_sb3.common.outdir import folder_lock
+    from crl_sb3._outdir import folder_lock
     with folder_lock(sys.argv[1], "reproduce"):
         print("held", flush=True)
         time.sleep(60)

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from crl_sb3._io import temporary_sibling
 from crl_sb3.cli import main
-from crl_sb3.common.io import temporary_sibling
 
 from .conftest import tiny_doc
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from crl_sb3.common.io import atomic_write_json, make_dirs
+from crl_sb3._io import atomic_write_json, make_dirs
 from crl_sb3.version import __version__
 
 #: the manifest that marks a folder as written by crl-sb3
