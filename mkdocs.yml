@@ -99,6 +99,7 @@ nav:
       - Deployment as a dialogue agent: deploy.md
       - Performance: performance.md
       - What each command writes: outputs.md
+      - Architecture: architecture.md
   - API reference:
       - api/index.md
       - crl_sb3.envs: api/envs.md

@@ -1,14 +1,20 @@
 """The ``crl-sb3`` command line.
 
-Subcommands so far:
+Subcommands:
 
 * ``simulate``: run the reference policies through the env (Monte Carlo) and print the
   paper's metrics beside the exact expected values (the quickstart's main job);
 * ``reference``: exact reference values per persona, safety rule on and off;
-* ``calibration``: the default persona's calibration figures;
+* ``calibration``: a persona's calibration figures;
 * ``discover``: the causal pipeline (data, PC, LiNGAM, CATE table, prior) into a review folder;
 * ``override``: apply a clinician-overrides file to a saved prior;
-* ``train``: train a method (rl, dag, crl_static, crl_dynamic) on the tabular or DQN backend.
+* ``train``: train a method (rl, dag, crl_static, crl_dynamic) on the tabular or DQN backend;
+* ``reproduce``: the paper's experiments end to end, from data to report (resumable);
+* ``policy``: the policy table of a trained model (state -> action), as JSON;
+* ``chat``: the policy as a dialogue agent, in the terminal or in a simulated session.
+
+The module imports without torch and without the causal, deploy and reproduce extras: the
+commands import what needs them when they run (``COMMAND_EXTRAS`` names the extra to install).
 """
 
 from __future__ import annotations
@@ -18,11 +24,25 @@ import json
 import math
 import os
 import sys
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+
+from crl_sb3._io import atomic_write, json_kind
+from crl_sb3._outdir import check_output_dir, check_output_file
+from crl_sb3.common.evaluation import evaluate
+from crl_sb3.common.methods import METHODS, get_method
+from crl_sb3.common.prior import Prior
+from crl_sb3.deploy.policy_table import PolicyTable
+from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
+from crl_sb3.deploy.types import BackendError
+from crl_sb3.engine import RunSpec, run
+from crl_sb3.engine.tensorboard import write_curves
 from crl_sb3.envs.calibration import calibration_report, random_policy
+from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import PERSONAS, make_patient
 from crl_sb3.envs.reference import (
     REFERENCE_POLICIES,
@@ -35,6 +55,7 @@ from crl_sb3.envs.reference import (
 )
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import GiveChoiceRule
+from crl_sb3.harness import make_model, resolve_prior, train
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -106,7 +127,7 @@ def _calibration(args: argparse.Namespace) -> int:
 
 
 def _discover(args: argparse.Namespace) -> int:
-    from crl_sb3.causal.pipeline import run_discovery
+    from crl_sb3.causal.pipeline import run_discovery  # the causal extra
 
     summary = run_discovery(
         args.out, persona=args.persona, steps=args.steps, seed=args.seed, data=args.data, alpha=args.alpha,
@@ -121,11 +142,9 @@ def _discover(args: argparse.Namespace) -> int:
 
 
 def _override(args: argparse.Namespace) -> int:
-    from crl_sb3.causal.prior import CausalPrior
+    from crl_sb3.causal.prior import CausalPrior  # the causal extra
 
     if args.out:  # a new file: never one crl-sb3 did not write (replacing --prior itself is the default)
-        from crl_sb3._outdir import check_output_file
-
         check_output_file(args.out, _is_prior, args.force)
     prior = CausalPrior.load(args.prior).with_overrides(args.overrides)
     prior.save(args.out or args.prior)
@@ -136,8 +155,6 @@ def _override(args: argparse.Namespace) -> int:
 
 def _is_kind(path: Path, kind: str) -> bool:
     """Whether ``path`` is one of the package's JSON files of ``kind`` (``"a causal prior"``, ...)."""
-    from crl_sb3._io import json_kind
-
     try:
         return json_kind(json.loads(path.read_text(encoding="utf-8"))) == kind
     except (OSError, ValueError):
@@ -149,27 +166,17 @@ def _is_prior(path: Path) -> bool:
 
 
 def _train(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-
+    # the sb3 extra (torch), imported before any work as both backends need it
     from crl_sb3.common.callbacks import CRLCallback
-    from crl_sb3.common.evaluation import evaluate
-    from crl_sb3.common.methods import get_method
-    from crl_sb3.harness import learned_prior, make_model, oracle_prior, train
 
     preset = get_method(args.method)
     if args.save:  # checked before the training it would otherwise come after
         args.save = str(_model_path(args.save, args.force))
-    prior = None
+    prior: Prior = None
     if preset.needs_prior:
         if args.prior == "discover":
             print("learning the causal prior (20,000 random-policy steps, PC, CATE) ...", file=sys.stderr)
-            prior = learned_prior(args.persona, seed=args.seed)
-        elif args.prior == "oracle":
-            prior = oracle_prior(args.persona)
-        else:
-            from crl_sb3.causal.prior import CausalPrior
-
-            prior = CausalPrior.load(args.prior)
+        prior = resolve_prior(args.prior, args.persona, args.seed)
     engine = args.engine if args.engine != "auto" else ("numba" if args.backend == "tabular" else "sb3")
     if engine == "numba":
         if args.backend != "tabular":
@@ -200,8 +207,6 @@ def _train(args: argparse.Namespace) -> int:
 
 def _model_path(path: str, force: bool) -> Path:
     """``--save``: where SB3 writes the model (it adds ``.zip`` to a name without a suffix), checked."""
-    from crl_sb3._outdir import check_output_file
-
     target = Path(path)
     if not target.suffix:
         target = target.with_name(target.name + ".zip")
@@ -210,8 +215,6 @@ def _model_path(path: str, force: bool) -> Path:
 
 def _is_crl_model(path: Path) -> bool:
     """Whether ``path`` is a model crl-sb3 saved (an SB3 zip of a CRL-routed algorithm)."""
-    import zipfile
-
     try:
         with zipfile.ZipFile(path) as zf:
             return b'"crl_method"' in zf.read("data")
@@ -221,8 +224,6 @@ def _is_crl_model(path: Path) -> bool:
 
 def _save_model(model: Any, path: str) -> None:
     """Save atomically: an interrupted save leaves the previous model file whole."""
-    from crl_sb3._io import atomic_write
-
     atomic_write(path, model.save)
     print(f"model saved to {path}")
 
@@ -236,10 +237,7 @@ def _metrics_line(m: dict[str, float]) -> str:
     )
 
 
-def _train_engine(args: argparse.Namespace, prior: object) -> int:
-    from crl_sb3.engine import METRICS, MODES, RunSpec, run
-    from crl_sb3.engine.tensorboard import write_curves
-
+def _train_engine(args: argparse.Namespace, prior: Prior) -> int:
     epochs = args.epochs or 1500
     spec = RunSpec(args.method, seed=args.seed, prior=prior, epochs=epochs, episodes_per_epoch=args.episodes_per_epoch,
                    eval_episodes=args.eval_episodes, persona=args.persona)  # fmt: skip
@@ -251,7 +249,7 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
     for m, mode in enumerate(MODES):
         print(f"  {mode:<8} (mean of the last {tail} epochs): {_metrics_line(dict(zip(METRICS, last[m])))}")
     if args.tensorboard_log:
-        from stable_baselines3.common.utils import get_latest_run_id
+        from stable_baselines3.common.utils import get_latest_run_id  # the sb3 extra (torch)
 
         # a new run folder each time, as SB3 names them (<name>_1, <name>_2, ...): never appended to
         name = f"{args.method}_engine_seed{args.seed}"
@@ -259,21 +257,23 @@ def _train_engine(args: argparse.Namespace, prior: object) -> int:
         path = write_curves(result, 0, args.tensorboard_log, name)
         print(f"TensorBoard: tensorboard --logdir {args.tensorboard_log}  ({path})")
     if args.save:
-        import gymnasium as gym
+        from crl_sb3.qlearning import QLearning  # the sb3 extra (torch)
 
-        from crl_sb3.qlearning import QLearning
-
-        model = QLearning("TabularPolicy", gym.make("ReminiscenceTherapy-v0", persona=args.persona), method=args.method,
-                          prior=prior, seed=args.seed)  # fmt: skip
-        model.q_table[:] = result.q_tables[0]
         # the run is complete: a dynamic schedule is at its end weights for strategy-consistent use
-        model.crl_episode_budget = epochs * args.episodes_per_epoch
-        model._episode_num = model.crl_episode_budget
+        model = QLearning.from_q_table(
+            result.q_tables[0],
+            gym.make("ReminiscenceTherapy-v0", persona=args.persona),
+            method=args.method,
+            prior=prior,
+            seed=args.seed,
+            trained_episodes=epochs * args.episodes_per_epoch,
+        )
         _save_model(model, args.save)
     return 0
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    # the reproduce extra (pydantic, yaml, and the sb3, causal and engine extras)
     from crl_sb3.reproduce.config import load_config
     from crl_sb3.reproduce.pipeline import reproduce
 
@@ -298,18 +298,12 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _policy_table(args: argparse.Namespace) -> object:
     """``--policy``: a policy-table JSON, a saved QLearning/CRLDQN ``.zip``, or ``train`` (CRL-Dynamic
     on the compiled engine with the oracle prior, the paper's protocol)."""
-    from crl_sb3.deploy.policy_table import PolicyTable
-
     if args.policy != "train":
         return PolicyTable.load(args.policy)
-    from crl_sb3.engine import RunSpec, run
-    from crl_sb3.harness import oracle_prior
-
     print(f"training CRL-Dynamic on the engine (1,500 epochs, seed {args.seed}) for the policy table ...",
           file=sys.stderr)  # fmt: skip
-    spec = RunSpec(
-        "crl_dynamic", seed=args.seed, prior=oracle_prior(args.persona), persona=args.persona, eval_episodes=0
-    )
+    prior = resolve_prior("oracle", args.persona, args.seed)
+    spec = RunSpec("crl_dynamic", seed=args.seed, prior=prior, persona=args.persona, eval_episodes=0)
     q = run([spec]).q_tables[0]
     return PolicyTable.from_q_table(q, source=f"crl_dynamic (engine, seed {args.seed})", method="crl_dynamic",
                                     patient=args.persona)  # fmt: skip
@@ -320,8 +314,6 @@ def _is_policy_table(path: Path) -> bool:
 
 
 def _policy(args: argparse.Namespace) -> int:
-    from crl_sb3._outdir import check_output_file
-
     check_output_file(args.out, _is_policy_table, args.force)  # before any training
     table: Any = _policy_table(args)
     table.save(args.out)
@@ -332,9 +324,8 @@ def _policy(args: argparse.Namespace) -> int:
 
 
 def _chat(args: argparse.Namespace) -> int:
-    from crl_sb3._outdir import check_output_dir
+    # the deploy extra (vaderSentiment, rapidfuzz, pydantic; the openai SDK for --backend openai)
     from crl_sb3.deploy.agent import DialogueAgent
-    from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
     from crl_sb3.deploy.session import interactive_session, simulate_session
 
     # --out is checked before any work (a folder crl-sb3 did not write is refused without --force), and
@@ -344,11 +335,11 @@ def _chat(args: argparse.Namespace) -> int:
     output = check_output_dir(args.out, "chat", force=args.force)
     table: Any = _policy_table(args)
     if args.backend == "offline":
-        from crl_sb3.deploy.offline import OfflineBackend
+        from crl_sb3.deploy.offline import OfflineBackend  # the deploy extra
 
         backend: Any = OfflineBackend(table, DEFAULT_TRIGGER, seed=args.seed)
     else:
-        from crl_sb3.deploy.backends import OpenAIChatBackend
+        from crl_sb3.deploy.backends import OpenAIChatBackend  # the deploy extra
 
         if not args.base_url or not args.model:
             raise ValueError("--backend openai needs --base-url and --model")
@@ -442,8 +433,6 @@ def build_parser() -> argparse.ArgumentParser:
     ovr.add_argument("--out", default=None, help="write here instead of replacing --prior")
     ovr.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
     ovr.set_defaults(func=_override)
-
-    from crl_sb3.common.methods import METHODS
 
     trn = sub.add_parser("train", help="train a CRL method on the tabular or DQN backend")
     trn.add_argument("--method", choices=list(METHODS), default="crl_dynamic")
@@ -585,8 +574,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"crl-sb3: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except RuntimeError as exc:
-        from crl_sb3.deploy.types import BackendError
-
         if not isinstance(exc, BackendError):
             raise
         print(f"crl-sb3: error: the chat backend failed: {exc} (the transcript so far is kept)", file=sys.stderr)

@@ -1,16 +1,23 @@
-"""One entry point for the four methods on either backend, and the training harness."""
+"""One entry point for the four methods on either backend, the training harness, and the priors.
+
+[`resolve_prior`][] is what ``crl-sb3 train --prior``, ``crl-sb3 policy`` / ``chat`` and
+``crl-sb3 reproduce`` use to turn ``"discover"``, ``"oracle"`` or a ``prior.json`` into a prior.
+"""
 
 from __future__ import annotations
 
 import os
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import gymnasium as gym
 import numpy as np
 
 from crl_sb3.common.methods import PAPER_HYPERPARAMETERS, get_method
-from crl_sb3.envs.calibration import effect_vs_easy
-from crl_sb3.envs.patient import make_patient
+from crl_sb3.common.prior import Prior, PriorLike, require_prior
+from crl_sb3.envs.reference import oracle_prior
+
+if TYPE_CHECKING:  # the causal extra (pandas): only for the annotation
+    from crl_sb3.causal.prior import CausalPrior
 
 Backend = Literal["tabular", "dqn"]
 BACKENDS: tuple[str, ...] = ("tabular", "dqn")
@@ -27,26 +34,46 @@ DQN_DEFAULTS: dict[str, Any] = {
 }
 
 
-def oracle_prior(persona: str = "default") -> np.ndarray:
-    """The prior an infinite dataset would give: per state, the robot action with the best exact
-    expected immediate reward (EasyPrompt included), from the env's tabular model."""
-    effects = effect_vs_easy(make_patient(persona))
-    return effects.argmax(axis=1).astype(np.int64)
+def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:
+    """[`crl_sb3.causal.pipeline.learned_prior`][], imported when called.
+
+    The harness -- and with it ``crl-sb3 policy`` and ``chat``, which use the oracle prior --
+    imports without the causal extra; [`oracle_prior`][crl_sb3.envs.reference.oracle_prior] is
+    the env's own (``crl_sb3.envs.reference``), re-exported here.
+    """
+    from crl_sb3.causal.pipeline import learned_prior as learn  # the causal extra
+
+    return learn(persona, steps, seed)
 
 
-def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> Any:
-    """A [`CausalPrior`][crl_sb3.causal.prior.CausalPrior] from the causal pipeline (no refuters)."""
-    from crl_sb3.causal import CausalPrior, collect_transitions, discover_pc, estimate_cate
+def resolve_prior(
+    spec: Literal["discover", "oracle"] | str | os.PathLike[str], persona: str = "default", seed: int = 0
+) -> PriorLike | np.ndarray:
+    """The prior that ``spec`` names.
 
-    df = collect_transitions(steps, seed, persona=persona)
-    return CausalPrior.from_cate(estimate_cate(df, discover_pc(df), random_state=seed, refute=False))
+    :param spec: ``"discover"`` (run the causal pipeline: [`learned_prior`][]), ``"oracle"``
+        (the tabular model's best action: [`oracle_prior`][crl_sb3.envs.reference.oracle_prior])
+        or the path of a ``prior.json`` ([`CausalPrior.load`][crl_sb3.causal.prior.CausalPrior.load]).
+    :param persona: the patient persona the prior is learned or computed for.
+    :param seed: the causal pipeline's seed (``"discover"`` only).
+    :return: a ``CausalPrior`` (``"discover"``, a path) or 18 action indices (``"oracle"``).
+    :raises ValueError: for an unknown persona or an unreadable prior file;
+        ``FileNotFoundError`` for a missing one.
+    """
+    if isinstance(spec, str) and spec == "discover":
+        return learned_prior(persona, seed=seed)
+    if isinstance(spec, str) and spec == "oracle":
+        return oracle_prior(persona)
+    from crl_sb3.causal.prior import CausalPrior  # the causal extra (pandas)
+
+    return CausalPrior.load(spec)
 
 
 def make_model(
     method: str,
     backend: Backend = "tabular",
     env: gym.Env[Any, Any] | Any = None,
-    prior: Any = None,
+    prior: Prior = None,
     seed: int | None = None,
     tensorboard_log: str | os.PathLike[str] | None = None,
     **kwargs: Any,
@@ -57,16 +84,16 @@ def make_model(
     :param backend: ``"tabular"`` ([`QLearning`][crl_sb3.qlearning.QLearning], the paper's lr 0.05
         and gamma 0.95) or ``"dqn"`` ([`CRLDQN`][crl_sb3.dqn.CRLDQN] with [`DQN_DEFAULTS`][]).
     :param env: an env or VecEnv (default: ``gym.make("ReminiscenceTherapy-v0")``).
-    :param prior: a ``CausalPrior`` or 18 actions; required by ``dag`` and the CRL methods.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag`` and the CRL methods.
     :param kwargs: passed to the algorithm (override the defaults).
     """
     preset = get_method(method)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; known backends are {list(BACKENDS)}")
-    if preset.needs_prior and prior is None:
-        raise ValueError(f"method {method!r} routes through the causal prior: pass prior=")
+    require_prior(preset, prior)
     env = env if env is not None else gym.make("ReminiscenceTherapy-v0")
     tb = None if tensorboard_log is None else str(tensorboard_log)
+    # the learners need the sb3 extra (torch): imported here, so that the harness imports without it
     if backend == "tabular":
         from crl_sb3.qlearning import QLearning
 
@@ -102,6 +129,7 @@ def train(
     :param tb_log_name: the TensorBoard run name (default ``<method>_<class>``).
     :return: the model (what ``learn`` returns).
     """
+    # the sb3 extra (torch), as the model passed in
     from stable_baselines3.common.callbacks import CallbackList
 
     from crl_sb3.common.callbacks import EpisodeBudget
@@ -121,3 +149,15 @@ def train(
     name = tb_log_name or f"{model.crl_method}_{type(model).__name__}"
     return model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks), log_interval=log_interval,
                        tb_log_name=name)  # fmt: skip
+
+
+__all__ = [
+    "BACKENDS",
+    "DQN_DEFAULTS",
+    "Backend",
+    "learned_prior",
+    "make_model",
+    "oracle_prior",
+    "resolve_prior",
+    "train",
+]

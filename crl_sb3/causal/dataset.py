@@ -19,8 +19,9 @@ import pandas as pd
 
 from crl_sb3._io import atomic_write, read_text_file
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
+from crl_sb3.envs.rollout import rollout
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
 
 STATE_COLUMNS_T = ("RP_t", "E_t", "C_t")
 STATE_COLUMNS_T1 = ("RP_t1", "E_t1", "C_t1")
@@ -77,21 +78,13 @@ def collect_transitions(
     step = np.empty(steps, dtype=np.int64)
     forced = np.zeros(steps, dtype=bool)
     last = np.zeros(steps, dtype=bool)
-    obs, info = env.reset(seed=seed)
-    ep = t = 0
-    for i in range(steps):
-        if rule is not None and rule.fires(info["neg_streak"], info["conf_streak"]):
-            action = N_ROBOT_ACTIONS  # GiveChoice
-            forced[i] = True
-        else:
-            action = int(rng.integers(0, N_ROBOT_ACTIONS))
-        nxt, r, terminated, truncated, info = env.step(action)
-        s[i], a[i], s1[i], reward[i], episode[i], step[i] = obs, action, nxt, r, ep, t
-        obs, t = nxt, t + 1
-        if terminated or truncated:
-            last[i] = True
-            obs, info = env.reset()
-            ep, t = ep + 1, 0
+
+    def act(obs: Any, info: Any, is_forced: bool) -> int:
+        return GIVE_CHOICE if is_forced else int(rng.integers(0, N_ROBOT_ACTIONS))  # no draw where the rule decides
+
+    for i, tr in enumerate(rollout(env, act, rule, seed=seed, steps=int(steps))):
+        s[i], a[i], s1[i], reward[i] = tr.obs, tr.action, tr.next_obs, tr.reward
+        episode[i], step[i], forced[i], last[i] = tr.episode, tr.step, tr.forced, tr.done
     a_next = pd.array(np.append(a[1:], 0), dtype="Int64")
     a_next[last | (np.arange(steps) == steps - 1)] = pd.NA
     return pd.DataFrame(

@@ -1,4 +1,5 @@
-"""The whole causal pipeline in one call: ``crl-sb3 discover`` writes a review folder."""
+"""The whole causal pipeline in one call: ``crl-sb3 discover`` writes a review folder;
+[`learned_prior`][] gives the prior alone, in memory."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any, Literal
+
+from tqdm import tqdm
 
 from crl_sb3._io import clean_leftovers, move_into_place, staging_folder
 from crl_sb3._outdir import check_output_dir, folder_lock
@@ -28,6 +31,17 @@ OUTPUTS = (
     "dataset.parquet", "cate.csv", "cate.md", "prior.json", "report.md", "summary.json",
     *(f"graph_{g}.{ext}" for g in ("pc", "lingam", "truth") for ext in ("json", "dot", "png")),
 )  # fmt: skip
+
+
+def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:
+    """A [`CausalPrior`][crl_sb3.causal.prior.CausalPrior] from the causal pipeline (no refuters).
+
+    :param persona: the env persona that generates the data.
+    :param steps: transitions to collect (random policy, the GiveChoice rule on).
+    :param seed: seeds collection and the CATE's cross-fitting.
+    """
+    df = collect_transitions(steps, seed, persona=persona)
+    return CausalPrior.from_cate(estimate_cate(df, discover_pc(df), random_state=seed, refute=False))
 
 
 def run_discovery(
@@ -69,8 +83,6 @@ def run_discovery(
     :param force: write into a non-empty folder that crl-sb3 did not write (its files stay untouched).
     :return: the summary written to ``summary.json`` (timings included).
     """
-    from tqdm import tqdm
-
     if identify_with not in ("pc", "lingam"):
         raise ValueError(f"identify_with must be 'pc' or 'lingam', got {identify_with!r}")
     for name, value, least in (("steps", steps, 1), ("refute_simulations", refute_simulations, 0),

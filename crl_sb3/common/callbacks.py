@@ -8,8 +8,9 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from crl_sb3.common.evaluation import MODES, SingleEnvView, evaluate, is_vec_env
+from crl_sb3.common.evaluation import SingleEnvView, evaluate, is_vec_env
 from crl_sb3.common.routing import BRANCHES
+from crl_sb3.envs.metrics import MODES
 
 
 class CRLCallback(BaseCallback):

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from crl_sb3.common.routing import BRANCHES, Router
-from crl_sb3.common.safety import GIVE_CHOICE, SafetyTracker, state_indices
-from crl_sb3.envs.metrics import paper_metrics
-
-Mode = Literal["rl_only", "strategy"]
-MODES: tuple[str, ...] = ("rl_only", "strategy")
+from crl_sb3.common.routing import BRANCHES, RL, SAFETY, Router
+from crl_sb3.envs.metrics import MODES, EvalMode, paper_metrics
+from crl_sb3.envs.rollout import rollout
+from crl_sb3.envs.spaces import GIVE_CHOICE, state_indices
 
 
 @dataclass
@@ -100,7 +99,7 @@ def evaluate(
     model: Any,
     env: gym.Env[Any, Any] | Any,
     n_episodes: int = 100,
-    mode: Mode = "rl_only",
+    mode: EvalMode = "rl_only",
     seed: int = 0,
     progress: float | None = None,
 ) -> EvalResult:
@@ -121,34 +120,35 @@ def evaluate(
         env = SingleEnvView(env)
     p = model.crl_progress() if progress is None else progress
     router = Router(model.crl_schedule, model.crl_prior, seed=seed + 1)
-    tracker = SafetyTracker(model.crl_rule, 1)
     returns = np.zeros(n_episodes)
     lengths = np.zeros(n_episodes, dtype=np.int64)
     stops = np.zeros(n_episodes, dtype=bool)
     overrides = np.zeros(n_episodes, dtype=np.int64)
     branches = np.zeros(len(BRANCHES), dtype=np.int64)
-    for ep in range(n_episodes):
-        obs, info = env.reset(seed=seed if ep == 0 else None)
-        tracker.reset()
-        done = False
-        while not done:
-            batch = np.asarray(obs)[None]
-            forced = tracker.forced()
-            learner = model.learner_actions(batch)
-            if mode == "rl_only":
-                action = np.where(forced, GIVE_CHOICE, learner)
-                branch = np.where(forced, 0, 1)
-            else:
-                explored = _with_epsilon(model, router, learner)
-                action, branch = router.route(explored, state_indices(batch), forced, p)
-            obs, reward, terminated, truncated, info = env.step(int(action[0]))
-            done = terminated or truncated
-            tracker.update(action, state_indices(np.asarray(obs)[None]), np.array([done]))
-            returns[ep] += reward
-            lengths[ep] += 1
-            overrides[ep] += int(forced[0])
-            branches[int(branch[0])] += 1
-        stops[ep] = bool(info.get("early_stop", False))
+    branch = 0  # the router branch of the step being taken
+
+    def act(obs: Any, info: Mapping[str, Any], is_forced: bool) -> int:
+        nonlocal branch
+        batch = np.asarray(obs)[None]
+        forced = np.array([is_forced])
+        learner = model.learner_actions(batch)
+        if mode == "rl_only":
+            action = np.where(forced, GIVE_CHOICE, learner)
+            branch = SAFETY if is_forced else RL
+        else:
+            explored = _with_epsilon(model, router, learner)
+            action, branch_codes = router.route(explored, state_indices(batch), forced, p)
+            branch = int(branch_codes[0])
+        return int(action[0])
+
+    for step in rollout(env, act, model.crl_rule, seed=seed, episodes=n_episodes):
+        ep = step.episode
+        returns[ep] += step.reward
+        lengths[ep] += 1
+        overrides[ep] += int(step.forced)
+        branches[branch] += 1
+        if step.done:
+            stops[ep] = bool(step.info.get("early_stop", False))
     return EvalResult(mode, returns, lengths, stops, overrides, branches)
 
 

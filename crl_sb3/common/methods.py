@@ -22,7 +22,8 @@ class MethodPreset:
 
     @property
     def needs_prior(self) -> bool:
-        return self.schedule.w_dag_start > 0 or bool(self.schedule.w_dag_end)
+        """Whether the method routes through the causal prior (its schedule's w_DAG > 0)."""
+        return self.schedule.needs_prior
 
 
 METHODS: dict[str, MethodPreset] = {

@@ -27,17 +27,11 @@ import numpy as np
 from gymnasium import spaces
 
 from crl_sb3.common.methods import get_method
-from crl_sb3.common.routing import Router, check_prior_actions
-from crl_sb3.common.safety import GIVE_CHOICE, SafetyTracker, state_indices
+from crl_sb3.common.prior import Prior, prior_actions
+from crl_sb3.common.routing import Router
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
-
-_ON_POLICY_REASON = (
-    "{name} is on-policy: it learns from the log-probabilities of the actions its own policy "
-    "sampled, so an action overridden by the safety rule or the causal prior would make its "
-    "gradient wrong. Use an off-policy algorithm with discrete actions (DQN, QR-DQN, QLearning)."
-)
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, SafetyTracker
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, state_indices
 
 _Routed = TypeVar("_Routed", bound="RoutingMixin")
 HorizonUnit = Literal["timesteps", "episodes"]
@@ -68,7 +62,7 @@ def _timestep_progress(num_timesteps: int, horizon: int) -> float:
 _SAVED_KINDS: tuple[tuple[str, str, str], ...] = (
     ("crl_sb3.qlearning", "a tabular QLearning model (a Q-table)", "crl_sb3.QLearning.load"),
     ("stable_baselines3.dqn", "a DQN model", "crl_sb3.CRLDQN.load (or stable_baselines3.DQN.load)"),
-    ("sb3_contrib.qrdqn", "a QR-DQN model", "crl_sb3.dqn.crl_dqn.CRLQRDQN.load (or sb3_contrib.QRDQN.load)"),
+    ("sb3_contrib.qrdqn", "a QR-DQN model", "crl_sb3.dqn.crl_qrdqn.CRLQRDQN.load (or sb3_contrib.QRDQN.load)"),
 )
 
 
@@ -119,15 +113,6 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
             )
 
 
-def prior_to_actions(prior: Any) -> np.ndarray | None:
-    """Accept a [`CausalPrior`][crl_sb3.causal.prior.CausalPrior], an array of 18 actions, or ``None``."""
-    if prior is None:
-        return None
-    if hasattr(prior, "as_array"):
-        return check_prior_actions(prior.as_array())
-    return check_prior_actions(np.asarray(prior))
-
-
 def check_env_spaces(observation_space: spaces.Space[Any], action_space: spaces.Space[Any]) -> None:
     """Refuse envs whose spaces are not the reminiscence-therapy ones."""
     if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != N_ACTIONS:
@@ -174,7 +159,7 @@ class RoutingMixin:
     def _crl_configure(
         self,
         method: str | None = "rl",
-        prior: Any = None,
+        prior: Prior = None,
         schedule: WeightSchedule | None = None,
         rule: GiveChoiceRule | None = DEFAULT_RULE,
         rl_epsilon: float = 0.0,
@@ -188,7 +173,7 @@ class RoutingMixin:
             schedule = preset.schedule
         self.crl_method = method or "custom"
         self.crl_schedule = schedule
-        self.crl_prior = prior_to_actions(prior)
+        self.crl_prior = prior_actions(prior)
         if rule is not None and not isinstance(rule, GiveChoiceRule):
             raise TypeError(f"rule must be a GiveChoiceRule or None, got {rule!r}")
         self.crl_rule = rule

@@ -6,23 +6,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from crl_sb3.common.safety import GIVE_CHOICE
+from crl_sb3.common.prior import check_prior_actions, require_prior
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, N_STATES
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS
 
 BRANCHES = ("safety", "rl", "dag", "dag_none", "random")
 SAFETY, RL, DAG, DAG_NONE, RANDOM = range(5)
 _BLOCK = 4096
-
-
-def check_prior_actions(prior_actions: np.ndarray) -> np.ndarray:
-    """A prior as 18 action indices (-1 = no suggestion), validated."""
-    arr = np.asarray(prior_actions)
-    if arr.shape != (N_STATES,):
-        raise ValueError(f"a prior must give one action per state, shape (18,), got shape {arr.shape}")
-    if not np.issubdtype(arr.dtype, np.integer) or arr.min() < -1 or arr.max() >= N_ROBOT_ACTIONS:
-        raise ValueError("prior actions must be robot actions 0-5, or -1 for no suggestion")
-    return arr.astype(np.int64)
 
 
 class Router:
@@ -41,8 +31,7 @@ class Router:
     def __init__(self, schedule: WeightSchedule, prior_actions: np.ndarray | None, seed: int | None = None) -> None:
         self.schedule = schedule
         self.prior_actions = None if prior_actions is None else check_prior_actions(prior_actions)
-        if self.prior_actions is None and (schedule.w_dag_start > 0 or (schedule.w_dag_end or 0) > 0):
-            raise ValueError("this schedule gives the DAG branch weight, but no prior was given")
+        require_prior(schedule, self.prior_actions)
         self.rng = np.random.default_rng(seed)
         self.counts = np.zeros(len(BRANCHES), dtype=np.int64)
         self._coins: list[float] = []

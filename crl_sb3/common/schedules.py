@@ -48,6 +48,11 @@ class WeightSchedule:
     def is_static(self) -> bool:
         return self.w_rl_start == self.w_rl_end and self.w_dag_start == self.w_dag_end
 
+    @property
+    def needs_prior(self) -> bool:
+        """Whether the DAG branch has weight at some progress (then routing needs a prior)."""
+        return self.w_dag_start > 0 or bool(self.w_dag_end)
+
     def weights(self, progress: float) -> tuple[float, float]:
         """``(w_rl, w_dag)`` at training progress in [0, 1] (clipped)."""
         p = min(max(float(progress), 0.0), 1.0)

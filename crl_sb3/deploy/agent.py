@@ -40,15 +40,14 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 
 from crl_sb3.deploy.policy_table import PolicyTable
-from crl_sb3.deploy.prompt import build_system_prompt, build_user_message
+from crl_sb3.deploy.prompt import DEFAULT_TRIGGER, build_system_prompt, build_user_message
 from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.sanitize import clean_reply, clean_text
-from crl_sb3.deploy.types import ChatBackend, ChatMessage, Mode, Trigger, TurnRecord
+from crl_sb3.deploy.templates import robot_utterance
+from crl_sb3.deploy.types import DIALOGUE_MODES, ChatBackend, ChatMessage, Mode, Trigger, TurnRecord
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
-from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
+from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS, Action
 
-GIVE_CHOICE = "GiveChoice"
-MODES: tuple[str, ...] = ("prompt_embedded", "code_enforced")
 #: turns of history sent back to the LLM (a session is at most 50 turns; keep the prompt bounded)
 HISTORY_TURNS = 8
 
@@ -114,11 +113,9 @@ class DialogueAgent:
     history: list[TurnRecord] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
-
         check_seed(self.seed)
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.mode not in DIALOGUE_MODES:
+            raise ValueError(f"mode must be one of {DIALOGUE_MODES}, got {self.mode!r}")
         self.trigger = self.trigger or DEFAULT_TRIGGER
         self.reader = self.reader or OfflineStateReader(self.trigger)
         self.system_prompt = build_system_prompt(self.table, self.trigger, self.mode)
@@ -134,7 +131,7 @@ class DialogueAgent:
         """The table's action in ``state`` this turn, and whether the GiveChoice rule forced it."""
         neg, conf = self._streaks_after(state)
         if self.rule is not None and self.rule.fires(neg, conf):
-            return GIVE_CHOICE, True
+            return Action.GiveChoice.name, True
         return self.table.action(state), False
 
     # ------------------------------------------------------------------------------ one turn
@@ -171,10 +168,10 @@ class DialogueAgent:
             else:
                 state, llm_action = reply.state, reply.action
                 table_action, forced = self.table_action(state)
-                if forced and llm_action != GIVE_CHOICE:
+                if forced and llm_action != Action.GiveChoice.name:
                     # the safety rule is code's, in every mode: the LLM's other action is not executed,
                     # and its words (written for that action) are not said
-                    action, robot = GIVE_CHOICE, self._template(GIVE_CHOICE)
+                    action, robot = Action.GiveChoice.name, self._template(Action.GiveChoice.name)
                 else:
                     action, robot = llm_action, reply.utterance
         chosen = llm_action if llm_action is not None else action  # what the LLM (or code) chose
@@ -195,8 +192,6 @@ class DialogueAgent:
         return clean_reply(self.backend.complete(messages, json_mode=json_mode))
 
     def _template(self, action: str) -> str:
-        from crl_sb3.deploy.templates import robot_utterance
-
         assert self.trigger is not None
         last = self.history[-1].robot if self.history else None  # what Repeat repeats
         return robot_utterance(action, self.trigger, self._rng, last_prompt=last)

@@ -14,13 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.deploy.agent import GIVE_CHOICE, check_seed, streaks_after
+from crl_sb3.deploy.agent import check_seed, streaks_after
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import ACTION_PREFIX, PATIENT_PREFIX
 from crl_sb3.deploy.reader import OfflineStateReader
+from crl_sb3.deploy.templates import robot_utterance
 from crl_sb3.deploy.types import BackendError, ChatMessage, Trigger
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
+from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS, Action
 
 
 class OfflineBackend:
@@ -44,8 +45,6 @@ class OfflineBackend:
         self._rng = np.random.default_rng(check_seed(seed))
 
     def complete(self, messages: list[ChatMessage], *, json_mode: bool = False) -> str:
-        from crl_sb3.deploy.templates import robot_utterance
-
         if not messages or messages[-1].role != "user":
             raise BackendError("offline backend: the last message must be the user's")
         last = messages[-1].content
@@ -67,7 +66,7 @@ class OfflineBackend:
             previous = past["action"]
         neg, conf = streaks_after(neg, conf, previous, state)
         forced = self.rule is not None and self.rule.fires(neg, conf)
-        chosen = GIVE_CHOICE if forced else self.table.action(state)
+        chosen = Action.GiveChoice.name if forced else self.table.action(state)
         words = robot_utterance(chosen, self.trigger, self._rng, last_prompt=said)
         reply = {"state": state, "action": chosen, "utterance": words}
         return json.dumps(reply) if json_mode else reply["utterance"]

@@ -420,7 +420,7 @@ def _load_model(path: Path) -> Any:
 
         return CRLDQN.load(path, device="cpu")
     if module.startswith("sb3_contrib.qrdqn"):
-        from crl_sb3.dqn.crl_dqn import CRLQRDQN
+        from crl_sb3.dqn.crl_qrdqn import CRLQRDQN
 
         return CRLQRDQN.load(path, device="cpu")
     raise ValueError(f"{path}: a saved {module} model; a policy table needs QLearning, CRLDQN or CRLQRDQN")

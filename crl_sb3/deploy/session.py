@@ -35,7 +35,9 @@ import numpy as np
 from crl_sb3._io import atomic_write_json, atomic_write_text
 from crl_sb3.deploy.agent import DialogueAgent
 from crl_sb3.deploy.sanitize import clean_text
+from crl_sb3.deploy.templates import patient_utterance
 from crl_sb3.deploy.types import TurnRecord
+from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 
 __all__ = [
@@ -284,9 +286,6 @@ def simulate_session(
     :return: the summary (as in ``summary.json``) and ``folder``, the session's folder.
     :raises ValueError: ``out`` is a file, or (``per_session=False``) already holds a transcript.
     """
-    from crl_sb3.deploy.templates import patient_utterance
-    from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
-
     env = ReminiscenceTherapyEnv(persona=persona)  # before the folder: a bad persona leaves nothing behind
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng([seed, 7])

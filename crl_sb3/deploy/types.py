@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, get_args
 
 Relevance = Literal["NR", "IR", "RR"]
 Emotion = Literal["Neg", "Neu", "Pos"]
@@ -11,6 +11,8 @@ Confusion = Literal["No", "Yes"]
 #: prompt-embedded: the LLM follows the policy in its system prompt and returns state, action
 #: and utterance as JSON (the paper's mode); code-enforced: code picks the action, the LLM speaks.
 Mode = Literal["prompt_embedded", "code_enforced"]
+#: The dialogue modes (not the evaluation modes of [`crl_sb3.envs.metrics.MODES`][]).
+DIALOGUE_MODES: tuple[str, ...] = get_args(Mode)
 
 
 @dataclass(frozen=True)

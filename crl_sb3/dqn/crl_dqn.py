@@ -4,121 +4,170 @@ from __future__ import annotations
 
 from typing import Any, cast
 
-import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.dqn.policies import DQNPolicy
 
-from crl_sb3.common.routed import _ON_POLICY_REASON, HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.prior import Prior
+from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
 from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.dqn.base import RoutedQNetwork, TorchQValues
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 
-
-class _TorchQValues:
-    """``q_values`` for algorithms whose policy has a ``q_net`` (DQN) or quantiles (QR-DQN)."""
-
-    def q_values(self, observation: np.ndarray) -> np.ndarray:
-        policy = self.policy  # type: ignore[attr-defined]
-        obs_tensor, _ = policy.obs_to_tensor(observation)
-        net = policy.q_net if hasattr(policy, "q_net") else policy.quantile_net
-        with th.no_grad():
-            out = net(obs_tensor)
-            if out.ndim == 3:  # QR-DQN: (batch, quantiles, actions) -> mean over quantiles
-                out = out.mean(dim=1)
-        return out.cpu().numpy()
+#: why ``wrap`` refuses an on-policy algorithm (PPO, A2C, ...)
+_ON_POLICY_REASON = (
+    "{name} is on-policy: it learns from the log-probabilities of the actions its own policy "
+    "sampled, so an action overridden by the safety rule or the causal prior would make its "
+    "gradient wrong. Use an off-policy algorithm with discrete actions (DQN, QR-DQN, QLearning)."
+)
 
 
-class _RoutedQNetwork(_TorchQValues, RoutingMixin):
-    """What CRLDQN and CRLQRDQN share: the CRL arguments, no epsilon-greedy, saving."""
+class CRLDQN(RoutedQNetwork, DQN):
+    """DQN whose actions are routed as in the paper's Algorithm 1.
+
+    Every DQN argument works as in SB3, with SB3's defaults. DQN's epsilon-greedy is replaced by
+    the router's random branch (the exploration arguments are accepted and ignored:
+    ``exploration_rate`` stays at 0). The routed action -- GiveChoice overrides included -- is the
+    executed action and the action stored in the replay buffer, during the warm-up steps
+    (``learning_starts``) too. A saved model loads with ``CRLDQN.load``, and its weights with plain
+    ``DQN.load``. The DQN target is SB3's (max over all seven actions); the tabular ``QLearning``
+    bootstraps over the robot actions and through the forced GiveChoice (see docs/sb3.md).
+    ``rollout/exploration_rate`` logs the router's exploration (``1 - w_RL - w_DAG``, plus
+    ``rl_epsilon`` inside the RL branch), not DQN's unused epsilon schedule.
+
+    :param policy: the policy model (``"MlpPolicy"``, ...), as SB3's DQN.
+    :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its registered id.
+    :param learning_rate: the learning rate, or a function of the progress remaining (1 to 0).
+    :param buffer_size: size of the replay buffer.
+    :param learning_starts: steps of routed transitions collected before learning starts.
+    :param batch_size: minibatch size of each gradient update.
+    :param tau: the soft update coefficient (1: hard update).
+    :param gamma: the discount factor.
+    :param train_freq: update the model every ``train_freq`` steps, or a tuple such as ``(2, "episode")``.
+    :param gradient_steps: gradient steps after each rollout (-1: as many as env steps).
+    :param replay_buffer_class: the replay buffer class (``None``: SB3 picks it).
+    :param replay_buffer_kwargs: keyword arguments of the replay buffer.
+    :param optimize_memory_usage: SB3's memory-efficient replay buffer.
+    :param n_steps: n-step returns (SB3 2.7 or later for anything but 1).
+    :param target_update_interval: env steps between target-network updates.
+    :param exploration_fraction: accepted and ignored (the router's random branch explores).
+    :param exploration_initial_eps: accepted and ignored.
+    :param exploration_final_eps: accepted and ignored.
+    :param max_grad_norm: the gradient-clipping norm.
+    :param stats_window_size: episodes in SB3's rollout statistics.
+    :param tensorboard_log: TensorBoard folder (``None``: none).
+    :param policy_kwargs: keyword arguments of the policy (``{"net_arch": [64, 64]}``, ...).
+    :param verbose: SB3's verbosity (0, 1 or 2).
+    :param seed: seeds the env, SB3 and the router.
+    :param device: the torch device (``"auto"``: a GPU if there is one).
+    :param _init_setup_model: build the networks now (SB3's ``load`` passes ``False``).
+    :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (``rl``, the default,
+        ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action
+        indices); needed when w_DAG > 0.
+    :param schedule: an explicit weight schedule (overrides ``method``).
+    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
+    :param horizon: the dynamic schedule's length (default: the budget of the ``learn()`` call that
+        starts counting timesteps); declare it to train in chunks with ``reset_num_timesteps=False``.
+    :param horizon_unit: ``"timesteps"`` (default) or ``"episodes"``.
+    :raises ValueError: for envs that are not ``ReminiscenceTherapy-v0``'s spaces, an unknown
+        method, a missing or malformed prior and invalid CRL arguments.
+    """
+
+    _crl_loads = "stable_baselines3.dqn"
 
     def __init__(
         self,
-        policy: Any,
+        policy: str | type[DQNPolicy],
         env: GymEnv | str | None,
-        learning_rate: float | Schedule,
-        *args: Any,
+        learning_rate: float | Schedule = 1e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 32,
+        tau: float = 1.0,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 4,
+        gradient_steps: int = 1,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        target_update_interval: int = 10_000,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 1.0,
+        exploration_final_eps: float = 0.05,
+        max_grad_norm: float = 10,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        *,
         method: str | None = "rl",
-        prior: Any = None,
+        prior: Prior = None,
         schedule: WeightSchedule | None = None,
         rule: GiveChoiceRule | None = DEFAULT_RULE,
         rl_epsilon: float = 0.0,
         horizon: int | None = None,
         horizon_unit: HorizonUnit = "timesteps",
-        **kwargs: Any,
     ) -> None:
-        setup = kwargs.pop("_init_setup_model", True)
-        super().__init__(policy, cast(GymEnv, env), learning_rate, *args, _init_setup_model=False, **kwargs)  # type: ignore[call-arg]
-        if env is not None:
-            check_env_spaces(self.observation_space, self.action_space)  # type: ignore[attr-defined]
-        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed, horizon, horizon_unit)  # type: ignore[attr-defined]
-        if setup:
-            self._setup_model()  # type: ignore[attr-defined]
-
-    def _on_step(self) -> None:
-        super()._on_step()
-        self.exploration_rate = 0.0  # the router's random branch explores (DQN's own coin is never drawn)
-
-
-class CRLDQN(_RoutedQNetwork, DQN):
-    """DQN whose actions are routed as in the paper's Algorithm 1.
-
-    Every DQN argument works as in SB3. DQN's epsilon-greedy is replaced by the router's
-    random branch (the exploration arguments are accepted and ignored: ``exploration_rate``
-    stays at 0). The routed action -- GiveChoice overrides included -- is the executed action and
-    the action stored in the replay buffer, during the warm-up steps (``learning_starts``) too.
-    A saved model loads with ``CRLDQN.load``, and its weights with plain ``DQN.load``. The DQN
-    target is SB3's (max over all seven actions); the tabular ``QLearning`` bootstraps over the
-    robot actions and through the forced GiveChoice (see docs/sb3.md).
-
-    The CRL keyword arguments, on top of DQN's (they reach the routing base class through
-    ``**kwargs``):
-
-    * ``method``: a preset name (``rl``, the default, ``dag``, ``crl_static``, ``crl_dynamic``).
-    * ``prior``: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
-    * ``schedule``: an explicit weight schedule (overrides ``method``).
-    * ``rule``: the GiveChoice safety rule (``None`` disables it).
-    * ``rl_epsilon``: extra epsilon-greedy inside the RL branch (default 0).
-    * ``horizon``: the dynamic schedule's length (default: the budget of the ``learn()`` call that
-      starts counting timesteps); declare it to train in chunks with ``reset_num_timesteps=False``.
-    * ``horizon_unit``: ``"timesteps"`` (default) or ``"episodes"``.
-
-    ``rollout/exploration_rate`` logs the router's exploration (``1 - w_RL - w_DAG``, plus
-    ``rl_epsilon`` inside the RL branch), not DQN's unused epsilon schedule.
-    """
-
-    _crl_loads = "stable_baselines3.dqn"
-
-    def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 1e-4, *args: Any,
-                 **kwargs: Any) -> None:  # fmt: skip
-        super().__init__(policy, env, learning_rate, *args, **kwargs)
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            method=method,
+            prior=prior,
+            schedule=schedule,
+            rule=rule,
+            rl_epsilon=rl_epsilon,
+            horizon=horizon,
+            horizon_unit=horizon_unit,
+            _init_setup_model=_init_setup_model,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            target_update_interval=target_update_interval,
+            exploration_fraction=exploration_fraction,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            max_grad_norm=max_grad_norm,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+        )
 
 
-try:  # QR-DQN takes the same routing when sb3-contrib is installed
+try:  # QR-DQN (sb3-contrib, the contrib extra): wrap routes it as CRLQRDQN
     from sb3_contrib import QRDQN
 except ImportError:  # pragma: no cover - optional extra
     QRDQN = None  # type: ignore[assignment, misc]
 
-if QRDQN is not None:
-
-    class CRLQRDQN(_RoutedQNetwork, QRDQN):
-        """sb3-contrib's QR-DQN with CRL routing (the learner's action: the best mean quantile).
-
-        Arguments as [`CRLDQN`][]; a saved model loads with ``CRLQRDQN.load``.
-        """
-
-        _crl_loads = "sb3_contrib.qrdqn"
-
-        def __init__(self, policy: Any, env: GymEnv | str | None, learning_rate: float | Schedule = 5e-5,
-                     *args: Any, **kwargs: Any) -> None:  # fmt: skip
-            super().__init__(policy, env, learning_rate, *args, **kwargs)
+if QRDQN is not None:  # its home is crl_sb3.dqn.crl_qrdqn; also importable from here, as before
+    from crl_sb3.dqn.crl_qrdqn import CRLQRDQN as CRLQRDQN
 
 
 def wrap(
     model: BaseAlgorithm,
-    prior: Any = None,
+    prior: Prior = None,
     method: str | None = "crl_dynamic",
     schedule: WeightSchedule | None = None,
     rule: GiveChoiceRule | None = DEFAULT_RULE,
@@ -135,7 +184,8 @@ def wrap(
     ``load`` work as before. Use the returned model, not the one passed in.
 
     :param model: the SB3 off-policy model to route (DQN, QR-DQN, ...).
-    :param prior: a ``CausalPrior`` or 18 action indices; needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action indices); needed
+        when w_DAG > 0.
     :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
     :param schedule: an explicit weight schedule (overrides ``method``).
     :param rule: the GiveChoice safety rule (``None`` disables it).
@@ -175,7 +225,7 @@ def wrap(
     elif QRDQN is not None and base is QRDQN:
         routed = CRLQRDQN
     else:  # another off-policy algorithm with a q_net: routed, but not loadable by class name
-        routed = type(f"CRL{base.__name__}", (_TorchQValues, RoutingMixin, base), {})
+        routed = type(f"CRL{base.__name__}", (TorchQValues, RoutingMixin, base), {})
     # a new instance of the routed subclass that takes over the model's state (networks,
     # buffers, logger, env): CPython cannot swap the class of an existing instance here
     new: Any = object.__new__(routed)

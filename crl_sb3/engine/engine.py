@@ -9,6 +9,7 @@ Gymnasium env. Deterministic for a given seed, whatever the number of threads.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -16,23 +17,13 @@ from typing import Any, Literal
 import numpy as np
 
 from crl_sb3.common.methods import get_method
-from crl_sb3.common.routing import check_prior_actions
+from crl_sb3.common.prior import Prior, prior_actions, require_prior
 from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, N_STATES, STATE_C, STATE_E
-
-METRICS: tuple[str, ...] = (
-    "mean_return",
-    "share_return_gt_150",
-    "share_return_lt_50",
-    "mean_length",
-    "share_length_ge_40",
-    "override_rate",
-    "early_stop_rate",
-)
-MODES: tuple[str, ...] = ("rl_only", "strategy")
+from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
+from crl_sb3.envs.spaces import N_ACTIONS, N_STATES
 
 
 @dataclass(frozen=True)
@@ -41,7 +32,8 @@ class RunSpec:
 
     :param method: a preset (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
     :param seed: the run's seed.
-    :param prior: 18 action indices (-1 = none) or a ``CausalPrior``; needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (18 action indices, -1 = none, or a
+        ``CausalPrior``); needed when w_DAG > 0.
     :param learning_rate: alpha (paper 0.05).
     :param gamma: discount (paper 0.95).
     :param epochs: training epochs (paper 1500).
@@ -56,7 +48,7 @@ class RunSpec:
 
     method: str = "rl"
     seed: int = 0
-    prior: Any = None
+    prior: Prior = None
     learning_rate: float = 0.05
     gamma: float = 0.95
     epochs: int = 1500
@@ -80,7 +72,8 @@ class BatchResult:
     """What [`run`][] returns.
 
     :param q_tables: final Q-tables, ``(runs, 18, 7)``.
-    :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)`` (see [`MODES`][], [`METRICS`][]).
+    :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)`` (see [`MODES`][crl_sb3.envs.metrics.MODES],
+        [`METRICS`][crl_sb3.envs.metrics.METRICS]).
     :param steps: training steps per run.
     :param final: ``(runs, 2 modes, 7 metrics)``, the final evaluation (zeros without one).
     """
@@ -120,19 +113,8 @@ def _validate(specs: Sequence[RunSpec]) -> None:
             raise ValueError(f"{where}: gamma must be in [0, 1], got {spec.gamma!r}")
         if spec.bootstrap not in ("forced", "max"):
             raise ValueError(f"{where}: bootstrap must be 'forced' or 'max', got {spec.bootstrap!r}")
-        needs_prior = schedule.w_dag_start > 0 or bool(schedule.w_dag_end)
-        if needs_prior and spec.prior is None:
-            raise ValueError(f"{where}: this method routes through the causal prior; give prior=")
-        if spec.prior is not None:
-            _prior_array(spec.prior)
-
-
-def _prior_array(prior: Any) -> np.ndarray:
-    if prior is None:
-        return np.full(N_STATES, -1, dtype=np.int64)
-    if hasattr(prior, "as_array"):
-        return check_prior_actions(prior.as_array())
-    return check_prior_actions(np.asarray(prior))
+        require_prior(schedule, spec.prior, where)
+        prior_actions(spec.prior)  # validates it
 
 
 def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
@@ -141,9 +123,7 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     :param specs: the runs.
     :param n_threads: numba threads (default: all cores); results do not depend on it.
     """
-    import time
-
-    import numba
+    import numba  # the engine extra: imported when a batch runs, not with crl_sb3.engine
 
     from crl_sb3.engine import kernels
 
@@ -162,17 +142,12 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     reward = np.zeros((len(models), N_STATES, N_ACTIONS))
     events = np.zeros((len(models), 3))
     for (persona, rc), k in models.items():
-        patient = make_patient(persona)
-        c = np.cumsum(patient.transitions, axis=-1)
-        c[..., -1] = 1.0
-        cum[k] = c
-        g = np.cumsum(patient.give_choice, axis=-1)
-        g[:, -1] = 1.0
-        choice_cum[k] = g
+        cum[k], choice_cum[k] = make_patient(persona).cumulative_tables()
         reward[k] = rc.state_table()
         events[k] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
     n = len(specs)
-    priors = np.stack([_prior_array(s.prior) for s in specs])
+    no_prior = np.full(N_STATES, -1, dtype=np.int64)  # -1: no suggestion in any state
+    priors = np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
     schedules = np.array([[sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end]
                           for sc in (s.resolved_schedule() for s in specs)], dtype=float)  # fmt: skip
     hyper = np.array([[s.learning_rate, s.gamma] for s in specs], dtype=float)
@@ -186,11 +161,11 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     )  # fmt: skip
     seeds = np.stack([np.random.SeedSequence(int(s.seed)).generate_state(2, dtype=np.uint64) for s in specs])
     q_out = np.zeros((n, N_STATES, N_ACTIONS))
-    eval_out = np.zeros((n, n_epochs, 2, len(METRICS)))
+    eval_out = np.zeros((n, n_epochs, len(MODES), len(METRICS)))
     steps_out = np.zeros(n, dtype=np.int64)
-    final_out = np.zeros((n, 2, len(METRICS)))
-    is_neg = (STATE_E == -1).astype(np.bool_)
-    is_conf = (STATE_C == 1).astype(np.bool_)
+    final_out = np.zeros((n, len(MODES), len(METRICS)))
+    is_neg = IS_NEG.astype(np.bool_)  # the rule's conditions, for the kernels' twin of next_streaks
+    is_conf = IS_CONFUSED.astype(np.bool_)
     previous = numba.get_num_threads()
     available = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009  (not in numba's stubs)
     numba.set_num_threads(min(n_threads or available, available))

@@ -1,8 +1,19 @@
 """Numba kernels of the batch engine: the session dynamics, the rule, the router and the TD update.
 
-Every kernel mirrors a reference: ``_step`` is ``ReminiscenceTherapyEnv.step``, ``_route`` is
-``Router.route``, ``td_update`` is ``QLearning``'s update. Randomness comes from a per-run
-SplitMix64 generator, so results do not depend on the number of threads.
+Every kernel mirrors a reference: ``_run_episode``'s step is ``ReminiscenceTherapyEnv.step``, its
+routing is ``Router.route``, ``td_update`` is ``QLearning``'s update. Randomness comes from a
+per-run SplitMix64 generator, so results do not depend on the number of threads.
+
+**The GiveChoice rule's compiled twin.** The rule lives in [`crl_sb3.envs.rule`][]; compiled code
+cannot call it, so [`rule_fires`][] and [`rule_next_streaks`][] restate
+[`GiveChoiceRule.fires`][crl_sb3.envs.rule.GiveChoiceRule.fires] and
+[`next_streaks`][crl_sb3.envs.rule.next_streaks] (a ``k`` of 0 is the Python ``None``: that
+part of the rule is off). ``tests/engine/test_rule_twin.py`` drives both over the same random
+(action, state, done) sequences and requires the same firing and streaks at every step.
+
+The module's constants are the package's, frozen into the compiled code as plain ints:
+``GIVE_CHOICE`` and ``START_STATE`` from [`crl_sb3.envs.spaces`][], the metric columns in
+[`METRICS`][crl_sb3.envs.metrics.METRICS] order.
 """
 
 from __future__ import annotations
@@ -10,14 +21,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from crl_sb3.envs.metrics import HIGH_RETURN, LONG_EPISODE, LOW_RETURN
+from crl_sb3.envs.metrics import HIGH_RETURN, LONG_EPISODE, LOW_RETURN, METRICS
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, START_STATE
 
-START = 2  # NR_Neu_No
-GIVE_CHOICE = 6
-N_ROBOT = 6
+START = START_STATE  # NR_Neu_No
+N_ROBOT = N_ROBOT_ACTIONS
 # metric columns of the per-epoch evaluation
-M_RETURN, M_GT150, M_LT50, M_LENGTH, M_GE40, M_OVERRIDES, M_STOPS = range(7)
-N_METRICS = 7
+M_RETURN = METRICS.index("mean_return")
+M_GT150 = METRICS.index("share_return_gt_150")
+M_LT50 = METRICS.index("share_return_lt_50")
+M_LENGTH = METRICS.index("mean_length")
+M_GE40 = METRICS.index("share_length_ge_40")
+M_OVERRIDES = METRICS.index("override_rate")
+M_STOPS = METRICS.index("early_stop_rate")
+N_METRICS = len(METRICS)
 
 
 @njit(cache=True, inline="always")
@@ -42,6 +59,20 @@ def _sample(cum: np.ndarray, u: float) -> int:
         if u < cum[i]:
             return i
     return n - 1
+
+
+@njit(cache=True, inline="always")
+def rule_fires(neg: int, conf: int, k_neg: int, k_conf: int) -> bool:
+    """The compiled [`GiveChoiceRule.fires`][crl_sb3.envs.rule.GiveChoiceRule.fires] (``k = 0``: that part off)."""
+    return (k_neg > 0 and neg >= k_neg) or (k_conf > 0 and conf >= k_conf)
+
+
+@njit(cache=True, inline="always")
+def rule_next_streaks(neg: int, conf: int, a: int, s1: int, is_neg: np.ndarray, is_conf: np.ndarray) -> tuple[int, int]:
+    """The compiled [`next_streaks`][crl_sb3.envs.rule.next_streaks]: the streaks after action ``a`` led to ``s1``."""
+    if a == GIVE_CHOICE:
+        return 0, 0
+    return (neg + 1 if is_neg[s1] else 0), (conf + 1 if is_conf[s1] else 0)
 
 
 @njit(cache=True)
@@ -86,7 +117,7 @@ def _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng
     overrides = 0
     stopped = False
     while True:
-        forced = (k_neg > 0 and neg >= k_neg) or (k_conf > 0 and conf >= k_conf)
+        forced = rule_fires(neg, conf, k_neg, k_conf)
         if forced:
             a = GIVE_CHOICE
             overrides += 1
@@ -122,12 +153,7 @@ def _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng
                 else:
                     all_used = True
         rnd += 1
-        if a == GIVE_CHOICE:
-            neg = 0
-            conf = 0
-        else:
-            neg = neg + 1 if is_neg[s1] else 0
-            conf = conf + 1 if is_conf[s1] else 0
+        neg, conf = rule_next_streaks(neg, conf, a, s1, is_neg, is_conf)
         at_cap = rnd >= max_rounds and not early_stop
         goal = all_used or at_cap
         r = reward[s1, a]
@@ -139,7 +165,7 @@ def _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng
             r += lambda_goal
         done = early_stop or goal
         if learn:
-            fires_next = (k_neg > 0 and neg >= k_neg) or (k_conf > 0 and conf >= k_conf)
+            fires_next = rule_fires(neg, conf, k_neg, k_conf)
             td_update(q, s, a, r, s1, done, fires_next, alpha, gamma, forced_bootstrap)
         total += r
         s = s1

@@ -10,7 +10,8 @@ import os
 import time
 from pathlib import Path
 
-from crl_sb3.engine.engine import METRICS, MODES, BatchResult
+from crl_sb3.engine.engine import BatchResult
+from crl_sb3.envs.metrics import METRICS, MODES
 
 
 def write_curves(result: BatchResult, index: int, logdir: str | os.PathLike[str], name: str) -> Path:

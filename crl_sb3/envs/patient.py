@@ -21,7 +21,7 @@ import os
 import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -216,6 +216,26 @@ class PatientModel:
         kernel[idx, N_ROBOT_ACTIONS, idx] += self.give_choice[:, STOP] + self.give_choice[:, CONTINUE]
         kernel[:, N_ROBOT_ACTIONS, START_STATE] += self.give_choice[:, NEW_TRIGGER]
         return kernel
+
+    def cumulative_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The samplers' cumulative rows, computed once per model (read-only arrays).
+
+        What the env's and the batch engine's samplers search a uniform draw in.
+
+        :return: ``cumsum`` over the next state of ``transitions``, shape ``(18, 6, 18)``, and over
+            the outcomes of ``give_choice``, shape ``(18, 3)``; each row's last entry is exactly 1.
+        """
+        return self._cumulative
+
+    @cached_property
+    def _cumulative(self) -> tuple[np.ndarray, np.ndarray]:
+        cum = np.cumsum(self.transitions, axis=-1)
+        cum[..., -1] = 1.0
+        choice = np.cumsum(self.give_choice, axis=-1)
+        choice[:, -1] = 1.0
+        for arr in (cum, choice):
+            arr.setflags(write=False)
+        return cum, choice
 
     def to_json_dict(self) -> dict[str, Any]:
         """The documented table file format (see [`load_table`][])."""

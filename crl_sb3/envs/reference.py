@@ -9,6 +9,7 @@ Three reference policies, each with the GiveChoice rule on or off:
 
 [`reference_values`][] gives their exact expected return, length and stop probability;
 [`simulate`][] runs any policy through the Gymnasium env and returns per-episode figures.
+[`oracle_prior`][] is the causal prior an infinite dataset would give, from the exact model.
 """
 
 from __future__ import annotations
@@ -20,14 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.envs.calibration import random_policy
+from crl_sb3.envs.calibration import effect_vs_easy, random_policy
 from crl_sb3.envs.metrics import paper_metrics
 from crl_sb3.envs.patient import PatientModel, PatientParams, make_patient
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.rollout import rollout
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.session import OptimalSolution, SessionModel, SessionRules
-from crl_sb3.envs.spaces import N_ACTIONS, N_STATES, Action
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_STATES, Action
 
 REFERENCE_POLICIES: tuple[str, ...] = ("random", "easy", "optimal")
 
@@ -181,18 +183,22 @@ def simulate(
     lengths = np.zeros(episodes, dtype=int)
     stops = np.zeros(episodes, dtype=bool)
     forced = np.zeros(episodes, dtype=int)
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed if i == 0 else None)
-        done = False
-        while not done:
-            if rule is not None and rule.fires(info["neg_streak"], info["conf_streak"]):
-                action = int(Action.GiveChoice)
-                forced[i] += 1
-            else:
-                action = policy(obs, info, rng)
-            obs, reward, terminated, truncated, info = env.step(action)
-            returns[i] += reward
-            lengths[i] += 1
-            done = terminated or truncated
-        stops[i] = info["early_stop"]
+
+    def act(obs: Any, info: Mapping[str, Any], is_forced: bool) -> Any:
+        return GIVE_CHOICE if is_forced else policy(obs, info, rng)  # no draw where the rule decides
+
+    for step in rollout(env, act, rule, seed=seed, episodes=episodes):
+        i = step.episode
+        returns[i] += step.reward
+        lengths[i] += 1
+        forced[i] += step.forced
+        if step.done:
+            stops[i] = step.info["early_stop"]
     return SimulationResult(returns, lengths, stops, forced)
+
+
+def oracle_prior(persona: str = "default") -> np.ndarray:
+    """The prior an infinite dataset would give: per state, the robot action with the best exact
+    expected immediate reward (EasyPrompt included), from the env's tabular model."""
+    effects = effect_vs_easy(make_patient(persona))
+    return effects.argmax(axis=1).astype(np.int64)

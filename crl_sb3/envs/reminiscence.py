@@ -24,6 +24,7 @@ from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import next_streaks
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
+    GIVE_CHOICE,
     N_ACTIONS,
     N_ROBOT_ACTIONS,
     N_STATES,
@@ -34,8 +35,8 @@ from crl_sb3.envs.spaces import (
     STATE_RP,
     validate_action,
 )
+from crl_sb3.envs.truth import GroundTruthGraph, ground_truth_graph
 
-_GIVE_CHOICE = N_ACTIONS - 1
 _RP = tuple(int(x) for x in STATE_RP)
 _E = tuple(int(x) for x in STATE_E)
 _C = tuple(int(x) for x in STATE_C)
@@ -168,11 +169,8 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     # -- the tabular model ---------------------------------------------------------------
     def _load_sampler(self, patient: PatientModel) -> None:
         # cumulative rows as Python lists: bisect on them is the fastest sampler here
-        cum = np.cumsum(patient.transitions, axis=-1)
-        cum[..., -1] = 1.0
+        cum, choice = patient.cumulative_tables()
         self._cum = cum.tolist()
-        choice = np.cumsum(patient.give_choice, axis=-1)
-        choice[:, -1] = 1.0
         self._choice_cum = choice.tolist()
         self._episode_patient = patient
 
@@ -199,21 +197,19 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
                 out[s][a] = [(float(p), sp, table[sp][a], False) for sp, p in enumerate(pm.transitions[s, a]) if p > 0]
             stop, new, cont = (float(x) for x in pm.give_choice[s])
             outcomes = [
-                (stop, s, table[s][_GIVE_CHOICE] + r.lambda_stop, True),
-                (new, START_STATE, table[START_STATE][_GIVE_CHOICE] + r.delta, False),
-                (cont, s, table[s][_GIVE_CHOICE], False),
+                (stop, s, table[s][GIVE_CHOICE] + r.lambda_stop, True),
+                (new, START_STATE, table[START_STATE][GIVE_CHOICE] + r.delta, False),
+                (cont, s, table[s][GIVE_CHOICE], False),
             ]
-            out[s][_GIVE_CHOICE] = [o for o in outcomes if o[0] > 0]
+            out[s][GIVE_CHOICE] = [o for o in outcomes if o[0] > 0]
         return out
 
-    def causal_graph(self) -> Any:
+    def causal_graph(self) -> GroundTruthGraph:
         """The ground-truth causal graph of the current patient model.
 
         :return: a [`GroundTruthGraph`][crl_sb3.envs.truth.GroundTruthGraph] over RP_t, E_t, C_t, A_t,
             RP_t1, E_t1, C_t1 and Reward.
         """
-        from crl_sb3.envs.truth import ground_truth_graph
-
         return ground_truth_graph(self._episode_patient, self.reward_config)
 
     # -- Gymnasium API -------------------------------------------------------------------
@@ -260,7 +256,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         r = self.reward_config
         u = self.np_random.random()
         new_trigger = early_stop = goal = all_used = False
-        if a != _GIVE_CHOICE:
+        if a != GIVE_CHOICE:
             row = self._cum[s][a]
             s_next = bisect_right(row, u)
             if s_next >= N_STATES:  # u can equal the last cumulative value only through rounding

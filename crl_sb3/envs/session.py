@@ -19,10 +19,8 @@ import numpy as np
 
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE, STATE_C, STATE_E, validate_action
-
-GIVE_CHOICE = N_ACTIONS - 1
+from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE, validate_action
 
 
 @dataclass(frozen=True)
@@ -119,8 +117,7 @@ class SessionModel:
         self.kn = rule.k_neg if rule is not None and rule.k_neg is not None else 0
         self.kc = rule.k_conf if rule is not None and rule.k_conf is not None else 0
         n_dim, c_dim = self.kn + 1, self.kc + 1
-        neg = STATE_E == -1
-        conf = STATE_C == 1
+        neg, conf = IS_NEG, IS_CONFUSED  # the rule's conditions
         # next streak index after a robot action landing in s'
         self.next_n = np.where(neg[None, :], np.minimum(np.arange(n_dim)[:, None] + 1, self.kn), 0)
         self.next_c = np.where(conf[None, :], np.minimum(np.arange(c_dim)[:, None] + 1, self.kc), 0)

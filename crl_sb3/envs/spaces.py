@@ -53,6 +53,11 @@ class Action(IntEnum):
     GiveChoice = 6
 
 
+#: ``Action.GiveChoice`` as a plain ``int``: what the hot loops compare with (an enum member costs
+#: an attribute look-up per use) and what the numba kernels freeze as a constant.
+GIVE_CHOICE: int = int(Action.GiveChoice)
+
+
 class PatientState(NamedTuple):
     """A decoded state."""
 
@@ -116,6 +121,21 @@ for _a in (STATE_RP, STATE_E, STATE_C):
 def encode_array(relevance: np.ndarray, emotion: np.ndarray, confusion: np.ndarray) -> np.ndarray:
     """Vectorized [`encode`][] (no validation: for arrays already known to be in range)."""
     return (6 * np.asarray(relevance) + 2 * (np.asarray(emotion) + 1) + np.asarray(confusion)).astype(np.int64)
+
+
+def state_indices(obs: np.ndarray) -> np.ndarray:
+    """Flat state indices from a batch of observations (``Discrete(18)`` or factored ``[RP, E+1, C]``)."""
+    arr = np.asarray(obs)
+    if arr.ndim == 2 and arr.shape[1] == 3:
+        return encode_array(arr[:, 0], arr[:, 1] - 1, arr[:, 2])  # factored: [RP, E+1, C]
+    return arr.reshape(-1).astype(np.int64)
+
+
+def observation_state(obs: object) -> int:
+    """The flat state index of one observation (an integer, or factored ``[RP, E+1, C]``)."""
+    if isinstance(obs, (int, np.integer)):
+        return int(obs)
+    return int(state_indices(np.asarray(obs)[None])[0])
 
 
 def state_index(label: str) -> int:

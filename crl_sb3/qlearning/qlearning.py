@@ -11,11 +11,11 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
+from crl_sb3.common.prior import Prior
 from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
-from crl_sb3.common.safety import GIVE_CHOICE, state_indices
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ROBOT_ACTIONS
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, state_indices
 from crl_sb3.qlearning.policies import QTablePolicy
 
 
@@ -37,7 +37,8 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     :param learning_rate: alpha, a float or an SB3 schedule (paper: 0.05).
     :param gamma: discount (paper: 0.95).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (ignored with ``schedule``).
-    :param prior: a ``CausalPrior`` or 18 action indices (-1 = none); needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action indices,
+        -1 = none); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule.
     :param rule: the GiveChoice safety rule (``None`` disables it).
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0: the router's random
@@ -68,7 +69,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         learning_rate: float | Schedule = 0.05,
         gamma: float = 0.95,
         method: str | None = "rl",
-        prior: Any = None,
+        prior: Prior = None,
         schedule: WeightSchedule | None = None,
         rule: GiveChoiceRule | None = DEFAULT_RULE,
         rl_epsilon: float = 0.0,
@@ -102,6 +103,48 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         self._crl_configure(method, prior, schedule, rule, rl_epsilon, seed, horizon, horizon_unit)
         if _init_setup_model:
             self._setup_model()
+
+    @classmethod
+    def from_q_table(
+        cls,
+        q_table: np.ndarray,
+        env: GymEnv | str,
+        method: str | None = "rl",
+        prior: Prior = None,
+        seed: int | None = None,
+        trained_episodes: int | None = None,
+        **kwargs: Any,
+    ) -> QLearning:
+        """A model that holds a Q-table trained elsewhere (the batch engine's, say): to predict, save or train on.
+
+        ``QLearning.from_q_table(result.q_tables[0], env, method="crl_dynamic", prior=prior,
+        trained_episodes=epochs * episodes_per_epoch)`` is the model that run would have built with
+        ``harness.train(model, episodes=...)``: the same table, and the same routing state.
+
+        :param q_table: the Q-table, shape ``(18, 7)`` (copied into the model).
+        :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its id.
+        :param method: the preset the table was trained with (as the constructor's).
+        :param prior: the prior it was trained with; needed when w_DAG > 0.
+        :param seed: seeds the env, SB3 and the router.
+        :param trained_episodes: the episodes the table was trained for (``None``: not known). The
+            model counts them as done and as its episode budget, so a dynamic schedule stands at its
+            end weights (progress 1), as at the end of ``harness.train(episodes=trained_episodes)``.
+        :param kwargs: the constructor's other arguments (``learning_rate``, ``rule``, ...).
+        :raises ValueError: for a table of another shape or a non-finite one, a ``trained_episodes``
+            that is not a positive integer, and what the constructor refuses.
+        """
+        table = np.asarray(q_table, dtype=np.float64)
+        if table.shape != (N_STATES, N_ACTIONS) or not np.isfinite(table).all():
+            raise ValueError(f"q_table must be a finite array of shape (18, 7), got shape {table.shape}")
+        not_int = isinstance(trained_episodes, bool) or not isinstance(trained_episodes, (int, np.integer))
+        if trained_episodes is not None and (not_int or trained_episodes < 1):
+            raise ValueError(f"trained_episodes must be a positive integer or None, got {trained_episodes!r}")
+        model = cls("TabularPolicy", env, method=method, prior=prior, seed=seed, **kwargs)
+        model.q_table[:] = table
+        if trained_episodes is not None:
+            model.crl_episode_budget = int(trained_episodes)
+            model._episode_num = int(trained_episodes)
+        return model
 
     @property
     def q_table(self) -> np.ndarray:

@@ -15,7 +15,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from crl_sb3.engine import METRICS, MODES
+from crl_sb3._io import atomic_write
+from crl_sb3.envs.metrics import METRICS, MODES
+from crl_sb3.envs.reference import session_model
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.config import ReproduceConfig
 
@@ -121,8 +123,6 @@ class Analysis:
 
     def save(self, folder: str | os.PathLike[str]) -> list[Path]:
         """``curves.csv``, ``summary.csv``, ``improvement.csv`` (and ``sweep.csv``), written atomically."""
-        from crl_sb3._io import atomic_write
-
         folder = Path(folder)
         tables = {"curves": self.curves, "summary": self.summary, "improvement": self.improvement_table()}
         if self.sweep is not None:
@@ -139,8 +139,6 @@ class Analysis:
 
 def optimal_value(cfg: ReproduceConfig) -> float:
     """The exact optimal expected return of the configured patient (dynamic programming)."""
-    from crl_sb3.envs.reference import session_model
-
     return float(session_model(cfg.persona).optimal().value)
 
 

@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import yaml
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -31,6 +32,7 @@ from typing_extensions import TypedDict
 from crl_sb3._io import read_text_file
 from crl_sb3.envs.patient import PERSONAS
 from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.harness import DQN_DEFAULTS
 
 PositiveInt = Annotated[int, Field(strict=True, gt=0)]
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
@@ -159,8 +161,6 @@ class DQNSection(_Section):
 
     @model_validator(mode="after")
     def _learns_at_all(self) -> DQNSection:
-        from crl_sb3.harness import DQN_DEFAULTS
-
         if not self.enabled:
             return self
         starts = self.hyperparameters.get("learning_starts", DQN_DEFAULTS["learning_starts"])
@@ -362,8 +362,6 @@ def resolve_config_path(path: str | os.PathLike[str]) -> Path:
 
 def load_config(path: str | os.PathLike[str]) -> ReproduceConfig:
     """Read and validate a YAML config (or a built-in one by name)."""
-    import yaml
-
     p = resolve_config_path(path)
     try:
         text = read_text_file(p, "a YAML config file", ConfigError)
@@ -381,7 +379,6 @@ def _unique_key_loader() -> Any:
     """PyYAML's ``SafeLoader``, refusing a key given twice in one mapping (it keeps the last silently:
     a second ``tabular:`` section would replace the first one whole). Merge keys (``<<``) may still
     be overridden, as YAML intends."""
-    import yaml
 
     class UniqueKeyLoader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no stubs here
         def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:

@@ -27,10 +27,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 from crl_sb3 import ENV_ID, harness
 from crl_sb3.common.evaluation import EvalResult, evaluate
 from crl_sb3.common.methods import get_method
+from crl_sb3.common.prior import Prior, require_prior
 from crl_sb3.common.routing import BRANCHES
-from crl_sb3.common.safety import state_indices
-from crl_sb3.engine.engine import METRICS, MODES
-from crl_sb3.envs.spaces import N_STATES
+from crl_sb3.envs.metrics import METRICS, MODES
+from crl_sb3.envs.spaces import N_STATES, state_indices
 
 #: make_model arguments that run_dqn_protocol sets itself (refused in ``dqn_kwargs``; the
 #: horizon is the protocol's episode budget).
@@ -204,7 +204,7 @@ class EpochEvaluation(BaseCallback):
 def run_dqn_protocol(
     method: str,
     seed: int,
-    prior: Any,
+    prior: Prior,
     *,
     epochs: int,
     episodes_per_epoch: int,
@@ -225,7 +225,8 @@ def run_dqn_protocol(
 
     :param method: ``rl``, ``dag``, ``crl_static`` or ``crl_dynamic``.
     :param seed: the run's seed (an integer >= 0).
-    :param prior: a ``CausalPrior`` or 18 actions; required by ``dag`` and the CRL methods (may be ``None`` for ``rl``).
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag`` and the CRL methods (may be ``None``
+        for ``rl``).
     :param epochs: training epochs.
     :param episodes_per_epoch: training episodes per epoch.
     :param eval_episodes: episodes per mode of the evaluation after each epoch.
@@ -241,9 +242,7 @@ def run_dqn_protocol(
         seed or ``dqn_kwargs`` setting what this function sets.
     """
     started = time.perf_counter()
-    preset = get_method(method)  # raises on an unknown method
-    if preset.needs_prior and prior is None:
-        raise ValueError(f"method {method!r} routes through the causal prior: pass prior=")
+    require_prior(get_method(method), prior)  # raises on an unknown method too
     _check_int("seed", seed, 0)
     for name, value in (("epochs", epochs), ("episodes_per_epoch", episodes_per_epoch),
                         ("eval_episodes", eval_episodes), ("final_episodes", final_episodes)):  # fmt: skip

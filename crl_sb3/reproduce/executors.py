@@ -6,9 +6,13 @@ atomically the moment it exists: an interrupted run loses only the tasks in flig
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
+
+from crl_sb3._workers import die_with_parent
 
 Task = tuple[str, Any]
 #: a task function: module-level (picklable), takes the task's payload, returns its result
@@ -18,6 +22,7 @@ TaskFn = Callable[[Any], Any]
 def _init_worker() -> None:
     # one BLAS/numba/torch thread per worker: the workers are the parallelism
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    # the engine and sb3 extras, imported after the thread settings above (and only if installed)
     try:
         import numba
 
@@ -56,11 +61,6 @@ class LocalExecutor:
             for key, payload in tasks:
                 yield key, fn(payload)
             return
-        import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-        from crl_sb3._workers import die_with_parent
-
         ctx = multiprocessing.get_context("spawn")
         # the workers die with this process, even when it is killed with SIGKILL
         with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
@@ -87,7 +87,7 @@ class RayExecutor:
     """
 
     def __init__(self, address: str | None = None, workers: int = 2) -> None:
-        try:
+        try:  # the ray extra: checked here, imported where the executor runs
             import ray  # noqa: F401
         except ImportError:
             raise ImportError("the Ray executor needs Ray: pip install 'crl-sb3[ray]'") from None
@@ -95,7 +95,7 @@ class RayExecutor:
         self.workers = workers
 
     def run(self, fn: TaskFn, tasks: Sequence[Task]) -> Iterator[tuple[str, Any]]:
-        import ray
+        import ray  # the ray extra
 
         if not tasks:
             return

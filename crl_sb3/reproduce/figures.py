@@ -6,7 +6,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
+from crl_sb3._io import atomic_write
+from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.reproduce.analysis import Analysis
 
 COLOURS = {"rl": "#1f77b4", "dag": "#7f7f7f", "crl_static": "#2ca02c", "crl_dynamic": "#d62728"}
@@ -23,6 +26,7 @@ METRIC_FIGURES = {
 
 
 def _plt() -> Any:
+    # imported here: the headless backend must be chosen before pyplot is imported
     import matplotlib
 
     matplotlib.use("Agg")
@@ -32,8 +36,6 @@ def _plt() -> Any:
 
 
 def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
-    from crl_sb3._io import atomic_write
-
     paths = []
     for ext in ("png", "svg"):
         path = folder / f"{stem}.{ext}"
@@ -144,8 +146,6 @@ def improvement_figure(analysis: Analysis, track: str, folder: Path) -> list[Pat
 
 def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
     """The CATE table (effect vs EasyPrompt on the reward, 95% CI) as a coloured grid."""
-    import pandas as pd
-
     plt = _plt()
     df = pd.read_csv(causal_dir / "cate.csv")
     states = list(dict.fromkeys(df.state))
@@ -175,9 +175,6 @@ def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
 
 def dag_figure(causal_dir: Path, graph: str, folder: Path) -> list[Path]:
     """The learned DAG (the paper draws LiNGAM's)."""
-    from crl_sb3._io import atomic_write
-    from crl_sb3.causal.graph import CausalGraph
-
     g = CausalGraph.load_json(causal_dir / f"graph_{graph}.json")
     paths = []
     for ext in ("png", "svg"):

@@ -19,12 +19,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
+from tqdm import tqdm
 
 from crl_sb3._io import atomic_save_npz, atomic_write_json, atomic_write_text, clean_leftovers
 from crl_sb3._outdir import check_output_dir, folder_lock
+from crl_sb3.causal.pipeline import run_discovery
+from crl_sb3.common.prior import prior_actions
+from crl_sb3.harness import resolve_prior
+from crl_sb3.reproduce.analysis import analyse
+from crl_sb3.reproduce.claims import assess_claims
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
+from crl_sb3.reproduce.figures import draw_figures
+from crl_sb3.reproduce.report import write_report
 from crl_sb3.reproduce.runs import cpu_count, dqn_task, run_seeds, tabular_payload, tabular_task
+from crl_sb3.reproduce.sweep import run_sweep
 
 Log = Callable[[str], None]
 
@@ -121,16 +131,9 @@ def _reproduce(
 
     sweep: dict[str, Any] = {}
     if cfg.sweep is not None and cfg.sweep.enabled:
-        from crl_sb3.reproduce.sweep import run_sweep
-
         t = time.perf_counter()
         sweep = run_sweep(ws, prior, pool, n_workers, progress, log)
         timings["sweep"] = time.perf_counter() - t
-
-    from crl_sb3.reproduce.analysis import analyse
-    from crl_sb3.reproduce.claims import assess_claims
-    from crl_sb3.reproduce.figures import draw_figures
-    from crl_sb3.reproduce.report import write_report
 
     t = time.perf_counter()
     log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
@@ -156,8 +159,6 @@ def _reproduce(
         "timings_s": {k: round(v, 2) for k, v in timings.items()},
         "causal": {k: causal[k] for k in ("scores", "suggestions", "masked_cells") if k in causal},
     }
-    import yaml
-
     # the config, report and summary of one run, written together once it succeeded
     atomic_write_text(ws.path("config.yaml"), yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False))
     atomic_write_text(ws.path("report.md"), write_report(cfg, analysis, claims, causal, figures, ws.root, timings))
@@ -167,8 +168,6 @@ def _reproduce(
 
 def _causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
     """The causal pipeline's review folder in ``causal/`` (skipped when done with this config)."""
-    from crl_sb3.causal.pipeline import run_discovery
-
     cfg, folder = ws.config, ws.path("causal")
     fp = cfg.unit_fingerprints()["causal"]
     marker = folder / "fingerprint.json"
@@ -196,19 +195,13 @@ def _causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
 
 
 def _prior(ws: Workspace) -> np.ndarray:
+    """The prior of the runs: the oracle's, or the one the causal stage learned (``causal/prior.json``)."""
     cfg = ws.config
-    if cfg.prior == "oracle":
-        from crl_sb3.harness import oracle_prior
-
-        return oracle_prior(cfg.persona)
-    from crl_sb3.causal.prior import CausalPrior
-
-    return CausalPrior.load(ws.path("causal", "prior.json")).as_array()
+    spec = "oracle" if cfg.prior == "oracle" else ws.path("causal", "prior.json")
+    return prior_actions(resolve_prior(spec, cfg.persona, cfg.seed))
 
 
 def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -> dict[str, dict[str, np.ndarray]]:
-    from tqdm import tqdm
-
     cfg = ws.config
     tab = cfg.tabular
     fp = cfg.unit_fingerprints()["tabular"]
@@ -236,8 +229,6 @@ def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -
 def _dqn_stage(
     ws: Workspace, prior: np.ndarray, pool: Any, progress: bool, log: Log
 ) -> dict[str, dict[str, np.ndarray]]:
-    from tqdm import tqdm
-
     cfg = ws.config
     assert cfg.dqn is not None
     d = cfg.dqn

@@ -8,6 +8,7 @@ the pipeline saves atomically.
 from __future__ import annotations
 
 import os
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,8 @@ import numpy as np
 
 from crl_sb3.common.methods import PAPER_HYPERPARAMETERS, get_method
 from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.engine import RunSpec, run
+from crl_sb3.engine.tensorboard import write_curves
 from crl_sb3.envs.reward import RewardConfig
 
 #: The random branch of the paper's presets (1 - w_RL - w_DAG).
@@ -84,8 +87,6 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     Returns ``evaluation`` ``(methods, seeds, epochs, 2, 7)``, ``final`` ``(methods, seeds, 2, 7)``,
     ``q_tables`` ``(methods, seeds, 18, 7)``, ``steps`` and ``seconds``.
     """
-    from crl_sb3.engine import RunSpec, run
-
     methods, seeds = list(payload["methods"]), [int(s) for s in payload["seeds"]]
     reward = RewardConfig.from_any(payload.get("reward")) if payload.get("reward") else None
     specs: list[Any] = []
@@ -124,10 +125,6 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
 
 
 def _tensorboard(result: Any, methods: list[str], seeds: list[int], root: Path) -> None:
-    import shutil
-
-    from crl_sb3.engine.tensorboard import write_curves
-
     for i, spec in enumerate(result.specs):
         name = f"{spec.method}_seed{spec.seed}"
         shutil.rmtree(root / name, ignore_errors=True)  # a resumed unit rewrites its curves, not appends
@@ -144,13 +141,11 @@ def dqn_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     ``payload``: ``method``, ``seed``, ``prior``, ``epochs``, ``episodes_per_epoch``,
     ``eval_episodes``, ``final_episodes``, ``persona``, ``hyperparameters``, ``tensorboard``.
     """
-    from crl_sb3.reproduce.dqn_protocol import run_dqn_protocol
+    from crl_sb3.reproduce.dqn_protocol import run_dqn_protocol  # the sb3 extra (torch): not for tabular tasks
 
     tb = payload.get("tensorboard")
     name = f"{payload['method']}_seed{payload['seed']}"
     if tb:
-        import shutil
-
         shutil.rmtree(Path(tb) / f"{name}_1", ignore_errors=True)
     result = run_dqn_protocol(
         payload["method"],

@@ -12,7 +12,9 @@ import sys
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
+from crl_sb3.envs.metrics import METRICS
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
 
@@ -51,8 +53,6 @@ def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any,
 
 def sweep_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """A variant's runs, keeping what the sweep summary needs: the mean-return curves and the final evaluation."""
-    from crl_sb3.engine import METRICS
-
     result = tabular_task(payload)
     k = METRICS.index("mean_return")
     return {"returns": result["evaluation"][..., k], "final": result["final"], "seconds": result["seconds"]}
@@ -60,8 +60,6 @@ def sweep_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
 
 def run_sweep(ws: Any, prior: np.ndarray, pool: Any, workers: int, progress: bool, log: Any) -> dict[str, Any]:
     """Run (or resume) every variant; returns ``{name: {"factor", "value", arrays...}}``."""
-    from tqdm import tqdm
-
     cfg = ws.config
     fp = cfg.unit_fingerprints()["sweep"]
     threads = threads_per_task(workers)

@@ -11,7 +11,7 @@ from crl_sb3 import harness
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.routing import BRANCHES
-from crl_sb3.engine.engine import METRICS, MODES
+from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.reproduce.dqn_protocol import DQNProtocolResult, _dump_alone, _GreedyTable, eval_seed, run_dqn_protocol
 
 # tiny budgets: 12 training episodes, a few hundred steps, under a second or two per run

@@ -5,9 +5,8 @@ import pytest
 
 from crl_sb3.common.methods import METHODS, get_method
 from crl_sb3.common.routing import BRANCHES, Router
-from crl_sb3.common.safety import SafetyTracker
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.rule import GiveChoiceRule
+from crl_sb3.envs.rule import GiveChoiceRule, SafetyTracker
 from crl_sb3.envs.spaces import encode
 
 Z = 4.0  # per-share bound; ~1e-4 two-sided

@@ -18,7 +18,6 @@ from crl_sb3.deploy.policy_table import ROBOT_ACTIONS, PolicyTable
 from crl_sb3.deploy.prompt import (
     ACTION_PREFIX,
     DEFAULT_TRIGGER,
-    MODES,
     PATIENT_PREFIX,
     STATE_PREFIX,
     build_system_prompt,
@@ -36,6 +35,7 @@ from crl_sb3.deploy.templates import (
     picture_things,
     robot_utterance,
 )
+from crl_sb3.deploy.types import DIALOGUE_MODES as MODES
 from crl_sb3.deploy.types import Trigger
 from crl_sb3.envs.patient import CHOICE_OUTCOMES
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS

@@ -2,10 +2,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from crl_sb3.common.safety import SafetyTracker, state_indices
 from crl_sb3.engine import RunSpec, run
 from crl_sb3.engine.kernels import td_update
 from crl_sb3.envs.reference import session_model
+from crl_sb3.envs.rule import SafetyTracker
+from crl_sb3.envs.spaces import state_indices
 from crl_sb3.qlearning import QLearning
 
 SMALL = {"epochs": 3, "episodes_per_epoch": 10, "eval_episodes": 5}

@@ -5,7 +5,8 @@ import numpy as np
 from scipy.stats import mannwhitneyu
 
 from crl_sb3.common.evaluation import evaluate
-from crl_sb3.engine import METRICS, MODES, RunSpec, run
+from crl_sb3.engine import RunSpec, run
+from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.harness import make_model, train
 
 SEEDS = 12

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from crl_sb3.cli import main
-from crl_sb3.engine import METRICS, MODES
+from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.reproduce.claims import NOT, PARTLY, REPRODUCED
 from crl_sb3.reproduce.config import load_config
 from crl_sb3.reproduce.figures import METRIC_FIGURES

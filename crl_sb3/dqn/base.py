@@ -1,0 +1,69 @@
+"""What the routed Q-network algorithms ([`CRLDQN`][crl_sb3.dqn.CRLDQN], ``CRLQRDQN`` and the
+classes [`wrap`][crl_sb3.dqn.crl_dqn.wrap] builds) share: the learner's Q-values from torch, and
+the CRL set-up after the algorithm's own."""
+
+from __future__ import annotations
+
+from typing import Any, cast
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
+
+from crl_sb3.common.prior import Prior
+from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+
+
+class TorchQValues:
+    """``q_values`` for algorithms whose policy has a ``q_net`` (DQN) or quantiles (QR-DQN)."""
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        """Q-values ``(n, 7)`` of a batch of observations (QR-DQN: the mean over quantiles)."""
+        policy = self.policy  # type: ignore[attr-defined]
+        obs_tensor, _ = policy.obs_to_tensor(observation)
+        net = policy.q_net if hasattr(policy, "q_net") else policy.quantile_net
+        with th.no_grad():
+            out = net(obs_tensor)
+            if out.ndim == 3:  # QR-DQN: (batch, quantiles, actions) -> mean over quantiles
+                out = out.mean(dim=1)
+        return out.cpu().numpy()
+
+
+class RoutedQNetwork(TorchQValues, RoutingMixin):
+    """The CRL arguments, no epsilon-greedy, saving: the base of ``CRLDQN`` and ``CRLQRDQN``.
+
+    Put in front of the algorithm class (``class CRLDQN(RoutedQNetwork, DQN)``); the public
+    classes list the algorithm's arguments and pass them here as ``algorithm_kwargs``.
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule,
+        *,
+        method: str | None = "rl",
+        prior: Prior = None,
+        schedule: WeightSchedule | None = None,
+        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rl_epsilon: float = 0.0,
+        horizon: int | None = None,
+        horizon_unit: HorizonUnit = "timesteps",
+        _init_setup_model: bool = True,
+        **algorithm_kwargs: Any,
+    ) -> None:
+        if algorithm_kwargs.get("n_steps", 1) == 1:  # n-step returns came with SB3 2.7: older ones lack the argument
+            algorithm_kwargs.pop("n_steps", None)
+        # the networks are built once the CRL arguments are known to be valid
+        super().__init__(policy, cast(GymEnv, env), learning_rate, _init_setup_model=False, **algorithm_kwargs)  # type: ignore[call-arg]
+        if env is not None:
+            check_env_spaces(self.observation_space, self.action_space)  # type: ignore[attr-defined]
+        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed, horizon, horizon_unit)  # type: ignore[attr-defined]
+        if _init_setup_model:
+            self._setup_model()  # type: ignore[attr-defined]
+
+    def _on_step(self) -> None:
+        super()._on_step()
+        self.exploration_rate = 0.0  # the router's random branch explores (DQN's own coin is never drawn)
