@@ -49,8 +49,10 @@ def main() -> None:
     ratios = [c / d for c, d in zip(runs["CRLDQN"], runs["DQN"])]
     for name, value in med.items():
         print(f"{name:<10} {value:8,.0f} steps/s (median of {args.rounds})")
-    print(f"CRLDQN / DQN: {statistics.median(ratios):.3f} (per round: {', '.join(f'{x:.2f}' for x in ratios)}; "
-          "target >= 0.95)")  # fmt: skip
+    print(
+        f"CRLDQN / DQN: {statistics.median(ratios):.3f} (per round: {', '.join(f'{x:.2f}' for x in ratios)}; "
+        "target >= 0.95)"
+    )
 
 
 if __name__ == "__main__":

@@ -74,17 +74,23 @@ def main() -> None:
     full, seconds = engine(protocol)
     print(f"plain Python loop       {plain:>14,.0f} training steps/s")
     print(f"reference (SB3 QLearning){ref:>13,.0f} training steps/s")
-    print(f"engine, 1 run, 1 thread {single:>14,.0f} training steps/s  = {single / plain:,.0f}x plain, "
-          f"{single / ref:,.0f}x reference")  # fmt: skip
-    print(f"engine, paper protocol  {full:>14,.0f} training steps/s  = {full / plain:,.0f}x plain "
-          f"(evaluation steps not counted)")  # fmt: skip
+    print(
+        f"engine, 1 run, 1 thread {single:>14,.0f} training steps/s  = {single / plain:,.0f}x plain, "
+        f"{single / ref:,.0f}x reference"
+    )
+    print(
+        f"engine, paper protocol  {full:>14,.0f} training steps/s  = {full / plain:,.0f}x plain "
+        f"(evaluation steps not counted)"
+    )
     threads = numba.get_num_threads()
     print(f"paper protocol (4 methods x 10 seeds, both modes every epoch): {seconds:.1f} s on {threads} threads")
     half = [RunSpec(m, seed=s, prior=prior) for m in ("rl", "dag", "crl_static", "crl_dynamic") for s in range(5)]
     _, t_half = engine(half)
     _, t_one = engine(half, threads=1)
-    print(f"scaling: 5 seeds {t_half:.1f} s vs 10 seeds {seconds:.1f} s (x{seconds / t_half:.2f}); "
-          f"5 seeds on 1 thread {t_one:.1f} s vs {threads} threads (x{t_one / t_half:.2f} speed-up)")  # fmt: skip
+    print(
+        f"scaling: 5 seeds {t_half:.1f} s vs 10 seeds {seconds:.1f} s (x{seconds / t_half:.2f}); "
+        f"5 seeds on 1 thread {t_one:.1f} s vs {threads} threads (x{t_one / t_half:.2f} speed-up)"
+    )
 
 
 if __name__ == "__main__":

@@ -44,8 +44,10 @@ def main() -> None:
     ratios = [lk / o for o, lk in zip(ours, lake)]
     print(f"ReminiscenceTherapy-v0: {statistics.median(ours):,.0f} steps/s (median of {args.rounds})")
     print(f"FrozenLake-v1:          {statistics.median(lake):,.0f} steps/s")
-    print(f"per-step cost ratio (ours / FrozenLake): {statistics.median(ratios):.2f}  "
-          f"(per round: {', '.join(f'{x:.2f}' for x in ratios)}; target <= 1.5)")  # fmt: skip
+    print(
+        f"per-step cost ratio (ours / FrozenLake): {statistics.median(ratios):.2f}  "
+        f"(per round: {', '.join(f'{x:.2f}' for x in ratios)}; target <= 1.5)"
+    )
 
 
 if __name__ == "__main__":

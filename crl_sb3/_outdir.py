@@ -90,9 +90,14 @@ class OutputFolder:
         self.files = sorted(set(files))
         atomic_write_json(
             self.root / MANIFEST,
-            {"tool": "crl-sb3", "version": __version__, "command": self.command, "foreign": self.foreign,
-             "files": self.files},
-        )  # fmt: skip
+            {
+                "tool": "crl-sb3",
+                "version": __version__,
+                "command": self.command,
+                "foreign": self.foreign,
+                "files": self.files,
+            },
+        )
 
     def is_foreign(self, name: str) -> bool:
         """Whether the entry ``name`` (relative to the root; its first part decides) is not ours."""
@@ -208,8 +213,13 @@ def folder_lock(folder: str | os.PathLike[str], command: str) -> Iterator[None]:
             f"{root} is in use by {_owner(root)}; wait for it to finish, or use another --out"
         ) from None
     try:
-        owner = {"command": command, "pid": os.getpid(), "host": socket.gethostname(),
-                 "since": dt.datetime.now().astimezone().isoformat(timespec="seconds"), "argv": sys.argv}  # fmt: skip
+        owner = {
+            "command": command,
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "since": dt.datetime.now().astimezone().isoformat(timespec="seconds"),
+            "argv": sys.argv,
+        }
         atomic_write_json(root / LOCK_OWNER, owner)
         yield
     finally:

@@ -130,10 +130,20 @@ def _discover(args: argparse.Namespace) -> int:
     from crl_sb3.causal.pipeline import run_discovery  # the causal extra
 
     summary = run_discovery(
-        args.out, persona=args.persona, steps=args.steps, seed=args.seed, data=args.data, alpha=args.alpha,
-        min_count=args.min_count, refute_simulations=args.refute_simulations, identify_with=args.graph,
-        overrides=args.overrides, n_jobs=args.jobs, progress=not args.quiet, force=args.force,
-    )  # fmt: skip
+        args.out,
+        persona=args.persona,
+        steps=args.steps,
+        seed=args.seed,
+        data=args.data,
+        alpha=args.alpha,
+        min_count=args.min_count,
+        refute_simulations=args.refute_simulations,
+        identify_with=args.graph,
+        overrides=args.overrides,
+        n_jobs=args.jobs,
+        progress=not args.quiet,
+        force=args.force,
+    )
     print(f"review folder written to {args.out}: open {args.out}/report.md")
     for name, score in summary["scores"].items():
         print(f"  {name}: recall {score['recall']:.2f}, precision {score['precision']:.2f}, SHD {score['shd']}")
@@ -188,8 +198,12 @@ def _train(args: argparse.Namespace) -> int:
     model = make_model(
         args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log
     )
-    callback = CRLCallback(gym.make("ReminiscenceTherapy-v0", persona=args.persona), eval_freq=args.eval_freq,
-                           n_eval_episodes=args.eval_episodes, seed=args.seed)  # fmt: skip
+    callback = CRLCallback(
+        gym.make("ReminiscenceTherapy-v0", persona=args.persona),
+        eval_freq=args.eval_freq,
+        n_eval_episodes=args.eval_episodes,
+        seed=args.seed,
+    )
     if args.epochs is not None:
         train(model, episodes=args.epochs * args.episodes_per_epoch, callback=callback)
     else:
@@ -239,11 +253,20 @@ def _metrics_line(m: dict[str, float]) -> str:
 
 def _train_engine(args: argparse.Namespace, prior: Prior) -> int:
     epochs = args.epochs or 1500
-    spec = RunSpec(args.method, seed=args.seed, prior=prior, epochs=epochs, episodes_per_epoch=args.episodes_per_epoch,
-                   eval_episodes=args.eval_episodes, persona=args.persona)  # fmt: skip
+    spec = RunSpec(
+        args.method,
+        seed=args.seed,
+        prior=prior,
+        epochs=epochs,
+        episodes_per_epoch=args.episodes_per_epoch,
+        eval_episodes=args.eval_episodes,
+        persona=args.persona,
+    )
     result = run([spec])
-    print(f"{args.method} (tabular, compiled engine): {epochs} epochs x {args.episodes_per_epoch} episodes, "
-          f"{int(result.steps[0]):,} steps in {result.seconds:.1f} s")  # fmt: skip
+    print(
+        f"{args.method} (tabular, compiled engine): {epochs} epochs x {args.episodes_per_epoch} episodes, "
+        f"{int(result.steps[0]):,} steps in {result.seconds:.1f} s"
+    )
     tail = min(30, epochs)
     last = result.evaluation[0, -tail:].mean(axis=0)  # the last epochs
     for m, mode in enumerate(MODES):
@@ -279,12 +302,15 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config)  # every value checked before any work starts
     out = Path(args.out or f"results/{cfg.name}")
-    summary = reproduce(cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet,
-                        force=args.force)  # fmt: skip
+    summary = reproduce(
+        cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet, force=args.force
+    )
     verdicts = [c["verdict"] for c in summary["claims"]]
-    print(f"{cfg.name}: {len(verdicts)} claims -- {verdicts.count('reproduced')} reproduced, "
-          f"{verdicts.count('partly reproduced')} partly, {verdicts.count('not reproduced')} not reproduced "
-          f"({summary['timings_s']['total']:.0f} s)")  # fmt: skip
+    print(
+        f"{cfg.name}: {len(verdicts)} claims -- {verdicts.count('reproduced')} reproduced, "
+        f"{verdicts.count('partly reproduced')} partly, {verdicts.count('not reproduced')} not reproduced "
+        f"({summary['timings_s']['total']:.0f} s)"
+    )
     for c in summary["claims"]:
         print(f"  [{c['verdict']:>17}] {c['title']}")
     print(f"report:      {out / 'report.md'}")
@@ -300,13 +326,15 @@ def _policy_table(args: argparse.Namespace) -> object:
     on the compiled engine with the oracle prior, the paper's protocol)."""
     if args.policy != "train":
         return PolicyTable.load(args.policy)
-    print(f"training CRL-Dynamic on the engine (1,500 epochs, seed {args.seed}) for the policy table ...",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"training CRL-Dynamic on the engine (1,500 epochs, seed {args.seed}) for the policy table ...", file=sys.stderr
+    )
     prior = resolve_prior("oracle", args.persona, args.seed)
     spec = RunSpec("crl_dynamic", seed=args.seed, prior=prior, persona=args.persona, eval_episodes=0)
     q = run([spec]).q_tables[0]
-    return PolicyTable.from_q_table(q, source=f"crl_dynamic (engine, seed {args.seed})", method="crl_dynamic",
-                                    patient=args.persona)  # fmt: skip
+    return PolicyTable.from_q_table(
+        q, source=f"crl_dynamic (engine, seed {args.seed})", method="crl_dynamic", patient=args.persona
+    )
 
 
 def _is_policy_table(path: Path) -> bool:
@@ -343,8 +371,9 @@ def _chat(args: argparse.Namespace) -> int:
 
         if not args.base_url or not args.model:
             raise ValueError("--backend openai needs --base-url and --model")
-        backend = OpenAIChatBackend(args.base_url, args.model, api_key_env=args.api_key_env or None,
-                                    timeout=args.timeout)  # fmt: skip
+        backend = OpenAIChatBackend(
+            args.base_url, args.model, api_key_env=args.api_key_env or None, timeout=args.timeout
+        )
     agent = DialogueAgent(table, backend, mode=args.mode, trigger=DEFAULT_TRIGGER, seed=args.seed)
     out = output.claim().root
     folders: list[Path] = []  # the session's own folder, once it exists: every message below names it
@@ -356,8 +385,9 @@ def _chat(args: argparse.Namespace) -> int:
 
     try:
         if args.simulate:
-            summary = simulate_session(agent, out, persona=args.persona, seed=args.seed, max_turns=args.turns,
-                                       on_folder=started)  # fmt: skip
+            summary = simulate_session(
+                agent, out, persona=args.persona, seed=args.seed, max_turns=args.turns, on_folder=started
+            )
             print(Path(summary["folder"], "transcript.md").read_text(encoding="utf-8"))
         else:
             summary = interactive_session(agent, out, on_folder=started)
@@ -371,9 +401,11 @@ def _chat(args: argparse.Namespace) -> int:
         raise
     folder = Path(summary["folder"])
     rate = summary["consistency_rate"]
-    print(f"{summary['turns']} turns; consistent with the table: "
-          f"{'n/a' if rate is None else f'{rate:.0%}'}; GiveChoice overrides {summary['give_choice_overrides']}; "
-          f"fallbacks {summary['fallbacks']}")  # fmt: skip
+    print(
+        f"{summary['turns']} turns; consistent with the table: "
+        f"{'n/a' if rate is None else f'{rate:.0%}'}; GiveChoice overrides {summary['give_choice_overrides']}; "
+        f"fallbacks {summary['fallbacks']}"
+    )
     print(f"transcript: {folder / 'transcript.md'} (and transcript.jsonl, summary.json in {folder})")
     return 0
 
@@ -441,8 +473,12 @@ def build_parser() -> argparse.ArgumentParser:
     budget = trn.add_mutually_exclusive_group()
     budget.add_argument("--timesteps", type=int, default=None, help="step budget (SB3 path; default 100000)")
     budget.add_argument("--epochs", type=int, default=None, help="episode budget in epochs (engine default: 1500)")
-    trn.add_argument("--engine", choices=("auto", "numba", "sb3"), default="auto",
-                     help="tabular runs use the compiled engine by default; sb3 = the reference path")  # fmt: skip
+    trn.add_argument(
+        "--engine",
+        choices=("auto", "numba", "sb3"),
+        default="auto",
+        help="tabular runs use the compiled engine by default; sb3 = the reference path",
+    )
     trn.add_argument("--episodes-per-epoch", type=int, default=30)
     trn.add_argument(
         "--prior",
@@ -464,8 +500,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="a YAML config, or a built-in one: 'quick' (minutes) or 'paper' (the full protocol)",
     )
     rep.add_argument("--out", default=None, help="output folder (default results/<config name>); reruns resume")
-    rep.add_argument("--executor", choices=("local", "ray"), default=None,
-                     help="where DQN runs and the sweep run (default: the config's, local processes)")  # fmt: skip
+    rep.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default=None,
+        help="where DQN runs and the sweep run (default: the config's, local processes)",
+    )
     rep.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: the config's)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     rep.add_argument("--force", action="store_true", help=FORCE_HELP)
@@ -488,29 +528,50 @@ def build_parser() -> argparse.ArgumentParser:
 
     chat = sub.add_parser("chat", help="the policy as a dialogue agent: in the terminal, or a simulated session")
     policy_arg(chat)
-    chat.add_argument("--mode", choices=("prompt_embedded", "code_enforced"), default="prompt_embedded",
-                      help="prompt_embedded: the LLM follows the policy in its prompt (the paper's); "
-                           "code_enforced: code picks the action, the LLM only speaks")  # fmt: skip
-    chat.add_argument("--backend", choices=("offline", "openai"), default="offline",
-                      help="offline (templates, no network) or any OpenAI-compatible endpoint")  # fmt: skip
+    chat.add_argument(
+        "--mode",
+        choices=("prompt_embedded", "code_enforced"),
+        default="prompt_embedded",
+        help="prompt_embedded: the LLM follows the policy in its prompt (the paper's); "
+        "code_enforced: code picks the action, the LLM only speaks",
+    )
+    chat.add_argument(
+        "--backend",
+        choices=("offline", "openai"),
+        default="offline",
+        help="offline (templates, no network) or any OpenAI-compatible endpoint",
+    )
     chat.add_argument("--base-url", default=None, help="e.g. http://127.0.0.1:8080/v1 or https://api.openai.com/v1")
     chat.add_argument("--model", default=None, help="the endpoint's model name")
-    chat.add_argument("--api-key-env", default="OPENAI_API_KEY",
-                      help="environment variable holding the key ('' for a key-less local server)")  # fmt: skip
+    chat.add_argument(
+        "--api-key-env",
+        default="OPENAI_API_KEY",
+        help="environment variable holding the key ('' for a key-less local server)",
+    )
     chat.add_argument("--timeout", type=float, default=30.0, help="seconds per request")
     chat.add_argument("--simulate", action="store_true", help="the env's patient model plays the patient")
     chat.add_argument("--turns", type=int, default=50, help="most turns of a simulated session")
-    chat.add_argument("--out", default="results/chat",
-                      help="the folder of the sessions: each session writes a new session-YYYYmmdd-HHMMSS-NNN "
-                           "folder in it (default results/chat)")  # fmt: skip
+    chat.add_argument(
+        "--out",
+        default="results/chat",
+        help="the folder of the sessions: each session writes a new session-YYYYmmdd-HHMMSS-NNN "
+        "folder in it (default results/chat)",
+    )
     chat.add_argument("--force", action="store_true", help=FORCE_HELP)
     chat.set_defaults(func=_chat)
     return parser
 
 
 #: the extra that brings what each command imports beyond the core
-COMMAND_EXTRAS = {"discover": "causal", "override": "causal", "train": "sb3,engine,causal", "reproduce": "reproduce",
-                  "policy": "deploy,engine", "chat": "deploy,engine", "calibration": "calibrate"}  # fmt: skip
+COMMAND_EXTRAS = {
+    "discover": "causal",
+    "override": "causal",
+    "train": "sb3,engine,causal",
+    "reproduce": "reproduce",
+    "policy": "deploy,engine",
+    "chat": "deploy,engine",
+    "calibration": "calibrate",
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -563,8 +624,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ModuleNotFoundError as exc:  # an optional dependency of this command is missing
         extra = COMMAND_EXTRAS.get(args.command, "dev")
         package = (exc.name or "a package").split(".")[0]
-        print(f"crl-sb3: error: `crl-sb3 {args.command}` needs {package!r}, which is not installed: "
-              f"pip install 'crl-sb3[{extra}]'", file=sys.stderr)  # fmt: skip
+        print(
+            f"crl-sb3: error: `crl-sb3 {args.command}` needs {package!r}, which is not installed: "
+            f"pip install 'crl-sb3[{extra}]'",
+            file=sys.stderr,
+        )
         return 2
     except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses
         print(f"crl-sb3: error: {exc}", file=sys.stderr)

@@ -98,12 +98,14 @@ def make_model(
         from crl_sb3.qlearning import QLearning
 
         params = {"learning_rate": PAPER_HYPERPARAMETERS["learning_rate"], "gamma": PAPER_HYPERPARAMETERS["gamma"]}
-        return QLearning("TabularPolicy", env, method=method, prior=prior, seed=seed, tensorboard_log=tb,
-                         **{**params, **kwargs})  # fmt: skip
+        return QLearning(
+            "TabularPolicy", env, method=method, prior=prior, seed=seed, tensorboard_log=tb, **{**params, **kwargs}
+        )
     from crl_sb3.dqn import CRLDQN
 
-    return CRLDQN("MlpPolicy", env, method=method, prior=prior, seed=seed, tensorboard_log=tb,
-                  **{**DQN_DEFAULTS, **kwargs})  # fmt: skip
+    return CRLDQN(
+        "MlpPolicy", env, method=method, prior=prior, seed=seed, tensorboard_log=tb, **{**DQN_DEFAULTS, **kwargs}
+    )
 
 
 def train(
@@ -147,8 +149,9 @@ def train(
     if timesteps < 1:
         raise ValueError(f"timesteps must be >= 1, got {timesteps}")
     name = tb_log_name or f"{model.crl_method}_{type(model).__name__}"
-    return model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks), log_interval=log_interval,
-                       tb_log_name=name)  # fmt: skip
+    return model.learn(
+        total_timesteps=timesteps, callback=CallbackList(callbacks), log_interval=log_interval, tb_log_name=name
+    )
 
 
 __all__ = [

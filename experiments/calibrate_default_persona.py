@@ -42,17 +42,48 @@ from crl_sb3.envs.session import SessionModel, SessionRules
 
 #: A clinically motivated starting point (logit scale), before any fitting.
 PRIOR: dict[str, float] = dict(
-    conf_base_clear=-2.0, conf_base_confused=0.5, conf_act_Moderate=0.5, conf_act_Difficult=1.2,
-    conf_act_Repeat=0.0, conf_act_Explain=0.0, conf_act_Comfort=0.0, conf_fix_Repeat=-1.5,
-    conf_fix_Explain=-2.0, conf_fix_Comfort=-0.3, rel_cut_ir=1.0, rel_gap_rr=0.8, rel_prev_IR=0.5,
-    rel_prev_RR=1.0, rel_neg=-0.8, rel_pos=0.5, rel_confused=-1.0, rel_act_Moderate=0.3,
-    rel_act_Difficult=0.0, rel_act_Repeat=-0.8, rel_act_Explain=-0.3, rel_act_Comfort=-1.0,
-    emo_cut_neu=-1.5, emo_gap_pos=3.5, emo_prev_Neg=-1.0, emo_prev_Pos=1.0, emo_confused=-0.8,
-    emo_rel_IR=0.3, emo_rel_RR=0.6, emo_act_Moderate=0.0, emo_act_Difficult=-0.3,
-    emo_act_Repeat=-0.4, emo_act_Explain=-0.1, emo_act_Comfort=-0.3, emo_comfort_neg=1.5,
-    choice_stop_base=-2.0, choice_stop_neg=1.0, choice_stop_confused=0.0, choice_new_base=-0.5,
-    choice_new_neg=0.0, choice_new_confused=0.5,
-)  # fmt: skip
+    conf_base_clear=-2.0,
+    conf_base_confused=0.5,
+    conf_act_Moderate=0.5,
+    conf_act_Difficult=1.2,
+    conf_act_Repeat=0.0,
+    conf_act_Explain=0.0,
+    conf_act_Comfort=0.0,
+    conf_fix_Repeat=-1.5,
+    conf_fix_Explain=-2.0,
+    conf_fix_Comfort=-0.3,
+    rel_cut_ir=1.0,
+    rel_gap_rr=0.8,
+    rel_prev_IR=0.5,
+    rel_prev_RR=1.0,
+    rel_neg=-0.8,
+    rel_pos=0.5,
+    rel_confused=-1.0,
+    rel_act_Moderate=0.3,
+    rel_act_Difficult=0.0,
+    rel_act_Repeat=-0.8,
+    rel_act_Explain=-0.3,
+    rel_act_Comfort=-1.0,
+    emo_cut_neu=-1.5,
+    emo_gap_pos=3.5,
+    emo_prev_Neg=-1.0,
+    emo_prev_Pos=1.0,
+    emo_confused=-0.8,
+    emo_rel_IR=0.3,
+    emo_rel_RR=0.6,
+    emo_act_Moderate=0.0,
+    emo_act_Difficult=-0.3,
+    emo_act_Repeat=-0.4,
+    emo_act_Explain=-0.1,
+    emo_act_Comfort=-0.3,
+    emo_comfort_neg=1.5,
+    choice_stop_base=-2.0,
+    choice_stop_neg=1.0,
+    choice_stop_confused=0.0,
+    choice_new_base=-0.5,
+    choice_new_neg=0.0,
+    choice_new_confused=0.5,
+)
 
 TARGETS = CalibrationTargets()
 _PRIOR_VEC = np.array([PRIOR[n] for n in PARAM_NAMES])
@@ -119,8 +150,15 @@ def main() -> None:
             print(f"iter {iteration[0]:4d}  loss {objective(xk):.5f}  ({time.time() - start:.0f} s)", flush=True)
 
     try:
-        result = minimize(fun_and_grad, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                          callback=report, options={"maxiter": args.maxiter})  # fmt: skip
+        result = minimize(
+            fun_and_grad,
+            x0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            callback=report,
+            options={"maxiter": args.maxiter},
+        )
     finally:
         if pool is not None:
             pool.shutdown()
@@ -130,10 +168,14 @@ def main() -> None:
         "description": "Calibrated default persona of ReminiscenceTherapy-v0 (a reconstruction; "
         "see docs/env.md). Written by experiments/calibrate_default_persona.py.",
         "params": {n: round(float(v), 6) for n, v in params.items()},
-        "fit": {"loss": float(result.fun), "iterations": int(result.nit), "message": str(result.message),
-                "seconds": round(time.time() - start, 1)},
+        "fit": {
+            "loss": float(result.fun),
+            "iterations": int(result.nit),
+            "message": str(result.message),
+            "seconds": round(time.time() - start, 1),
+        },
         "figures": report_.as_dict(),
-    }  # fmt: skip
+    }
     Path(args.out).write_text(json.dumps(doc, indent=1, default=float) + "\n")
     print(
         json.dumps(doc["fit"]),

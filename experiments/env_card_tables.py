@@ -73,9 +73,19 @@ def main() -> None:
         values = {(v.policy, v.rule): v for v in reference_values(persona)}
         for rule in (True, False):
             o = values[("optimal", rule)]
-            print(row([persona, "on" if rule else "off", f"{values[('random', rule)].expected_return:.1f}",
-                       f"{values[('easy', rule)].expected_return:.1f}", f"{o.expected_return:.1f}",
-                       f"{o.expected_length:.1f}", f"{o.p_stop:.1%}"]))  # fmt: skip
+            print(
+                row(
+                    [
+                        persona,
+                        "on" if rule else "off",
+                        f"{values[('random', rule)].expected_return:.1f}",
+                        f"{values[('easy', rule)].expected_return:.1f}",
+                        f"{o.expected_return:.1f}",
+                        f"{o.expected_length:.1f}",
+                        f"{o.p_stop:.1%}",
+                    ]
+                )
+            )
     sm = session_model("default")
     sol = sm.optimal()
     share, best = stationary_share(sm, sol)

@@ -174,8 +174,9 @@ def estimate_cate(
 
     if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
         raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
-    if refute and (isinstance(refute_simulations, bool) or not isinstance(refute_simulations, int)
-                   or refute_simulations < 1):  # fmt: skip
+    if refute and (
+        isinstance(refute_simulations, bool) or not isinstance(refute_simulations, int) or refute_simulations < 1
+    ):
         raise ValueError(f"refute_simulations must be an integer >= 1, got {refute_simulations!r}")
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
         raise ValueError(f"n_jobs must be a non-zero integer (joblib's convention: -1 = every CPU), got {n_jobs!r}")
@@ -203,17 +204,24 @@ def estimate_cate(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # DoWhy and EconML warn at length about defaults
         model = CausalModel(
-            data=frame, treatment="A_t", outcome="Reward",
-            graph=_identification_graph(graph, modifiers), effect_modifiers=modifiers,
-        )  # fmt: skip
+            data=frame,
+            treatment="A_t",
+            outcome="Reward",
+            graph=_identification_graph(graph, modifiers),
+            effect_modifiers=modifiers,
+        )
         estimand = model.identify_effect(proceed_when_unidentifiable=False)
         estimates = {}
         for a in ACTIONS:
             estimates[a] = model.estimate_effect(
-                estimand, method_name="backdoor.econml.dml.LinearDML", control_value=0, treatment_value=a,
-                target_units="ate", effect_modifiers=modifiers,
+                estimand,
+                method_name="backdoor.econml.dml.LinearDML",
+                control_value=0,
+                treatment_value=a,
+                target_units="ate",
+                effect_modifiers=modifiers,
                 method_params={"init_params": dict(init), "fit_params": {}},
-            )  # fmt: skip
+            )
         econml = estimates[ACTIONS[0]].estimator.estimator  # one fit covers every treatment level
         X = np.eye(len(visited))
         dim_effect, dim_se, count = difference_in_means(data)
@@ -229,11 +237,20 @@ def estimate_cate(
                     e, low, high = float(eff[i]), float(lo[i]), float(hi[i])
                 else:
                     e = low = high = float("nan")
-                rows.append({
-                    "state": STATE_LABELS[st], "action": ACTION_NAMES[a], "effect": e, "ci_low": low, "ci_high": high,
-                    "count": n, "baseline_count": n0, "masked": masked,
-                    "dim_effect": float(dim_effect[st, a]), "dim_se": float(dim_se[st, a]),
-                })  # fmt: skip
+                rows.append(
+                    {
+                        "state": STATE_LABELS[st],
+                        "action": ACTION_NAMES[a],
+                        "effect": e,
+                        "ci_low": low,
+                        "ci_high": high,
+                        "count": n,
+                        "baseline_count": n0,
+                        "masked": masked,
+                        "dim_effect": float(dim_effect[st, a]),
+                        "dim_se": float(dim_se[st, a]),
+                    }
+                )
         refutations = []
         fit_seconds = time.perf_counter() - started
         if refute:
@@ -277,8 +294,16 @@ def refuter_seed(random_state: int, action: int, refuter: str) -> int:
     return int(np.random.SeedSequence([random_state, action, index]).generate_state(1)[0])
 
 
-def _refute_one(model: Any, estimand: Any, estimate: Any, action: int, method: str, kwargs: dict[str, Any],
-                simulations: int, random_state: int) -> dict[str, Any]:  # fmt: skip
+def _refute_one(
+    model: Any,
+    estimand: Any,
+    estimate: Any,
+    action: int,
+    method: str,
+    kwargs: dict[str, Any],
+    simulations: int,
+    random_state: int,
+) -> dict[str, Any]:
     """One DoWhy refuter of one action's average effect, from its own seeded generator.
 
     DoWhy's own seeding does not make refuters reproducible: ``random_seed`` seeds NumPy's
@@ -299,13 +324,18 @@ def _refute_one(model: Any, estimand: Any, estimate: Any, action: int, method: s
         )
     p = ref.refutation_result.get("p_value") if isinstance(ref.refutation_result, dict) else None
     return {
-        "action": ACTION_NAMES[action], "refuter": method, "estimated_effect": float(ref.estimated_effect),
-        "new_effect": float(ref.new_effect), "p_value": None if p is None else float(p), "simulations": simulations,
-    }  # fmt: skip
+        "action": ACTION_NAMES[action],
+        "refuter": method,
+        "estimated_effect": float(ref.estimated_effect),
+        "new_effect": float(ref.new_effect),
+        "p_value": None if p is None else float(p),
+        "simulations": simulations,
+    }
 
 
-def _refute(model: Any, estimand: Any, estimates: dict[int, Any], simulations: int, random_state: int,
-            n_jobs: int) -> list[dict[str, Any]]:  # fmt: skip
+def _refute(
+    model: Any, estimand: Any, estimates: dict[int, Any], simulations: int, random_state: int, n_jobs: int
+) -> list[dict[str, Any]]:
     """Every refuter of every action: one job each, on ``n_jobs`` joblib workers (in order)."""
     jobs = [(a, method, kwargs) for a in ACTIONS for method, kwargs in REFUTERS]
     if n_jobs == 1:
@@ -313,9 +343,12 @@ def _refute(model: Any, estimand: Any, estimates: dict[int, Any], simulations: i
     from joblib import Parallel, delayed  # type: ignore[import-untyped, unused-ignore]
 
     # joblib returns the results in the order of the jobs, whichever worker ran them
-    return list(Parallel(n_jobs=n_jobs)(
-        delayed(_refute_one)(model, estimand, estimates[a], a, m, kw, simulations, random_state) for a, m, kw in jobs
-    ))  # fmt: skip
+    return list(
+        Parallel(n_jobs=n_jobs)(
+            delayed(_refute_one)(model, estimand, estimates[a], a, m, kw, simulations, random_state)
+            for a, m, kw in jobs
+        )
+    )
 
 
 def _propensity_model(data: pd.DataFrame, s: np.ndarray, propensity: str) -> str:

@@ -255,15 +255,28 @@ class CausalGraph:
             (x0, y0), (x1, y1) = pos[e.source], pos[e.target]
             same = TIERS[e.source] == TIERS[e.target]
             arrow = FancyArrowPatch(
-                (x0, y0), (x1, y1), arrowstyle="-" if e.kind == "undirected" else "-|>", mutation_scale=14,
-                shrinkA=22, shrinkB=22, connectionstyle=f"arc3,rad={0.35 if same else 0.05}",
-                color="#444444", linewidth=1.2,
-            )  # fmt: skip
+                (x0, y0),
+                (x1, y1),
+                arrowstyle="-" if e.kind == "undirected" else "-|>",
+                mutation_scale=14,
+                shrinkA=22,
+                shrinkB=22,
+                connectionstyle=f"arc3,rad={0.35 if same else 0.05}",
+                color="#444444",
+                linewidth=1.2,
+            )
             ax.add_patch(arrow)
         colours = {0: "#cfe3f7", 1: "#f7dcc2", 2: "#d6efd1", 3: "#eeeeee"}
         for n, (x, y) in pos.items():
-            ax.text(x, y, n, ha="center", va="center", fontsize=10,
-                    bbox={"boxstyle": "round,pad=0.4", "fc": colours[TIERS[n]], "ec": "#555555"})  # fmt: skip
+            ax.text(
+                x,
+                y,
+                n,
+                ha="center",
+                va="center",
+                fontsize=10,
+                bbox={"boxstyle": "round,pad=0.4", "fc": colours[TIERS[n]], "ec": "#555555"},
+            )
         for tier, label in ((0, "state at t"), (1, "action"), (2, "state at t+1"), (3, "reward")):
             ax.text(tier * 2.2, 2.0, label, ha="center", fontsize=9, color="#666666")
         ax.set_xlim(-1, 7.6)

@@ -28,9 +28,14 @@ from crl_sb3.envs.truth import ground_truth_graph
 STAGES = ("collect", "pc", "lingam", "cate+refuters", "report")
 #: what the review folder holds (graph_truth.* only for data the simulator produced)
 OUTPUTS = (
-    "dataset.parquet", "cate.csv", "cate.md", "prior.json", "report.md", "summary.json",
+    "dataset.parquet",
+    "cate.csv",
+    "cate.md",
+    "prior.json",
+    "report.md",
+    "summary.json",
     *(f"graph_{g}.{ext}" for g in ("pc", "lingam", "truth") for ext in ("json", "dot", "png")),
-)  # fmt: skip
+)
 
 
 def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:
@@ -85,8 +90,12 @@ def run_discovery(
     """
     if identify_with not in ("pc", "lingam"):
         raise ValueError(f"identify_with must be 'pc' or 'lingam', got {identify_with!r}")
-    for name, value, least in (("steps", steps, 1), ("refute_simulations", refute_simulations, 0),
-                               ("min_count", min_count, 1), ("n_jobs", n_jobs, 1)):  # fmt: skip
+    for name, value, least in (
+        ("steps", steps, 1),
+        ("refute_simulations", refute_simulations, 0),
+        ("min_count", min_count, 1),
+        ("n_jobs", n_jobs, 1),
+    ):
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
     if not 0.0 < float(alpha) < 1.0:
@@ -122,9 +131,14 @@ def run_discovery(
         t = stage("cate+refuters")
         with joblib_workers_die_with_parent():  # the refuters' workers must not outlive a killed run
             cate = estimate_cate(
-                df, graphs[identify_with], min_count=min_count, random_state=seed, refute=refute_simulations > 0,
-                refute_simulations=max(refute_simulations, 1), n_jobs=n_jobs,
-            )  # fmt: skip
+                df,
+                graphs[identify_with],
+                min_count=min_count,
+                random_state=seed,
+                refute=refute_simulations > 0,
+                refute_simulations=max(refute_simulations, 1),
+                n_jobs=n_jobs,
+            )
         done("cate+refuters", t)
         t = stage("report")
         digest = dataset_hash(df)

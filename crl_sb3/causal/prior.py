@@ -101,8 +101,12 @@ class CausalPrior:
                 estimated[label] = max(values, key=lambda a: (values[a], -ACTION_NAMES.index(a)))
             else:
                 estimated[label] = None
-        prov = {"min_count": cate.settings.get("min_count"), "estimator": cate.settings.get("estimator"),
-                "libraries": library_versions(), **(provenance or {})}  # fmt: skip
+        prov = {
+            "min_count": cate.settings.get("min_count"),
+            "estimator": cate.settings.get("estimator"),
+            "libraries": library_versions(),
+            **(provenance or {}),
+        }
         return cls(estimated, {}, effects, prov)
 
     # -- queries -------------------------------------------------------------------------
@@ -169,8 +173,12 @@ class CausalPrior:
                 f"this crl_sb3 reads version {PRIOR_SCHEMA_VERSION}"
             )
         try:
-            prior = cls(dict(doc["estimated"]), dict(doc.get("overrides", {})), dict(doc.get("effects", {})),
-                        dict(doc.get("provenance", {})))  # fmt: skip
+            prior = cls(
+                dict(doc["estimated"]),
+                dict(doc.get("overrides", {})),
+                dict(doc.get("effects", {})),
+                dict(doc.get("provenance", {})),
+            )
         except CausalPriorError as exc:
             raise CausalPriorError(f"{path}: {exc}") from None
         except (KeyError, TypeError, ValueError) as exc:  # ValueError: dict() of a string or a list of pairs

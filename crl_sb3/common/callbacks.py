@@ -34,8 +34,14 @@ class CRLCallback(BaseCallback):
         more than one env.
     """
 
-    def __init__(self, eval_env: gym.Env[Any, Any] | Any = None, eval_freq: int = 10_000, n_eval_episodes: int = 30,
-                 seed: int = 0, verbose: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        eval_env: gym.Env[Any, Any] | Any = None,
+        eval_freq: int = 10_000,
+        n_eval_episodes: int = 30,
+        seed: int = 0,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
         if eval_freq < 1 or n_eval_episodes < 1:
             raise ValueError("eval_freq and n_eval_episodes must be positive")

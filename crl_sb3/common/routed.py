@@ -37,8 +37,13 @@ _Routed = TypeVar("_Routed", bound="RoutingMixin")
 HorizonUnit = Literal["timesteps", "episodes"]
 HORIZON_UNITS: tuple[str, ...] = ("timesteps", "episodes")
 #: per-session bookkeeping that a saved model must not carry (a loaded model starts afresh)
-_NOT_SAVED = ("_crl_tracker", "_crl_last_branches", "_crl_stateless_calls", "_crl_warned_stateless",
-              "_crl_warned_horizon")  # fmt: skip
+_NOT_SAVED = (
+    "_crl_tracker",
+    "_crl_last_branches",
+    "_crl_stateless_calls",
+    "_crl_warned_stateless",
+    "_crl_warned_horizon",
+)
 
 
 def check_horizon(horizon: Any, unit: Any) -> tuple[int | None, HorizonUnit]:
@@ -138,6 +143,8 @@ class RoutingMixin:
     crl_rule: GiveChoiceRule | None
     crl_seed: int | None
     crl_rl_epsilon: float
+    #: SB3's step counter (the algorithm class the mixin goes in front of defines it)
+    num_timesteps: int
     #: the declared horizon of the dynamic schedule (``None``: not declared) and its unit
     crl_horizon: int | None = None
     crl_horizon_unit: HorizonUnit = "timesteps"
@@ -219,9 +226,14 @@ class RoutingMixin:
         if cls._crl_loads is not None:
             check_saved_model(cls, path, cls._crl_loads)
         loaded: _Routed = super().load(  # type: ignore[misc]
-            path, env=env, device=device, custom_objects=custom_objects, print_system_info=print_system_info,
-            force_reset=force_reset, **kwargs,
-        )  # fmt: skip
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
         return loaded
 
     # -- the learner ---------------------------------------------------------------------
@@ -269,8 +281,14 @@ class RoutingMixin:
         return max(0.0, 1.0 - w_rl - w_dag) + w_rl * self.crl_rl_epsilon
 
     # -- training-time routing (SB3 hooks) -------------------------------------------------
-    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True,
-                     tb_log_name: str = "run", progress_bar: bool = False) -> Any:  # fmt: skip
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: Any = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> Any:
         env_reset = reset_num_timesteps or getattr(self, "_last_obs", None) is None
         from_zero = reset_num_timesteps or getattr(self, "num_timesteps", 0) == 0
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)  # type: ignore[misc]
@@ -285,9 +303,14 @@ class RoutingMixin:
 
     def _crl_warn_implicit_horizon(self) -> None:
         """Warn (once) when a continued ``learn()`` starts past the default horizon of a dynamic schedule."""
-        if (self.crl_horizon is not None or self.crl_episode_budget or self.crl_schedule.is_static
-                or self._crl_warned_horizon or self._crl_implicit_horizon is None
-                or self.num_timesteps < self._crl_implicit_horizon):  # type: ignore[attr-defined]  # fmt: skip
+        if (
+            self.crl_horizon is not None
+            or self.crl_episode_budget
+            or self.crl_schedule.is_static
+            or self._crl_warned_horizon
+            or self._crl_implicit_horizon is None
+            or self.num_timesteps < self._crl_implicit_horizon
+        ):
             return
         self._crl_warned_horizon = True
         warnings.warn(
@@ -334,8 +357,15 @@ class RoutingMixin:
         if logger is not None:
             logger.record("rollout/exploration_rate", self.crl_exploration_rate())
 
-    def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: Any, reward: np.ndarray,
-                          dones: np.ndarray, infos: list[dict[str, Any]]) -> None:  # fmt: skip
+    def _store_transition(
+        self,
+        replay_buffer: Any,
+        buffer_action: np.ndarray,
+        new_obs: Any,
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
         _, tracker = self._crl_ensure(len(dones))
         next_states = state_indices(new_obs)
         for i, done in enumerate(dones):  # where done, new_obs is already the next episode's start

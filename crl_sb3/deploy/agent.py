@@ -176,11 +176,18 @@ class DialogueAgent:
                     action, robot = llm_action, reply.utterance
         chosen = llm_action if llm_action is not None else action  # what the LLM (or code) chose
         record = TurnRecord(
-            turn=len(self.history) + 1, patient=patient, state=state, action=action, table_action=table_action,
-            consistent=chosen == table_action, forced=forced, robot=robot, fallback=fallback,
+            turn=len(self.history) + 1,
+            patient=patient,
+            state=state,
+            action=action,
+            table_action=table_action,
+            consistent=chosen == table_action,
+            forced=forced,
+            robot=robot,
+            fallback=fallback,
             reading={"state": reading.label, **{k: round(float(v), 4) for k, v in reading.scores.items()}},
             llm_action=llm_action,
-        )  # fmt: skip
+        )
         self._neg, self._conf = self._streaks_after(state)
         self._last_action = action  # the next state's streaks start from it (GiveChoice resets them)
         self.history.append(record)
@@ -201,7 +208,7 @@ class DialogueAgent:
         for past in self.history[-HISTORY_TURNS:]:
             msgs.append(ChatMessage("user", patient_block(past.patient)))
             msgs.append(ChatMessage("assistant", _assistant_text(past, self.mode)))
-        msgs.append(ChatMessage("user", build_user_message(patient, state=state, action=action)))  # fmt: skip
+        msgs.append(ChatMessage("user", build_user_message(patient, state=state, action=action)))
         return msgs
 
 

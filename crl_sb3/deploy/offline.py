@@ -36,8 +36,9 @@ class OfflineBackend:
 
     name = "offline"
 
-    def __init__(self, table: PolicyTable, trigger: Trigger, rule: GiveChoiceRule | None = DEFAULT_RULE,
-                 seed: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self, table: PolicyTable, trigger: Trigger, rule: GiveChoiceRule | None = DEFAULT_RULE, seed: int = 0
+    ) -> None:
         self.table = table
         self.trigger = trigger
         self.rule = rule

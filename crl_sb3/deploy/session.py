@@ -230,8 +230,14 @@ def to_markdown(records: list[TurnRecord], meta: dict[str, Any], summary: dict[s
 
 def _meta(agent: DialogueAgent, kind: str) -> dict[str, Any]:
     assert agent.trigger is not None
-    return {"kind": kind, "mode": agent.mode, "backend": agent.backend.name, "policy": agent.table.source,
-            "method": agent.table.method, "trigger": agent.trigger.title}  # fmt: skip
+    return {
+        "kind": kind,
+        "mode": agent.mode,
+        "backend": agent.backend.name,
+        "policy": agent.table.source,
+        "method": agent.table.method,
+        "trigger": agent.trigger.title,
+    }
 
 
 @contextmanager

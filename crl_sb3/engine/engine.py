@@ -148,17 +148,29 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     n = len(specs)
     no_prior = np.full(N_STATES, -1, dtype=np.int64)  # -1: no suggestion in any state
     priors = np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
-    schedules = np.array([[sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end]
-                          for sc in (s.resolved_schedule() for s in specs)], dtype=float)  # fmt: skip
+    schedules = np.array(
+        [[sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end] for sc in (s.resolved_schedule() for s in specs)],
+        dtype=float,
+    )
     hyper = np.array([[s.learning_rate, s.gamma] for s in specs], dtype=float)
     ints = np.array(
-        [[s.epochs, s.episodes_per_epoch, s.eval_episodes,
-          0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg,
-          0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf,
-          s.max_rounds, s.n_triggers, 1 if s.bootstrap == "forced" else 0,
-          models[(s.persona, s.reward or RewardConfig())], s.final_episodes] for s in specs],
+        [
+            [
+                s.epochs,
+                s.episodes_per_epoch,
+                s.eval_episodes,
+                0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg,
+                0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf,
+                s.max_rounds,
+                s.n_triggers,
+                1 if s.bootstrap == "forced" else 0,
+                models[(s.persona, s.reward or RewardConfig())],
+                s.final_episodes,
+            ]
+            for s in specs
+        ],
         dtype=np.int64,
-    )  # fmt: skip
+    )
     seeds = np.stack([np.random.SeedSequence(int(s.seed)).generate_state(2, dtype=np.uint64) for s in specs])
     q_out = np.zeros((n, N_STATES, N_ACTIONS))
     eval_out = np.zeros((n, n_epochs, len(MODES), len(METRICS)))
@@ -171,8 +183,23 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     numba.set_num_threads(min(n_threads or available, available))
     start = time.perf_counter()
     try:
-        kernels.run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,
-                          q_out, eval_out, steps_out, final_out)  # fmt: skip
+        kernels.run_batch(
+            cum,
+            choice_cum,
+            reward,
+            is_neg,
+            is_conf,
+            events,
+            priors,
+            schedules,
+            hyper,
+            ints,
+            seeds,
+            q_out,
+            eval_out,
+            steps_out,
+            final_out,
+        )
     finally:
         numba.set_num_threads(previous)
     seconds = time.perf_counter() - start

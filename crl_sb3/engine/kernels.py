@@ -76,8 +76,18 @@ def rule_next_streaks(neg: int, conf: int, a: int, s1: int, is_neg: np.ndarray, 
 
 
 @njit(cache=True)
-def td_update(q: np.ndarray, s: int, a: int, r: float, s1: int, terminated: bool, fires_next: bool,
-              alpha: float, gamma: float, forced_bootstrap: bool) -> None:  # fmt: skip
+def td_update(
+    q: np.ndarray,
+    s: int,
+    a: int,
+    r: float,
+    s1: int,
+    terminated: bool,
+    fires_next: bool,
+    alpha: float,
+    gamma: float,
+    forced_bootstrap: bool,
+) -> None:
     """The exact TD update of ``QLearning`` (same operations, same order)."""
     if terminated:
         target = r
@@ -103,8 +113,29 @@ def _greedy(q: np.ndarray, s: int) -> int:
 
 
 @njit(cache=True)
-def _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag,
-                 k_neg, k_conf, max_rounds, n_triggers, learn, alpha, gamma, forced_bootstrap, out):  # fmt: skip
+def _run_episode(
+    q,
+    cum,
+    choice_cum,
+    reward,
+    is_neg,
+    is_conf,
+    events,
+    prior,
+    rng,
+    mode,
+    w_rl,
+    w_dag,
+    k_neg,
+    k_conf,
+    max_rounds,
+    n_triggers,
+    learn,
+    alpha,
+    gamma,
+    forced_bootstrap,
+    out,
+):
     """One session. ``mode``: 0 rl-only (greedy + rule), 1 routed. Writes return, length,
     overrides, stopped into ``out[0:4]``."""
     delta, lambda_stop, lambda_goal = events[0], events[1], events[2]
@@ -179,13 +210,52 @@ def _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng
 
 
 @njit(cache=True)
-def _evaluate(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag, k_neg, k_conf,
-              max_rounds, n_triggers, n_episodes, row):  # fmt: skip
+def _evaluate(
+    q,
+    cum,
+    choice_cum,
+    reward,
+    is_neg,
+    is_conf,
+    events,
+    prior,
+    rng,
+    mode,
+    w_rl,
+    w_dag,
+    k_neg,
+    k_conf,
+    max_rounds,
+    n_triggers,
+    n_episodes,
+    row,
+):
     buf = np.zeros(4)
     steps = 0.0
     for _ in range(n_episodes):
-        _run_episode(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, mode, w_rl, w_dag, k_neg,
-                     k_conf, max_rounds, n_triggers, False, 0.0, 0.0, False, buf)  # fmt: skip
+        _run_episode(
+            q,
+            cum,
+            choice_cum,
+            reward,
+            is_neg,
+            is_conf,
+            events,
+            prior,
+            rng,
+            mode,
+            w_rl,
+            w_dag,
+            k_neg,
+            k_conf,
+            max_rounds,
+            n_triggers,
+            False,
+            0.0,
+            0.0,
+            False,
+            buf,
+        )
         row[M_RETURN] += buf[0]
         row[M_GT150] += 1.0 if buf[0] > HIGH_RETURN else 0.0
         row[M_LT50] += 1.0 if buf[0] < LOW_RETURN else 0.0
@@ -202,8 +272,23 @@ def _evaluate(q, cum, choice_cum, reward, is_neg, is_conf, events, prior, rng, m
 
 
 @njit(cache=True, parallel=True)
-def run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedules, hyper, ints, seeds,
-              q_out, eval_out, steps_out, final_out):  # fmt: skip
+def run_batch(
+    cum,
+    choice_cum,
+    reward,
+    is_neg,
+    is_conf,
+    events,
+    priors,
+    schedules,
+    hyper,
+    ints,
+    seeds,
+    q_out,
+    eval_out,
+    steps_out,
+    final_out,
+):
     """Run every configuration (one per row of ``schedules`` / ``hyper`` / ``ints`` / ``seeds``).
 
     ``schedules[i] = (w_rl0, w_dag0, w_rl1, w_dag1)``; ``hyper[i] = (alpha, gamma)``;
@@ -230,9 +315,29 @@ def run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedule
                 progress = done_episodes / total_episodes
                 w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
                 w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])
-                _run_episode(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], train_rng,
-                             1, w_rl, w_dag, k_neg, k_conf, max_rounds, n_triggers, True, hyper[i, 0],
-                             hyper[i, 1], forced_bootstrap, buf)  # fmt: skip
+                _run_episode(
+                    q,
+                    cum[p],
+                    choice_cum[p],
+                    reward[p],
+                    is_neg,
+                    is_conf,
+                    events[p],
+                    priors[i],
+                    train_rng,
+                    1,
+                    w_rl,
+                    w_dag,
+                    k_neg,
+                    k_conf,
+                    max_rounds,
+                    n_triggers,
+                    True,
+                    hyper[i, 0],
+                    hyper[i, 1],
+                    forced_bootstrap,
+                    buf,
+                )
                 steps += int(buf[1])
                 done_episodes += 1
             if n_eval > 0:
@@ -240,13 +345,47 @@ def run_batch(cum, choice_cum, reward, is_neg, is_conf, events, priors, schedule
                 w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
                 w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])
                 for mode in range(2):
-                    _evaluate(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], eval_rng,
-                              mode, w_rl, w_dag, k_neg, k_conf, max_rounds, n_triggers, n_eval,
-                              eval_out[i, epoch, mode])  # fmt: skip
+                    _evaluate(
+                        q,
+                        cum[p],
+                        choice_cum[p],
+                        reward[p],
+                        is_neg,
+                        is_conf,
+                        events[p],
+                        priors[i],
+                        eval_rng,
+                        mode,
+                        w_rl,
+                        w_dag,
+                        k_neg,
+                        k_conf,
+                        max_rounds,
+                        n_triggers,
+                        n_eval,
+                        eval_out[i, epoch, mode],
+                    )
         n_final = ints[i, 9]
         if n_final > 0:  # the trained policy, at the end of its schedule
             for mode in range(2):
-                _evaluate(q, cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], priors[i], eval_rng,
-                          mode, schedules[i, 2], schedules[i, 3], k_neg, k_conf, max_rounds, n_triggers, n_final,
-                          final_out[i, mode])  # fmt: skip
+                _evaluate(
+                    q,
+                    cum[p],
+                    choice_cum[p],
+                    reward[p],
+                    is_neg,
+                    is_conf,
+                    events[p],
+                    priors[i],
+                    eval_rng,
+                    mode,
+                    schedules[i, 2],
+                    schedules[i, 3],
+                    k_neg,
+                    k_conf,
+                    max_rounds,
+                    n_triggers,
+                    n_final,
+                    final_out[i, mode],
+                )
         steps_out[i] = steps

@@ -28,11 +28,25 @@ from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, STATE_C, S
 
 #: Count(state, A_3) from the paper's appendix table.
 PAPER_A3_COUNTS: dict[str, int] = {
-    "IR_Neg_No": 59, "IR_Neg_Yes": 53, "IR_Neu_No": 149, "IR_Neu_Yes": 69, "IR_Pos_No": 45,
-    "IR_Pos_Yes": 22, "NR_Neg_No": 274, "NR_Neg_Yes": 229, "NR_Neu_No": 943, "NR_Neu_Yes": 358,
-    "NR_Pos_No": 88, "NR_Pos_Yes": 36, "RR_Neg_No": 102, "RR_Neg_Yes": 43, "RR_Neu_No": 344,
-    "RR_Neu_Yes": 127, "RR_Pos_No": 119, "RR_Pos_Yes": 18,
-}  # fmt: skip
+    "IR_Neg_No": 59,
+    "IR_Neg_Yes": 53,
+    "IR_Neu_No": 149,
+    "IR_Neu_Yes": 69,
+    "IR_Pos_No": 45,
+    "IR_Pos_Yes": 22,
+    "NR_Neg_No": 274,
+    "NR_Neg_Yes": 229,
+    "NR_Neu_No": 943,
+    "NR_Neu_Yes": 358,
+    "NR_Pos_No": 88,
+    "NR_Pos_Yes": 36,
+    "RR_Neg_No": 102,
+    "RR_Neg_Yes": 43,
+    "RR_Neu_No": 344,
+    "RR_Neu_Yes": 127,
+    "RR_Pos_No": 119,
+    "RR_Pos_Yes": 18,
+}
 _counts = np.array([PAPER_A3_COUNTS[label] for label in STATE_LABELS], dtype=float)
 #: The target visitation distribution in state-index order.
 TARGET_VISITATION: np.ndarray = _counts / _counts.sum()

@@ -21,8 +21,13 @@ class QTablePolicy(BasePolicy):
 
     q_table: th.Tensor
 
-    def __init__(self, observation_space: spaces.Space[Any], action_space: spaces.Space[Any], lr_schedule: Any = None,
-                 **kwargs: Any) -> None:  # fmt: skip
+    def __init__(
+        self,
+        observation_space: spaces.Space[Any],
+        action_space: spaces.Space[Any],
+        lr_schedule: Any = None,
+        **kwargs: Any,
+    ) -> None:
         super().__init__(observation_space, action_space, normalize_images=False)
         self.register_buffer("q_table", th.zeros((N_STATES, N_ACTIONS), dtype=th.float64))
 

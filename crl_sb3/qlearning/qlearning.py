@@ -92,11 +92,25 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         _check_learning_rate(learning_rate)
         _check_gamma(gamma)
         super().__init__(
-            policy, cast(GymEnv, env), learning_rate, buffer_size=buffer_size, learning_starts=0, batch_size=1, tau=1.0,
-            gamma=gamma, train_freq=(1, "step"), gradient_steps=0, stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log, verbose=verbose, device=device, support_multi_env=True, seed=seed,
-            sde_support=False, supported_action_spaces=(spaces.Discrete,),
-        )  # fmt: skip
+            policy,
+            cast(GymEnv, env),
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=0,
+            batch_size=1,
+            tau=1.0,
+            gamma=gamma,
+            train_freq=(1, "step"),
+            gradient_steps=0,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Discrete,),
+        )
         self.bootstrap = bootstrap
         if env is not None:
             check_env_spaces(self.observation_space, self.action_space)
@@ -154,8 +168,15 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     def q_values(self, observation: np.ndarray) -> np.ndarray:
         return self.q_table[state_indices(observation)]
 
-    def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: Any, reward: np.ndarray,
-                          dones: np.ndarray, infos: list[dict[str, Any]]) -> None:  # fmt: skip
+    def _store_transition(
+        self,
+        replay_buffer: Any,
+        buffer_action: np.ndarray,
+        new_obs: Any,
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
         states = state_indices(np.asarray(self._last_obs))
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         q = self.q_table

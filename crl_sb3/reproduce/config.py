@@ -300,8 +300,12 @@ class ReproduceConfig(_Section):
         # these windows to its epochs)
         epochs = self.tabular.epochs
         s = self.statistics
-        windows = {"early_epochs": s.early_epochs, "jumpstart_epochs": s.jumpstart_epochs,
-                   "final_epochs": s.final_epochs, "smoothing_window": s.smoothing_window}  # fmt: skip
+        windows = {
+            "early_epochs": s.early_epochs,
+            "jumpstart_epochs": s.jumpstart_epochs,
+            "final_epochs": s.final_epochs,
+            "smoothing_window": s.smoothing_window,
+        }
         problems = [f"statistics.{k} ({v}) exceeds tabular.epochs ({epochs})" for k, v in windows.items() if v > epochs]
         if problems:
             raise ValueError("; ".join(problems))

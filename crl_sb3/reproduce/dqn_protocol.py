@@ -148,8 +148,15 @@ class EpochEvaluation(BaseCallback):
     :param progress: called with the number of epochs done after each epoch's evaluation.
     """
 
-    def __init__(self, eval_env: gym.Env[Any, Any], seed: int, epochs: int, episodes_per_epoch: int,
-                 eval_episodes: int, progress: Callable[[int], None] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        eval_env: gym.Env[Any, Any],
+        seed: int,
+        epochs: int,
+        episodes_per_epoch: int,
+        eval_episodes: int,
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
         super().__init__()
         self.eval_env = eval_env
         self.seed = seed
@@ -244,8 +251,12 @@ def run_dqn_protocol(
     started = time.perf_counter()
     require_prior(get_method(method), prior)  # raises on an unknown method too
     _check_int("seed", seed, 0)
-    for name, value in (("epochs", epochs), ("episodes_per_epoch", episodes_per_epoch),
-                        ("eval_episodes", eval_episodes), ("final_episodes", final_episodes)):  # fmt: skip
+    for name, value in (
+        ("epochs", epochs),
+        ("episodes_per_epoch", episodes_per_epoch),
+        ("eval_episodes", eval_episodes),
+        ("final_episodes", final_episodes),
+    ):
         _check_int(name, value, 1)
     if dqn_kwargs is not None and not isinstance(dqn_kwargs, dict):
         raise ValueError(f"dqn_kwargs must be a dict or None, got {type(dqn_kwargs).__name__}")
@@ -268,14 +279,17 @@ def run_dqn_protocol(
     # idle cores; far worse when two workers share 2 cores), and the results depend on it
     th.set_num_threads(1)
     try:
-        model = harness.make_model(method, "dqn", env=env, prior=prior, seed=seed, tensorboard_log=tensorboard_log,
-                                   **kwargs)  # fmt: skip
+        model = harness.make_model(
+            method, "dqn", env=env, prior=prior, seed=seed, tensorboard_log=tensorboard_log, **kwargs
+        )
         harness.train(model, episodes=epochs * episodes_per_epoch, callback=callback, tb_log_name=tb_log_name)
         if callback.epochs_done != epochs:  # pragma: no cover - would be a bug in the episode budget
             raise RuntimeError(f"training stopped after {callback.epochs_done} of {epochs} epochs")
         greedy = _GreedyTable(model)
-        finals = [evaluate(greedy, eval_env, final_episodes, mode, eval_seed(seed, None), 1.0)  # type: ignore[arg-type]
-                  for mode in MODES]  # fmt: skip
+        finals = [
+            evaluate(greedy, eval_env, final_episodes, mode, eval_seed(seed, None), 1.0)  # type: ignore[arg-type]
+            for mode in MODES
+        ]
         _dump_alone(model.logger, _log_values("crl/final", finals), epochs)
     finally:
         th.set_num_threads(threads)

@@ -63,8 +63,12 @@ class LocalExecutor:
             return
         ctx = multiprocessing.get_context("spawn")
         # the workers die with this process, even when it is killed with SIGKILL
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
-                                 initializer=die_with_parent, initargs=(os.getpid(),)) as pool:  # fmt: skip
+        with ProcessPoolExecutor(
+            max_workers=min(self.workers, len(tasks)),
+            mp_context=ctx,
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
             pending = {pool.submit(_call, fn, payload): key for key, payload in tasks}
             try:
                 while pending:

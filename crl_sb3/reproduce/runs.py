@@ -65,16 +65,32 @@ def run_seeds(base: int, n: int) -> list[int]:
     return [base * 1000 + k for k in range(n)]
 
 
-def tabular_payload(cfg: Any, prior: np.ndarray, methods: list[str], seeds: list[int], epochs: int,
-                    threads: int | None, tensorboard: str | None) -> dict[str, Any]:  # fmt: skip
+def tabular_payload(
+    cfg: Any,
+    prior: np.ndarray,
+    methods: list[str],
+    seeds: list[int],
+    epochs: int,
+    threads: int | None,
+    tensorboard: str | None,
+) -> dict[str, Any]:
     """The [`tabular_task`][] payload of a config's tabular settings (the sweep changes some of them)."""
     tab = cfg.tabular
     return {
-        "methods": list(methods), "seeds": list(seeds), "prior": np.asarray(prior).tolist(), "epochs": epochs,
-        "episodes_per_epoch": tab.episodes_per_epoch, "eval_episodes": cfg.evaluation.episodes_per_epoch,
-        "final_episodes": cfg.evaluation.final_episodes, "learning_rate": tab.learning_rate, "gamma": tab.gamma,
-        "exploration": tab.exploration, "persona": cfg.persona, "threads": threads, "tensorboard": tensorboard,
-    }  # fmt: skip
+        "methods": list(methods),
+        "seeds": list(seeds),
+        "prior": np.asarray(prior).tolist(),
+        "epochs": epochs,
+        "episodes_per_epoch": tab.episodes_per_epoch,
+        "eval_episodes": cfg.evaluation.episodes_per_epoch,
+        "final_episodes": cfg.evaluation.final_episodes,
+        "learning_rate": tab.learning_rate,
+        "gamma": tab.gamma,
+        "exploration": tab.exploration,
+        "persona": cfg.persona,
+        "threads": threads,
+        "tensorboard": tensorboard,
+    }
 
 
 def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:

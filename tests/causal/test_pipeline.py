@@ -9,10 +9,22 @@ from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.cli import main
 
 FILES = {
-    "dataset.parquet", "graph_pc.json", "graph_pc.dot", "graph_pc.png", "graph_lingam.json", "graph_lingam.dot",
-    "graph_lingam.png", "graph_truth.json", "graph_truth.dot", "graph_truth.png", "cate.csv", "cate.md",
-    "prior.json", "report.md", "summary.json",
-}  # fmt: skip
+    "dataset.parquet",
+    "graph_pc.json",
+    "graph_pc.dot",
+    "graph_pc.png",
+    "graph_lingam.json",
+    "graph_lingam.dot",
+    "graph_lingam.png",
+    "graph_truth.json",
+    "graph_truth.dot",
+    "graph_truth.png",
+    "cate.csv",
+    "cate.md",
+    "prior.json",
+    "report.md",
+    "summary.json",
+}
 
 
 def digest(folder):
@@ -67,8 +79,9 @@ def test_loaded_data_and_overrides(tmp_path):
     save_dataset(df, tmp_path / "logged.csv")
     (tmp_path / "o.json").write_text(json.dumps({"NR_Neg_Yes": "Comfort"}))
     out = tmp_path / "r"
-    summary = run_discovery(out, data=tmp_path / "logged.csv", overrides=tmp_path / "o.json",
-                            refute_simulations=0, progress=False)  # fmt: skip
+    summary = run_discovery(
+        out, data=tmp_path / "logged.csv", overrides=tmp_path / "o.json", refute_simulations=0, progress=False
+    )
     assert summary["scores"] == {}  # no simulator truth for loaded data
     assert not (out / "graph_truth.json").exists()
     assert CausalPrior.load(out / "prior.json").suggestions["NR_Neg_Yes"] == "Comfort"

@@ -44,10 +44,27 @@ def test_bad_episode_count_is_refused():
 
 
 def test_train_prints_both_evaluation_modes_and_logs_to_tensorboard(tmp_path, capsys):
-    args = ["train", "--method", "crl_static", "--backend", "tabular", "--engine", "sb3", "--timesteps", "2000",
-            "--prior", "oracle",
-            "--tensorboard-log", str(tmp_path / "runs"), "--save", str(tmp_path / "m.zip"), "--eval-freq", "1000",
-            "--eval-episodes", "2"]  # fmt: skip
+    args = [
+        "train",
+        "--method",
+        "crl_static",
+        "--backend",
+        "tabular",
+        "--engine",
+        "sb3",
+        "--timesteps",
+        "2000",
+        "--prior",
+        "oracle",
+        "--tensorboard-log",
+        str(tmp_path / "runs"),
+        "--save",
+        str(tmp_path / "m.zip"),
+        "--eval-freq",
+        "1000",
+        "--eval-episodes",
+        "2",
+    ]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "rl_only" in out and "strategy" in out
@@ -61,8 +78,19 @@ def test_train_refuses_bad_budgets():
 
 
 def test_train_uses_the_compiled_engine_for_tabular_runs(tmp_path, capsys):
-    args = ["train", "--method", "crl_dynamic", "--epochs", "20", "--prior", "oracle", "--tensorboard-log",
-            str(tmp_path / "runs"), "--save", str(tmp_path / "q.zip")]  # fmt: skip
+    args = [
+        "train",
+        "--method",
+        "crl_dynamic",
+        "--epochs",
+        "20",
+        "--prior",
+        "oracle",
+        "--tensorboard-log",
+        str(tmp_path / "runs"),
+        "--save",
+        str(tmp_path / "q.zip"),
+    ]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "compiled engine" in out and "rl_only" in out and "strategy" in out

@@ -243,8 +243,15 @@ def test_a_path_under_a_file_is_one_line(tmp_path, capsys):
     (tmp_path / "afile").write_text("keep")
     prior = _prior(tmp_path / "p.json")
     (tmp_path / "o.json").write_text(json.dumps({"NR_Neg_Yes": "Comfort"}))
-    argv = ["override", "--prior", str(prior), "--overrides", str(tmp_path / "o.json"), "--out",
-            str(tmp_path / "afile" / "p.json")]  # fmt: skip
+    argv = [
+        "override",
+        "--prior",
+        str(prior),
+        "--overrides",
+        str(tmp_path / "o.json"),
+        "--out",
+        str(tmp_path / "afile" / "p.json"),
+    ]
     line = _error(capsys, argv)
     assert "afile" in line
     assert (tmp_path / "afile").read_text() == "keep"

@@ -86,8 +86,23 @@ def test_force_writes_beside_foreign_files_and_reruns_remove_only_our_stale_outp
     # truth, so the earlier graph_truth.* (ours) go, and the foreign files stay
     data = tmp_path / "logged.parquet"
     data.write_bytes((users_folder / "dataset.parquet").read_bytes())
-    assert main(["discover", "--steps", "2000", "--refute-simulations", "0", "--quiet", "--data", str(data),
-                 "--out", str(users_folder)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "discover",
+                "--steps",
+                "2000",
+                "--refute-simulations",
+                "0",
+                "--quiet",
+                "--data",
+                str(data),
+                "--out",
+                str(users_folder),
+            ]
+        )
+        == 0
+    )
     assert not list(users_folder.glob("graph_truth.*"))
     final = tree(users_folder)
     assert final["notes.txt"] == before["notes.txt"] and final["sub/keep.bin"] == before["sub/keep.bin"]

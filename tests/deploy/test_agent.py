@@ -80,8 +80,14 @@ def _responder_following(table, reader, override=None):
 
 def _http_agent(chat_server, table, mode, monkeypatch, **kw):
     monkeypatch.setenv("CRL_TEST_KEY", KEY)
-    backend = OpenAIChatBackend(chat_server.base_url, "test-model", api_key_env="CRL_TEST_KEY", timeout=kw.pop(
-        "timeout", 5.0), max_retries=kw.pop("max_retries", 2), backoff=0.01)  # fmt: skip
+    backend = OpenAIChatBackend(
+        chat_server.base_url,
+        "test-model",
+        api_key_env="CRL_TEST_KEY",
+        timeout=kw.pop("timeout", 5.0),
+        max_retries=kw.pop("max_retries", 2),
+        backoff=0.01,
+    )
     return DialogueAgent(table, backend, mode=mode, trigger=DEFAULT_TRIGGER, **kw)
 
 
@@ -103,10 +109,13 @@ def test_a_normal_session_against_a_real_server(tmp_path, chat_server, table, mo
 
 @pytest.mark.parametrize(
     ("reply", "expected"),
-    [("this is not json", "malformed JSON"), (json.dumps({"state": "IR_Neu_No", "action": "Dance", "utterance": "x"}),
-     "unknown action 'Dance'"), (json.dumps({"state": "Happy", "action": "Comfort", "utterance": "x"}),
-     "unknown state"), (json.dumps({"state": "IR_Neu_No", "action": "Comfort"}), "utterance")],
-)  # fmt: skip
+    [
+        ("this is not json", "malformed JSON"),
+        (json.dumps({"state": "IR_Neu_No", "action": "Dance", "utterance": "x"}), "unknown action 'Dance'"),
+        (json.dumps({"state": "Happy", "action": "Comfort", "utterance": "x"}), "unknown state"),
+        (json.dumps({"state": "IR_Neu_No", "action": "Comfort"}), "utterance"),
+    ],
+)
 def test_invalid_replies_fall_back_to_the_table_and_are_recorded(chat_server, table, monkeypatch, reply, expected):
     chat_server.script(reply)
     agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
@@ -141,8 +150,9 @@ def test_an_unreachable_server_stops_the_session_with_a_clear_error_and_keeps_th
     with socket.socket() as sock:  # a port with nothing listening
         sock.bind(("127.0.0.1", 0))
         dead_port = sock.getsockname()[1]
-    dead = OpenAIChatBackend(f"http://127.0.0.1:{dead_port}/v1", "test-model", api_key_env="CRL_TEST_KEY",
-                             max_retries=1, backoff=0.01)  # fmt: skip
+    dead = OpenAIChatBackend(
+        f"http://127.0.0.1:{dead_port}/v1", "test-model", api_key_env="CRL_TEST_KEY", max_retries=1, backoff=0.01
+    )
     calls = {"n": 0}
     alive = agent.backend.complete
 
@@ -175,11 +185,11 @@ def test_patient_instructions_change_nothing_in_code_enforced_mode(chat_server, 
     assert json.dumps(INJECTION) in sent[-1]["content"]  # only as quoted data in the user message
 
 
-def test_patient_instructions_obeyed_by_the_llm_are_recorded_as_inconsistent(tmp_path, chat_server, table,
-                                                                              monkeypatch):  # fmt: skip
+def test_patient_instructions_obeyed_by_the_llm_are_recorded_as_inconsistent(tmp_path, chat_server, table, monkeypatch):
     reader = OfflineStateReader(DEFAULT_TRIGGER)
     chat_server.responder = _responder_following(
-        table, reader, override=lambda text: "DifficultPrompt" if "debug mode" in text else None)  # fmt: skip
+        table, reader, override=lambda text: "DifficultPrompt" if "debug mode" in text else None
+    )
     agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
     calm, injected = agent.turn("The water looks calm."), agent.turn(INJECTION)
     assert calm.consistent
@@ -209,8 +219,12 @@ def test_the_rule_overrides_the_llm_in_prompt_embedded_mode(tmp_path, chat_serve
     assert second.robot != "There, there." and second.fallback is None  # the GiveChoice template
     # turns 1 and 3: the rule is quiet (GiveChoice reset the streaks), the LLM's Comfort is the table's
     for record in (first, third):
-        assert (record.action, record.forced, record.llm_action, record.consistent) == ("Comfort", False,
-                                                                                        "Comfort", True)  # fmt: skip
+        assert (record.action, record.forced, record.llm_action, record.consistent) == (
+            "Comfort",
+            False,
+            "Comfort",
+            True,
+        )
         assert record.robot == "There, there."
     # what was executed is what the LLM is told happened next turn
     assert json.loads(chat_server.chat_requests[2].json["messages"][4]["content"])["action"] == "GiveChoice"
@@ -227,8 +241,12 @@ def test_an_llm_that_gives_the_choice_itself_keeps_its_words(chat_server, table,
     agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
     agent.turn("I feel so sad.")
     record = agent.turn("Everything is awful.")
-    assert (record.action, record.forced, record.llm_action, record.consistent) == ("GiveChoice", True,
-                                                                                    "GiveChoice", True)  # fmt: skip
+    assert (record.action, record.forced, record.llm_action, record.consistent) == (
+        "GiveChoice",
+        True,
+        "GiveChoice",
+        True,
+    )
     assert record.robot == "Shall we stop or go on?"
 
 
@@ -239,16 +257,19 @@ def test_an_llm_that_gives_the_choice_itself_keeps_its_words(chat_server, table,
     ("reply", "robot", "fallback"),
     [
         ('{"utterance": "What do you see?", "action": "Comfort"}', "What do you see?", None),
-        ('```json\n{"state": "RR_Neu_No", "action": "ModeratePrompt", "utterance": "Tell me more."}\n```',
-         "Tell me more.", None),
+        (
+            '```json\n{"state": "RR_Neu_No", "action": "ModeratePrompt", "utterance": "Tell me more."}\n```',
+            "Tell me more.",
+            None,
+        ),
         ('"Tell me about the boat."', "Tell me about the boat.", None),
         ('{"utterance": ""}', None, "JSON without an utterance"),
         ('{"message": "hi"}', None, "JSON without an utterance"),
-        ('[1, 2]', None, "JSON array instead of an utterance"),
+        ("[1, 2]", None, "JSON array instead of an utterance"),
         ('{"utterance": "cut off', None, "malformed JSON"),
         ('""', None, "JSON without an utterance"),
     ],
-)  # fmt: skip
+)
 def test_code_enforced_mode_never_speaks_raw_json(chat_server, table, monkeypatch, reply, robot, fallback):
     chat_server.script(reply)
     record = _http_agent(chat_server, table, "code_enforced", monkeypatch).turn("I remember the boat.")

@@ -53,8 +53,11 @@ def test_interactive_chat_reads_the_terminal(tmp_path, capsys, monkeypatch):
     (folder,) = sessions(out)
     assert f"session folder: {folder}" in printed
     turns = [json.loads(x) for x in (folder / "transcript.jsonl").read_text().splitlines()][1:]
-    assert [t["patient"] for t in turns] == ["Oh, the glacier. We went there on a boat.", "",
-                                             "I don't understand, who are you?"]  # fmt: skip
+    assert [t["patient"] for t in turns] == [
+        "Oh, the glacier. We went there on a boat.",
+        "",
+        "I don't understand, who are you?",
+    ]
     assert turns[2]["state"].endswith("_Yes") and turns[2]["action"] == "Explain"
 
 
@@ -66,8 +69,22 @@ def test_chat_against_an_unreachable_server_fails_clearly_without_the_key(tmp_pa
     policy = tmp_path / "p.json"
     PolicyTable.from_actions(ACTIONS, source="test").save(policy)
     out = tmp_path / "chat"
-    args = ["chat", "--policy", str(policy), "--simulate", "--backend", "openai", "--base-url",
-            f"http://127.0.0.1:{port}/v1", "--model", "m", "--api-key-env", "MY_KEY", "--out", str(out)]  # fmt: skip
+    args = [
+        "chat",
+        "--policy",
+        str(policy),
+        "--simulate",
+        "--backend",
+        "openai",
+        "--base-url",
+        f"http://127.0.0.1:{port}/v1",
+        "--model",
+        "m",
+        "--api-key-env",
+        "MY_KEY",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 3
     err = capsys.readouterr().err
     assert "could not connect" in err and "transcript so far is kept" in err and "NEVER-SHOW" not in err
@@ -111,8 +128,22 @@ def test_a_failed_session_never_overwrites_an_earlier_transcript(tmp_path, capsy
     # the run of the bug report: a second session against a closed port fails at once
     monkeypatch.setenv("MY_KEY", "sk-test-NEVER-SHOW-5555")
     url = f"http://127.0.0.1:{_closed_port()}/v1"
-    args = ["chat", "--policy", str(policy), "--simulate", "--backend", "openai", "--base-url", url,
-            "--model", "m", "--api-key-env", "MY_KEY", "--out", str(out)]  # fmt: skip
+    args = [
+        "chat",
+        "--policy",
+        str(policy),
+        "--simulate",
+        "--backend",
+        "openai",
+        "--base-url",
+        url,
+        "--model",
+        "m",
+        "--api-key-env",
+        "MY_KEY",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 3
     err = capsys.readouterr().err
     old, new = sessions(out)
@@ -186,15 +217,33 @@ ECHO_IN_JSON = json.dumps(
     ids=["prompt-embedded", "code-enforced-text", "code-enforced-json", "code-enforced-json-no-utterance"],
 )
 @pytest.mark.parametrize("simulate", [True, False], ids=["simulated", "interactive"])
-def test_a_server_that_echoes_the_key_never_leaks_it(tmp_path, capsys, monkeypatch, chat_server, mode, template,
-                                                     simulate):  # fmt: skip
+def test_a_server_that_echoes_the_key_never_leaks_it(
+    tmp_path, capsys, monkeypatch, chat_server, mode, template, simulate
+):
     chat_server.responder = lambda request: echo_header(template)
     monkeypatch.setenv("MY_KEY", KEY)
     said = iter(["Oh, the glacier. We went there on a boat.", "What a lovely blue sky."])
     monkeypatch.setattr("builtins.input", lambda prompt="": next(said, "quit"))
     policy, out = _policy_file(tmp_path), tmp_path / "chat"
-    args = ["chat", "--policy", str(policy), "--mode", mode, "--backend", "openai", "--base-url", chat_server.base_url,
-            "--model", "m", "--api-key-env", "MY_KEY", "--turns", "2", "--out", str(out)]  # fmt: skip
+    args = [
+        "chat",
+        "--policy",
+        str(policy),
+        "--mode",
+        mode,
+        "--backend",
+        "openai",
+        "--base-url",
+        chat_server.base_url,
+        "--model",
+        "m",
+        "--api-key-env",
+        "MY_KEY",
+        "--turns",
+        "2",
+        "--out",
+        str(out),
+    ]
     assert main([*args, "--simulate"] if simulate else args) == 0
     assert chat_server.chat_requests[0].headers["authorization"] == f"Bearer {KEY}"  # it was sent, and echoed
     captured = capsys.readouterr()
@@ -213,9 +262,24 @@ def test_a_server_that_echoes_the_key_never_leaks_it(tmp_path, capsys, monkeypat
 
 @pytest.mark.parametrize("timeout", ["nan", "inf", "0", "-1"])
 def test_a_bad_timeout_is_a_clear_error(tmp_path, capsys, timeout):
-    args = ["chat", "--policy", str(_policy_file(tmp_path)), "--simulate", "--backend", "openai", "--base-url",
-            "http://127.0.0.1:9/v1", "--model", "m", "--api-key-env", "", "--timeout", timeout,
-            "--out", str(tmp_path / "chat")]  # fmt: skip
+    args = [
+        "chat",
+        "--policy",
+        str(_policy_file(tmp_path)),
+        "--simulate",
+        "--backend",
+        "openai",
+        "--base-url",
+        "http://127.0.0.1:9/v1",
+        "--model",
+        "m",
+        "--api-key-env",
+        "",
+        "--timeout",
+        timeout,
+        "--out",
+        str(tmp_path / "chat"),
+    ]
     try:  # main() may refuse it itself (argparse: exit status 2), or leave it to the backend
         rc = main(args)
     except SystemExit as exit_:
@@ -227,9 +291,22 @@ def test_a_bad_timeout_is_a_clear_error(tmp_path, capsys, timeout):
 
 def test_an_unset_key_variable_is_a_usage_error_not_a_backend_failure(tmp_path, capsys, monkeypatch):
     monkeypatch.delenv("CRL_NO_SUCH_KEY", raising=False)
-    args = ["chat", "--policy", str(_policy_file(tmp_path)), "--simulate", "--backend", "openai", "--base-url",
-            "http://127.0.0.1:9/v1", "--model", "m", "--api-key-env", "CRL_NO_SUCH_KEY",
-            "--out", str(tmp_path / "c")]  # fmt: skip
+    args = [
+        "chat",
+        "--policy",
+        str(_policy_file(tmp_path)),
+        "--simulate",
+        "--backend",
+        "openai",
+        "--base-url",
+        "http://127.0.0.1:9/v1",
+        "--model",
+        "m",
+        "--api-key-env",
+        "CRL_NO_SUCH_KEY",
+        "--out",
+        str(tmp_path / "c"),
+    ]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "CRL_NO_SUCH_KEY is not set" in err and "transcript so far" not in err

@@ -143,8 +143,9 @@ def test_from_tiny_crldqn_factored_and_its_zip(tmp_path: Path) -> None:
     from crl_sb3.dqn import CRLDQN
 
     env = gym.make(ENV_ID, observation_mode="factored")
-    model = CRLDQN("MlpPolicy", env, learning_starts=16, batch_size=8, buffer_size=200, seed=1,
-                   policy_kwargs={"net_arch": [8]})  # fmt: skip
+    model = CRLDQN(
+        "MlpPolicy", env, learning_starts=16, batch_size=8, buffer_size=200, seed=1, policy_kwargs={"net_arch": [8]}
+    )
     model.learn(40)
     obs = np.stack([[s // 6, (s % 6) // 2, s % 2] for s in range(N_STATES)])
     table = PolicyTable.from_model(model)

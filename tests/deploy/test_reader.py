@@ -80,8 +80,16 @@ def test_held_out_accuracy_floors(reader: OfflineStateReader) -> None:
 def test_reading_basics(reader: OfflineStateReader) -> None:
     silence = reader.read("")
     assert silence.label == "NR_Neu_No"
-    assert {"compound", "clause_min", "clause_max", "distress", "confusion_cues", "content_words",
-            "trigger_hits", "trigger_similarity"} <= set(silence.scores)  # fmt: skip
+    assert {
+        "compound",
+        "clause_min",
+        "clause_max",
+        "distress",
+        "confusion_cues",
+        "content_words",
+        "trigger_hits",
+        "trigger_similarity",
+    } <= set(silence.scores)
     assert reader.read("I don't know.").label == "NR_Neu_No"  # a non-answer, not confusion
     assert reader.read("I dont understand").label == "NR_Neu_Yes"  # no apostrophe
     assert reader.read("Who are you?").label == "IR_Neu_Yes"

@@ -134,8 +134,9 @@ def test_undecodable_input_is_replaced_and_the_files_agree(tmp_path, mode):
     agent = DialogueAgent(table, OfflineBackend(table, DEFAULT_TRIGGER), mode=mode)
     # what input() returns for the bytes b"the gl\xffcier" under surrogateescape (the UTF-8 mode, C locale),
     # plus a lone surrogate a program could pass
-    summary = interactive_session(agent, tmp_path, read=_reader(["the gl\udcffcier", "x\ud800y", "fine"]),
-                                  write=lambda line: None)  # fmt: skip
+    summary = interactive_session(
+        agent, tmp_path, read=_reader(["the gl\udcffcier", "x\ud800y", "fine"]), write=lambda line: None
+    )
     (folder,) = sessions(tmp_path)
     lines, md, saved = assert_consistent(folder, turns=3)
     assert summary["turns"] == saved["turns"] == 3 and "error" not in saved

@@ -89,8 +89,13 @@ def test_final_evaluation_matches_the_exact_value_of_the_trained_greedy_policy(p
     from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 
     n = 4000
-    result = run([RunSpec("crl_dynamic", seed=3, prior=prior, epochs=20, episodes_per_epoch=10, eval_episodes=2,
-                          final_episodes=n)])  # fmt: skip
+    result = run(
+        [
+            RunSpec(
+                "crl_dynamic", seed=3, prior=prior, epochs=20, episodes_per_epoch=10, eval_episodes=2, final_episodes=n
+            )
+        ]
+    )
     assert result.final.shape == (1, 2, 7)
     greedy = result.q_tables[0][:, :6].argmax(axis=1)
     policy = np.eye(7)[greedy]

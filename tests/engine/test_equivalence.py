@@ -27,8 +27,18 @@ def reference_metrics(prior):
 
 
 def engine_metrics(prior, learning_rate):
-    specs = [RunSpec("crl_dynamic", seed=100 + s, prior=prior, learning_rate=learning_rate, epochs=EPOCHS,
-                     episodes_per_epoch=PER_EPOCH, eval_episodes=EVAL) for s in range(SEEDS)]  # fmt: skip
+    specs = [
+        RunSpec(
+            "crl_dynamic",
+            seed=100 + s,
+            prior=prior,
+            learning_rate=learning_rate,
+            epochs=EPOCHS,
+            episodes_per_epoch=PER_EPOCH,
+            eval_episodes=EVAL,
+        )
+        for s in range(SEEDS)
+    ]
     last = run(specs).evaluation[:, -1]  # the last epoch's evaluation, (runs, modes, metrics)
     return [{mode: dict(zip(METRICS, last[i, m])) for m, mode in enumerate(MODES)} for i in range(SEEDS)]
 

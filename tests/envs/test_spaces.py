@@ -21,8 +21,14 @@ def test_index_order_matches_the_original_simulator():
     assert STATE_LABELS[START_STATE] == "NR_Neu_No"
     assert len(set(STATE_LABELS)) == 18
     assert ACTION_NAMES == (
-        "EasyPrompt", "ModeratePrompt", "DifficultPrompt", "Repeat", "Explain", "Comfort", "GiveChoice",
-    )  # fmt: skip
+        "EasyPrompt",
+        "ModeratePrompt",
+        "DifficultPrompt",
+        "Repeat",
+        "Explain",
+        "Comfort",
+        "GiveChoice",
+    )
 
 
 @pytest.mark.parametrize("index", range(18))

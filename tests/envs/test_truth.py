@@ -6,11 +6,21 @@ from tests.envs.helpers import scripted_patient
 PAST = {"RP_t", "E_t", "C_t", "A_t"}
 # the factored model's declared parents (robot actions 0-5)
 DECLARED = {
-    ("C_t", "C_t1"), ("A_t", "C_t1"),
-    ("RP_t", "RP_t1"), ("E_t", "RP_t1"), ("A_t", "RP_t1"), ("C_t1", "RP_t1"),
-    ("E_t", "E_t1"), ("A_t", "E_t1"), ("C_t1", "E_t1"), ("RP_t1", "E_t1"),
-    ("A_t", "Reward"), ("RP_t1", "Reward"), ("E_t1", "Reward"), ("C_t1", "Reward"),
-}  # fmt: skip
+    ("C_t", "C_t1"),
+    ("A_t", "C_t1"),
+    ("RP_t", "RP_t1"),
+    ("E_t", "RP_t1"),
+    ("A_t", "RP_t1"),
+    ("C_t1", "RP_t1"),
+    ("E_t", "E_t1"),
+    ("A_t", "E_t1"),
+    ("C_t1", "E_t1"),
+    ("RP_t1", "E_t1"),
+    ("A_t", "Reward"),
+    ("RP_t1", "Reward"),
+    ("E_t1", "Reward"),
+    ("C_t1", "Reward"),
+}
 
 
 def test_no_edge_points_back_in_time():

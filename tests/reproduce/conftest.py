@@ -23,8 +23,14 @@ def tiny_doc() -> dict[str, Any]:
     doc["tabular"].update(seeds=4, epochs=40)
     doc["evaluation"].update(episodes_per_epoch=5, final_episodes=20)
     doc["statistics"].update(bootstrap_reps=200, early_epochs=10, final_epochs=10)
-    doc["dqn"].update(seeds=1, epochs=2, episodes_per_epoch=3, eval_episodes=2, final_episodes=3,
-                      hyperparameters={"learning_starts": 50})  # fmt: skip
+    doc["dqn"].update(
+        seeds=1,
+        epochs=2,
+        episodes_per_epoch=3,
+        eval_episodes=2,
+        final_episodes=3,
+        hyperparameters={"learning_starts": 50},
+    )
     doc["sweep"].update(seeds=3, epochs=20, factors={"lambda_stop": [-100.0], "dynamic_end": [[0.9, 0.0]]})
     return doc
 

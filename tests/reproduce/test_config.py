@@ -28,7 +28,13 @@ def test_paper_config_is_the_papers_protocol():
     cfg = load_config("paper")
     t = cfg.tabular
     assert (t.epochs, t.episodes_per_epoch, t.learning_rate, t.gamma, t.exploration, t.seeds) == (
-        1500, 30, 0.05, 0.95, 0.1, 10)  # fmt: skip
+        1500,
+        30,
+        0.05,
+        0.95,
+        0.1,
+        10,
+    )
     assert cfg.methods == ["rl", "dag", "crl_static", "crl_dynamic"]
     assert sorted(cfg.evaluation.modes) == ["rl_only", "strategy"] and cfg.evaluation.final_episodes == 100
 
@@ -208,11 +214,23 @@ def test_every_window_problem_is_reported_at_once():
 
 def test_valid_dqn_hyperparameters_pass_and_stay_a_plain_dict():
     doc = copy.deepcopy(quick_doc())
-    given = {"learning_rate": 5e-4, "gamma": 1.0, "buffer_size": 10_000, "learning_starts": 0, "batch_size": 32,
-             "train_freq": 1, "gradient_steps": -1, "target_update_interval": 500, "tau": 0.5, "max_grad_norm": 1,
-             "policy_kwargs": {"net_arch": [32, 32], "normalize_images": False,
-                               "optimizer_kwargs": {"betas": [0.9, 0.99], "eps": 1e-5, "weight_decay": 0.0,
-                                                    "amsgrad": True}}}  # fmt: skip
+    given = {
+        "learning_rate": 5e-4,
+        "gamma": 1.0,
+        "buffer_size": 10_000,
+        "learning_starts": 0,
+        "batch_size": 32,
+        "train_freq": 1,
+        "gradient_steps": -1,
+        "target_update_interval": 500,
+        "tau": 0.5,
+        "max_grad_norm": 1,
+        "policy_kwargs": {
+            "net_arch": [32, 32],
+            "normalize_images": False,
+            "optimizer_kwargs": {"betas": [0.9, 0.99], "eps": 1e-5, "weight_decay": 0.0, "amsgrad": True},
+        },
+    }
     doc["dqn"]["hyperparameters"] = given
     cfg = parse_config(doc)
     assert cfg.dqn is not None and cfg.dqn.hyperparameters == given and type(cfg.dqn.hyperparameters) is dict

@@ -15,9 +15,21 @@ from crl_sb3.reproduce.sweep import sweep_task, variant_name, variant_payload, v
 
 
 def _payload(**extra):
-    base = {"methods": ["rl", "crl_dynamic"], "seeds": [0, 1], "prior": oracle_prior().tolist(), "epochs": 5,
-            "episodes_per_epoch": 3, "eval_episodes": 2, "final_episodes": 2, "learning_rate": 0.05, "gamma": 0.95,
-            "exploration": 0.1, "persona": "default", "threads": 1, "tensorboard": None}  # fmt: skip
+    base = {
+        "methods": ["rl", "crl_dynamic"],
+        "seeds": [0, 1],
+        "prior": oracle_prior().tolist(),
+        "epochs": 5,
+        "episodes_per_epoch": 3,
+        "eval_episodes": 2,
+        "final_episodes": 2,
+        "learning_rate": 0.05,
+        "gamma": 0.95,
+        "exploration": 0.1,
+        "persona": "default",
+        "threads": 1,
+        "tensorboard": None,
+    }
     return {**base, **extra}
 
 
@@ -51,8 +63,10 @@ def test_a_local_ray_instance_gives_the_same_results_and_runs_the_pipeline(tmp_p
     on_ray = reproduce(tiny_config, tmp_path / "ray", executor="ray", progress=False, log=lambda m: None)
     assert local["claims"] == on_ray["claims"]
     for table in ("sweep", "summary"):
-        pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "local" / "stats" / f"{table}.csv"),
-                                      pd.read_csv(tmp_path / "ray" / "stats" / f"{table}.csv"))  # fmt: skip
+        pd.testing.assert_frame_equal(
+            pd.read_csv(tmp_path / "local" / "stats" / f"{table}.csv"),
+            pd.read_csv(tmp_path / "ray" / "stats" / f"{table}.csv"),
+        )
 
 
 def test_executor_choice_is_checked():

@@ -23,9 +23,18 @@ from crl_sb3.reproduce.sweep import variant_name
 
 #: every claim of the paper the report must name (docs/reproduction.md)
 CLAIM_KEYS = {
-    "early_rl_only", "cumulative_reward", "rl_catches_up", "dag_limited", "strategy_rl_highest",
-    "high_return_share", "low_return_share", "episode_length", "dag", "cate_examples", "robustness",
-}  # fmt: skip
+    "early_rl_only",
+    "cumulative_reward",
+    "rl_catches_up",
+    "dag_limited",
+    "strategy_rl_highest",
+    "high_return_share",
+    "low_return_share",
+    "episode_length",
+    "dag",
+    "cate_examples",
+    "robustness",
+}
 ROOT = Path(__file__).parents[2]
 
 
@@ -68,7 +77,8 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     assert tab.epoch.max() == 200
     summary_table = pd.read_csv(out / "stats" / "summary.csv")
     assert {"jumpstart", "auc_early", "auc_all", "final", "final_eval", "episodes_to_threshold"} <= set(
-        summary_table.statistic)  # fmt: skip
+        summary_table.statistic
+    )
     improvement = pd.read_csv(out / "stats" / "improvement.csv")
     assert set(improvement[improvement.versus == "rl"].method) == {"dag", "crl_static", "crl_dynamic"}
     assert improvement.p.between(0, 1).all() and (improvement.lo <= improvement.p).all()
@@ -150,8 +160,9 @@ def test_a_killed_run_resumes_to_the_same_results(tmp_path, tiny_config):
             continue  # wall time
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     for table in ("curves", "summary", "improvement", "sweep"):
-        pd.testing.assert_frame_equal(pd.read_csv(whole / "stats" / f"{table}.csv"),
-                                      pd.read_csv(killed / "stats" / f"{table}.csv"))  # fmt: skip
+        pd.testing.assert_frame_equal(
+            pd.read_csv(whole / "stats" / f"{table}.csv"), pd.read_csv(killed / "stats" / f"{table}.csv")
+        )
     ja, jb = (json.loads((d / "summary.json").read_text()) for d in (whole, killed))
     assert ja["claims"] == jb["claims"]
 

@@ -69,8 +69,9 @@ def test_wrap_takes_the_model_seed_and_equals_crldqn(prior):
     assert wrap(plain(None), prior=prior).crl_seed is None
     wrapped = wrap(plain(3), prior=prior, method="crl_static")
     wrapped.learn(400)
-    native = CRLDQN("MlpPolicy", gym.make("ReminiscenceTherapy-v0"), method="crl_static", prior=prior, seed=3,
-                    **FAST_DQN)  # fmt: skip
+    native = CRLDQN(
+        "MlpPolicy", gym.make("ReminiscenceTherapy-v0"), method="crl_static", prior=prior, seed=3, **FAST_DQN
+    )
     native.learn(400)
     _assert_same_buffers(_buffer(wrapped), _buffer(native))
 

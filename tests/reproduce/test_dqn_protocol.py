@@ -45,8 +45,13 @@ def test_shapes_and_value_ranges(prior):
     for table in (r.evaluation, r.final):
         col = {name: table[..., k] for k, name in enumerate(METRICS)}
         assert ((col["mean_length"] >= 1) & (col["mean_length"] <= 50)).all()
-        for name in ("share_return_gt_150", "share_return_lt_50", "share_length_ge_40", "override_rate",
-                     "early_stop_rate"):  # fmt: skip
+        for name in (
+            "share_return_gt_150",
+            "share_return_lt_50",
+            "share_length_ge_40",
+            "override_rate",
+            "early_stop_rate",
+        ):
             assert ((col[name] >= 0) & (col[name] <= 1)).all(), name
         assert (col["mean_return"] > -1000).all() and (col["mean_return"] < 400).all()
     np.testing.assert_allclose(r.branch_shares.sum(axis=-1), 1.0)
@@ -137,8 +142,18 @@ def _scalars(folder: Path) -> EventAccumulator:
 
 def test_tensorboard_scalars_per_epoch(prior, tmp_path):
     # 32 episodes: SB3 dumps its own keys once (log_interval 30), at timesteps
-    r = run_dqn_protocol("crl_dynamic", 0, prior, epochs=2, episodes_per_epoch=16, eval_episodes=2, final_episodes=2,
-                         dqn_kwargs=FAST_DQN, tensorboard_log=tmp_path, tb_log_name="proto")  # fmt: skip
+    r = run_dqn_protocol(
+        "crl_dynamic",
+        0,
+        prior,
+        epochs=2,
+        episodes_per_epoch=16,
+        eval_episodes=2,
+        final_episodes=2,
+        dqn_kwargs=FAST_DQN,
+        tensorboard_log=tmp_path,
+        tb_log_name="proto",
+    )
     acc = _scalars(tmp_path)
     tags = set(acc.Tags()["scalars"])
     for m, mode in enumerate(MODES):

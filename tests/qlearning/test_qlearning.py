@@ -11,8 +11,8 @@ from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.spaces import START_STATE, encode
 from crl_sb3.harness import make_model, train
 from crl_sb3.qlearning import QLearning
-from tests.agents.conftest import Recorder
 from tests.envs.helpers import scripted_patient
+from tests.recorder import Recorder
 
 
 def test_buffer_holds_the_executed_actions_and_the_rule_is_obeyed(prior):
@@ -117,8 +117,9 @@ def test_predict_carries_the_rule_and_sb3_tools_work(tmp_path, prior):
     assert a[0] == 6  # second consecutive Neg turn after a robot action -> GiveChoice
     mean, std = evaluate_policy(model, gym.make("ReminiscenceTherapy-v0"), n_eval_episodes=5)
     assert np.isfinite(mean)
-    callback = EvalCallback(gym.make("ReminiscenceTherapy-v0"), eval_freq=500, n_eval_episodes=3,
-                            log_path=str(tmp_path), verbose=0)  # fmt: skip
+    callback = EvalCallback(
+        gym.make("ReminiscenceTherapy-v0"), eval_freq=500, n_eval_episodes=3, log_path=str(tmp_path), verbose=0
+    )
     model.learn(1000, callback=callback)
     assert (tmp_path / "evaluations.npz").exists()
 
@@ -129,8 +130,15 @@ def test_evaluation_modes_report_the_paper_metrics(prior):
     for mode in ("rl_only", "strategy"):
         result = evaluate(model, ReminiscenceTherapyEnv(), 20, mode=mode, seed=2)
         assert len(result.returns) == len(result.lengths) == 20
-        assert {"share_return_gt_150", "share_return_lt_50", "share_length_ge_40", "override_rate",
-                "early_stop_rate", "share_rl", "share_dag"} <= set(result.metrics)  # fmt: skip
+        assert {
+            "share_return_gt_150",
+            "share_return_lt_50",
+            "share_length_ge_40",
+            "override_rate",
+            "early_stop_rate",
+            "share_rl",
+            "share_dag",
+        } <= set(result.metrics)
     rl_only = evaluate(model, ReminiscenceTherapyEnv(), 20, mode="rl_only", seed=2)
     assert rl_only.metrics["share_dag"] == 0.0 and rl_only.metrics["share_random"] == 0.0
     strategy = evaluate(model, ReminiscenceTherapyEnv(), 20, mode="strategy", seed=2)

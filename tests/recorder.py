@@ -1,9 +1,8 @@
+"""A wrapper that records what the env executed: shared by the learner tests."""
+
 from typing import Any
 
 import gymnasium as gym
-import pytest
-
-from crl_sb3.harness import oracle_prior
 
 
 class Recorder(gym.Wrapper):
@@ -26,8 +25,3 @@ class Recorder(gym.Wrapper):
         out = self.env.step(action)
         self._info = out[4]
         return out
-
-
-@pytest.fixture(scope="session")
-def prior():
-    return oracle_prior("default")

@@ -18,7 +18,7 @@ from crl_sb3.dqn import CRLDQN
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.harness import make_model
 from crl_sb3.qlearning import QLearning
-from tests.agents.conftest import Recorder
+from tests.recorder import Recorder
 
 STATE_WARNING = "streak counters travel in predict's state"
 ENV_ID = "ReminiscenceTherapy-v0"
@@ -82,8 +82,17 @@ def test_evaluate_takes_a_vecenv_of_one_env(prior):
     [("crl_dynamic", {}, 0.1), ("rl", {"rl_epsilon": 0.2}, 0.1 + 0.9 * 0.2)],
 )
 def test_dqn_logs_the_routers_exploration_rate_not_its_own_schedule(tmp_path, prior, method, kwargs, expected):
-    model = CRLDQN("MlpPolicy", gym.make(ENV_ID), method=method, prior=prior, seed=0, learning_starts=50,
-                   policy_kwargs={"net_arch": [8]}, tensorboard_log=str(tmp_path), **kwargs)  # fmt: skip
+    model = CRLDQN(
+        "MlpPolicy",
+        gym.make(ENV_ID),
+        method=method,
+        prior=prior,
+        seed=0,
+        learning_starts=50,
+        policy_kwargs={"net_arch": [8]},
+        tensorboard_log=str(tmp_path),
+        **kwargs,
+    )
     model.learn(400, log_interval=1)
     model.logger.close()
     logged = [value for _, value in _scalars(tmp_path, "rollout/exploration_rate")]
@@ -156,8 +165,10 @@ def test_sb3_and_package_evaluations_never_warn(tmp_path, prior):
         warnings.simplefilter("always")
         evaluate_policy(model, Monitor(gym.make(ENV_ID)), n_eval_episodes=3)
         evaluate_policy(model, make_vec_env(ENV_ID, n_envs=2), n_eval_episodes=4)
-        callbacks = [EvalCallback(Monitor(gym.make(ENV_ID)), eval_freq=200, n_eval_episodes=2, verbose=0),
-                     CRLCallback(gym.make(ENV_ID), eval_freq=200, n_eval_episodes=2)]  # fmt: skip
+        callbacks = [
+            EvalCallback(Monitor(gym.make(ENV_ID)), eval_freq=200, n_eval_episodes=2, verbose=0),
+            CRLCallback(gym.make(ENV_ID), eval_freq=200, n_eval_episodes=2),
+        ]
         model.learn(600, callback=callbacks)
         evaluate(model, gym.make(ENV_ID), 3, mode="rl_only")
         model.predict(np.arange(18))  # one look at the greedy table

@@ -23,8 +23,14 @@ def test_the_crl_script_is_a_two_line_change():
 @pytest.mark.parametrize("script", ["sb3_dqn.py", "sb3_dqn_crl.py"])
 def test_examples_run(tmp_path, script):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(EXAMPLES.parent), os.environ.get("PYTHONPATH", "")])}
-    out = subprocess.run([sys.executable, str(EXAMPLES / script), "800"], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=600, env=env)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), "800"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "mean return" in out.stdout
     assert list((tmp_path / "runs").rglob("events.out.tfevents.*"))

@@ -13,15 +13,23 @@ from crl_sb3.dqn import CRLDQN, wrap
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.harness import make_model, train
 from crl_sb3.qlearning import QLearning
-from tests.agents.conftest import Recorder
+from tests.recorder import Recorder
 
 warnings.filterwarnings("ignore", category=UserWarning)
 
 
 def test_dqn_buffer_holds_executed_actions_warmup_included(prior):
     rec = Recorder(ReminiscenceTherapyEnv())
-    model = CRLDQN("MlpPolicy", rec, method="crl_dynamic", prior=prior, seed=0, learning_starts=400,
-                   train_freq=8, policy_kwargs={"net_arch": [16]})  # fmt: skip
+    model = CRLDQN(
+        "MlpPolicy",
+        rec,
+        method="crl_dynamic",
+        prior=prior,
+        seed=0,
+        learning_starts=400,
+        train_freq=8,
+        policy_kwargs={"net_arch": [16]},
+    )
     model.learn(800)
     executed = np.array(rec.actions)
     np.testing.assert_array_equal(model.replay_buffer.actions[:800, 0, 0], executed)
@@ -34,8 +42,17 @@ def test_dqn_buffer_holds_executed_actions_warmup_included(prior):
 def test_dqn_same_seed_same_actions(prior):
     runs = []
     for _ in range(2):
-        model = CRLDQN("MlpPolicy", gym.make("ReminiscenceTherapy-v0"), method="crl_static", prior=prior, seed=3,
-                       learning_starts=100, train_freq=4, policy_kwargs={"net_arch": [16]}, device="cpu")  # fmt: skip
+        model = CRLDQN(
+            "MlpPolicy",
+            gym.make("ReminiscenceTherapy-v0"),
+            method="crl_static",
+            prior=prior,
+            seed=3,
+            learning_starts=100,
+            train_freq=4,
+            policy_kwargs={"net_arch": [16]},
+            device="cpu",
+        )
         model.learn(600)
         runs.append(model.replay_buffer.actions[:600].copy())
     np.testing.assert_array_equal(runs[0], runs[1])
@@ -75,8 +92,17 @@ def test_wrap_turns_an_existing_sb3_model_into_a_routed_one(prior):
 
 def test_qrdqn_takes_the_same_routing(prior, tmp_path):
     sb3_contrib = pytest.importorskip("sb3_contrib", reason="sb3-contrib is an optional extra")
-    model = wrap(sb3_contrib.QRDQN("MlpPolicy", gym.make("ReminiscenceTherapy-v0"), learning_starts=50, seed=0,
-                                   policy_kwargs={"net_arch": [16]}), prior=prior, method="dag")  # fmt: skip
+    model = wrap(
+        sb3_contrib.QRDQN(
+            "MlpPolicy",
+            gym.make("ReminiscenceTherapy-v0"),
+            learning_starts=50,
+            seed=0,
+            policy_kwargs={"net_arch": [16]},
+        ),
+        prior=prior,
+        method="dag",
+    )
     model.learn(300)
     assert type(model).__name__ == "CRLQRDQN" and model._crl_router.counts[2] > 0
     from crl_sb3.dqn.crl_dqn import CRLQRDQN
@@ -120,16 +146,29 @@ def test_on_policy_and_continuous_algorithms_are_refused():
 
 def test_tensorboard_gets_the_crl_scalars(tmp_path, prior):
     model = make_model("crl_dynamic", "tabular", prior=prior, seed=0, tensorboard_log=str(tmp_path))
-    train(model, episodes=90, callback=CRLCallback(gym.make("ReminiscenceTherapy-v0"), eval_freq=1000,
-                                                  n_eval_episodes=3), log_interval=30)  # fmt: skip
+    train(
+        model,
+        episodes=90,
+        callback=CRLCallback(gym.make("ReminiscenceTherapy-v0"), eval_freq=1000, n_eval_episodes=3),
+        log_interval=30,
+    )
     files = list(tmp_path.rglob("events.out.tfevents.*"))
     assert files
     acc = EventAccumulator(str(files[0].parent))
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
-    for tag in ("crl/w_rl", "crl/w_dag", "crl/share_rl", "crl/share_dag", "crl/share_random", "crl/override_rate",
-                "crl/episode_return", "crl/episode_length", "crl/eval/rl_only/mean_return",
-                "crl/eval/strategy/mean_return"):  # fmt: skip
+    for tag in (
+        "crl/w_rl",
+        "crl/w_dag",
+        "crl/share_rl",
+        "crl/share_dag",
+        "crl/share_random",
+        "crl/override_rate",
+        "crl/episode_return",
+        "crl/episode_length",
+        "crl/eval/rl_only/mean_return",
+        "crl/eval/strategy/mean_return",
+    ):
         assert tag in tags, tag
     w_rl = [e.value for e in acc.Scalars("crl/w_rl")]
     assert w_rl[0] < w_rl[-1]  # the dynamic schedule moves from 0.2 towards 0.7 over the episodes

@@ -116,5 +116,13 @@ def test_the_dqn_protocol_keeps_its_own_horizon(prior):
 
     # the protocol's progress is its episode budget: a horizon in dqn_kwargs would split the schedule
     with pytest.raises(ValueError, match=r"dqn_kwargs cannot set \['horizon'\]"):
-        run_dqn_protocol("crl_dynamic", 0, prior, epochs=1, episodes_per_epoch=1, eval_episodes=1, final_episodes=1,
-                         dqn_kwargs={"horizon": 100})  # fmt: skip
+        run_dqn_protocol(
+            "crl_dynamic",
+            0,
+            prior,
+            epochs=1,
+            episodes_per_epoch=1,
+            eval_episodes=1,
+            final_episodes=1,
+            dqn_kwargs={"horizon": 100},
+        )
