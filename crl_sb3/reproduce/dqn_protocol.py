@@ -6,7 +6,7 @@ evaluation after every epoch, and a final evaluation.
 engine), and after each epoch evaluates the current policy with
 [`evaluate`][crl_sb3.common.evaluation.evaluate] in both modes (``rl_only``; ``strategy`` at the
 progress reached) on a separate eval env. Its ``evaluation`` array has the engine's layout
-([`MODES`][crl_sb3.engine.engine.MODES] x [`METRICS`][crl_sb3.engine.engine.METRICS]), so DQN and
+([`MODES`][crl_sb3.envs.metrics.MODES] x [`METRICS`][crl_sb3.envs.metrics.METRICS]), so DQN and
 tabular curves go through the same analysis code.
 """
 

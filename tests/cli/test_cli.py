@@ -112,3 +112,20 @@ def test_a_missing_optional_dependency_names_the_extra_to_install(capsys, monkey
     assert main(["chat", "--simulate", "--policy", "missing.json"]) == 2
     err = capsys.readouterr().err
     assert "`crl-sb3 chat` needs 'vaderSentiment'" in err and "pip install 'crl-sb3[deploy,engine]'" in err
+
+
+def test_policy_and_chat_work_without_the_causal_extra(tmp_path):
+    # a fresh interpreter in which the causal stack cannot be imported, as without crl-sb3[causal]
+    code = f"""
+import sys
+for m in ("pandas", "dowhy", "causallearn", "lingam", "econml", "sklearn", "pyarrow"):
+    sys.modules[m] = None
+from crl_sb3.cli import main
+assert main(["policy", "--out", {str(tmp_path / "p.json")!r}]) == 0
+assert main(["chat", "--simulate", "--policy", {str(tmp_path / "p.json")!r}, "--turns", "3",
+             "--out", {str(tmp_path / "chat")!r}]) == 0
+assert not [m for m in sys.modules if m.startswith("crl_sb3.causal")]
+"""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "policy table:" in result.stdout and "3 turns" in result.stdout
