@@ -104,6 +104,29 @@ class OutputFolder:
         return Path(name).parts[0] in self.foreign if name else False
 
 
+#: what the ``summary.json`` of each command's folder holds (how a folder from before the manifest
+#: is recognised as crl-sb3's)
+_LEGACY_SUMMARIES = {
+    "reproduce": {"config", "fingerprint", "claims", "timings_s"},
+    "discover": {"rows", "dataset_sha256", "scores", "suggestions"},
+    "chat": {"turns", "consistency_rate", "give_choice_overrides"},
+}
+
+
+def _legacy_owner(root: Path) -> str | None:
+    """The command that wrote ``root`` before folders carried a manifest (``None``: not ours)."""
+    try:
+        doc = json.loads((root / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict):
+        return None
+    for command, keys in _LEGACY_SUMMARIES.items():
+        if keys <= doc.keys() and (command != "chat" or (root / "transcript.jsonl").is_file()):
+            return command
+    return None
+
+
 def check_output_dir(
     path: str | os.PathLike[str],
     command: str,
@@ -127,6 +150,9 @@ def check_output_dir(
     if root.exists() and not root.is_dir():
         raise OutputError(f"{what} {path}: is a file, not a folder; give a folder (new or written by crl-sb3)")
     manifest = _read_manifest(root) if root.is_dir() else None
+    if manifest is None and root.is_dir() and (legacy := _legacy_owner(root)) is not None:
+        # written by crl-sb3 before folders carried a manifest: ours, with nothing recorded as foreign
+        manifest = {"tool": "crl-sb3", "command": legacy, "foreign": [], "files": []}
     folder = OutputFolder(root, command)
     if manifest is not None:
         owner = manifest.get("command")

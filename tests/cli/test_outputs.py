@@ -215,3 +215,31 @@ def test_train_tensorboard_runs_get_new_folders_never_appended(tmp_path):
     runs = sorted(p.name for p in logs.iterdir())
     assert runs == ["crl_dynamic_engine_seed0_1", "crl_dynamic_engine_seed0_2"]
     assert all(len(list((logs / r).iterdir())) == 1 for r in runs)  # one event file each
+
+
+def test_a_folder_written_before_the_manifest_is_recognised_as_ours(tmp_path, capsys):
+    # discover: a review folder of an earlier version (no manifest) is reused without --force
+    out = tmp_path / "old_review"
+    assert main(["discover", *FAST, "--out", str(out)]) == 0
+    (out / MANIFEST).unlink()
+    (out / "notes.txt").write_text("the clinician's notes\n")
+    assert main(["discover", *FAST, "--out", str(out)]) == 0
+    assert (out / "notes.txt").read_text() == "the clinician's notes\n"
+    # chat: the single-session layout of an earlier version; its files are never touched
+    old_chat = tmp_path / "old_chat"
+    old_chat.mkdir()
+    (old_chat / "transcript.jsonl").write_text('{"type": "session"}\n')
+    (old_chat / "summary.json").write_text('{"turns": 0, "consistency_rate": null, "give_choice_overrides": 0}\n')
+    before = tree(old_chat)
+    assert check_output_dir(old_chat, "chat").command == "chat"
+    # reproduce: recognised by its summary; a summary.json of something else is not ours
+    old_run = tmp_path / "old_run"
+    old_run.mkdir()
+    (old_run / "summary.json").write_text('{"config": "quick", "fingerprint": "x", "claims": [], "timings_s": {}}')
+    assert check_output_dir(old_run, "reproduce").foreign == []
+    with pytest.raises(OutputError, match="is a crl-sb3 `reproduce` folder, not a `discover` one"):
+        check_output_dir(old_run, "discover")
+    (old_run / "summary.json").write_text('{"config": "mine"}')
+    with pytest.raises(OutputError, match="crl-sb3 did not write"):
+        check_output_dir(old_run, "reproduce")
+    assert tree(old_chat) == before
