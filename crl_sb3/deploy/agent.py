@@ -121,11 +121,19 @@ class DialogueAgent:
         self.system_prompt = build_system_prompt(self.table, self.trigger, self.mode)
         self._rng = np.random.default_rng(self.seed)
         self._neg = self._conf = 0
+        # the rule's streaks over the code reader's states too: in prompt-embedded mode the LLM
+        # reports the state, and an LLM that misreads a distressed patient must not switch the rule off
+        self._read_neg = self._read_conf = 0
         self._last_action: str | None = None
 
     # ------------------------------------------------------------------ the rule and the table
     def _streaks_after(self, state: str) -> tuple[int, int]:
         return streaks_after(self._neg, self._conf, self._last_action, state)
+
+    def _reader_fires(self, read_state: str) -> bool:
+        """Whether the rule fires on the streaks of the code reader's states (``read_state`` this turn)."""
+        neg, conf = streaks_after(self._read_neg, self._read_conf, self._last_action, read_state)
+        return self.rule is not None and self.rule.fires(neg, conf)
 
     def table_action(self, state: str) -> tuple[str, bool]:
         """The table's action in ``state`` this turn, and whether the GiveChoice rule forced it."""
@@ -168,6 +176,8 @@ class DialogueAgent:
             else:
                 state, llm_action = reply.state, reply.action
                 table_action, forced = self.table_action(state)
+                if not forced and self._reader_fires(reading.label):  # the code's reading calls for it
+                    table_action, forced = Action.GiveChoice.name, True
                 if forced and llm_action != Action.GiveChoice.name:
                     # the safety rule is code's, in every mode: the LLM's other action is not executed,
                     # and its words (written for that action) are not said
@@ -189,6 +199,8 @@ class DialogueAgent:
             llm_action=llm_action,
         )
         self._neg, self._conf = self._streaks_after(state)
+        read = streaks_after(self._read_neg, self._read_conf, self._last_action, reading.label)
+        self._read_neg, self._read_conf = read
         self._last_action = action  # the next state's streaks start from it (GiveChoice resets them)
         self.history.append(record)
         return record

@@ -322,3 +322,17 @@ def test_a_bad_seed_is_a_clear_error(table, seed):
         DialogueAgent(table, _EchoBackend("hi"), seed=seed)
     with pytest.raises(ValueError, match="seed must be a non-negative integer"):
         OfflineBackend(table, DEFAULT_TRIGGER, seed=seed)
+
+
+def test_an_llm_that_misreads_distress_cannot_switch_the_rule_off(chat_server, table, monkeypatch):
+    # the LLM calls every turn neutral; the code's reader sees two negative turns in a row
+    chat_server.responder = _always("ModeratePrompt", "What else do you see?", state="RR_Neu_No")
+    agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
+    first = agent.turn("I feel so sad.")
+    second = agent.turn("Everything is awful.")
+    assert first.reading["state"].split("_")[1] == "Neg" and second.reading["state"].split("_")[1] == "Neg"
+    assert (first.action, first.forced) == ("ModeratePrompt", False)
+    assert (second.action, second.forced, second.llm_action) == ("GiveChoice", True, "ModeratePrompt")
+    assert second.state == "RR_Neu_No" and not second.consistent  # the LLM's reading is recorded as given
+    # GiveChoice reset both streaks: the next negative turn alone does not fire
+    assert agent.turn("I am still sad.").forced is False
