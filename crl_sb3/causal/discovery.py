@@ -36,7 +36,7 @@ def discovery_rows(df: pd.DataFrame, rows: Rows = "unforced") -> pd.DataFrame:
         if clean[col].nunique() < 2:
             what = "a single action" if col == "A_t" else "a constant column"
             raise DatasetError(
-                f"{what}: {col!r} takes the single value {clean[col].iloc[0]!r}; nothing can be learned about it"
+                f"{what}: {col!r} takes the single value {clean[col].iloc[0].item()!r}; nothing can be learned about it"
             )
     return clean
 

@@ -61,3 +61,11 @@ def test_pc_finds_the_action_effects_on_a_small_sample():
     graph = discover_pc(small)
     assert {"RP_t1", "E_t1", "C_t1"} <= {t for s, t in graph.directed() if s == "A_t"}
     assert np.isclose(graph.info["alpha"], 0.01)
+
+
+def test_a_single_action_is_named_plainly():
+    df = collect_transitions(2000, 0)
+    df["A_t"] = 0
+    with pytest.raises(DatasetError, match=r"'A_t' takes the single value 0; nothing can be learned") as err:
+        discover_pc(df)
+    assert "np." not in str(err.value)
