@@ -23,10 +23,12 @@ folder, a missing file, bytes that are not UTF-8 text, and a JSON object with a 
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import secrets
 import shutil
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -262,6 +264,29 @@ def read_json_file(path: str | os.PathLike[str], expected: str, error: type[Valu
         raise error(f"{path}: {exc}") from None
     except json.JSONDecodeError as exc:
         raise error(f"{path}: not valid JSON ({exc})") from None
+
+
+def read_saved_model_data(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any] | None:
+    """The ``data`` JSON of a saved Stable-Baselines3 ``.zip`` (what class, policy and attributes it
+    holds), or ``None`` when it is not one. A path without ``.zip`` finds the file SB3 would; a file
+    object is read and put back at its position."""
+    try:
+        if isinstance(path, (str, os.PathLike)):
+            target = os.fspath(path)
+            if not os.path.exists(target) and os.path.exists(target + ".zip"):
+                target += ".zip"  # SB3 accepts the name without its suffix
+            with zipfile.ZipFile(target) as archive:
+                data = json.loads(archive.read("data"))
+        else:  # a file object: read, then put the position back for SB3
+            start = path.tell()
+            try:
+                with zipfile.ZipFile(path) as archive:
+                    data = json.loads(archive.read("data"))
+            finally:
+                path.seek(start)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, AttributeError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def _jsonable(value: Any) -> Any:

@@ -24,14 +24,13 @@ import json
 import math
 import os
 import sys
-import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
-from crl_sb3._io import atomic_write, json_kind
+from crl_sb3._io import atomic_write, json_kind, read_saved_model_data
 from crl_sb3._outdir import check_output_dir, check_output_file
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import METHODS, get_method
@@ -229,11 +228,8 @@ def _model_path(path: str, force: bool) -> Path:
 
 def _is_crl_model(path: Path) -> bool:
     """Whether ``path`` is a model crl-sb3 saved (an SB3 zip of a CRL-routed algorithm)."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            return b'"crl_method"' in zf.read("data")
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return False
+    data = read_saved_model_data(path)
+    return data is not None and "crl_method" in data
 
 
 def _save_model(model: Any, path: str) -> None:

@@ -106,3 +106,23 @@ def test_json_kind_knows_each_file_the_package_writes():
     assert json_kind({"schema": PRIOR_SCHEMA}) == "a causal prior"
     assert json_kind({"kind": POLICY_TABLE_KIND}) == "a policy table"
     assert json_kind({"kind": "something else"}) is None and json_kind([1]) is None
+
+
+def test_read_saved_model_data_finds_what_sb3_would_and_nothing_else(tmp_path):
+    import io
+    import zipfile
+
+    from crl_sb3._io import read_saved_model_data
+
+    with zipfile.ZipFile(tmp_path / "m.zip", "w") as zf:
+        zf.writestr("data", '{"policy_class": {"__module__": "crl_sb3.qlearning.policies"}, "crl_method": "rl"}')
+    assert read_saved_model_data(tmp_path / "m.zip")["crl_method"] == "rl"
+    assert read_saved_model_data(tmp_path / "m")["crl_method"] == "rl"  # SB3 adds the suffix
+    fh = io.BytesIO((tmp_path / "m.zip").read_bytes())
+    fh.seek(3)
+    assert read_saved_model_data(fh) is not None and fh.tell() == 3  # put back for SB3
+    with zipfile.ZipFile(tmp_path / "other.zip", "w") as zf:
+        zf.writestr("notes.txt", "no data member")
+    (tmp_path / "text.zip").write_text("not an archive")
+    for path in ("other.zip", "text.zip", "missing.zip"):
+        assert read_saved_model_data(tmp_path / path) is None

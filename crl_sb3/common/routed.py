@@ -17,15 +17,14 @@ four times with ``horizon=2000`` is the same run as ``learn(2000)``.
 from __future__ import annotations
 
 import io
-import json
 import os
 import warnings
-import zipfile
 from typing import Any, Literal, TypeVar
 
 import numpy as np
 from gymnasium import spaces
 
+from crl_sb3._io import read_saved_model_data
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.prior import Prior, prior_actions
 from crl_sb3.common.routing import Router
@@ -71,27 +70,6 @@ _SAVED_KINDS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def _saved_data(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any] | None:
-    """The ``data`` JSON of a saved SB3 zip, or ``None`` when it cannot be read (SB3 then reports why)."""
-    try:
-        if isinstance(path, (str, os.PathLike)):
-            target = os.fspath(path)
-            if not os.path.exists(target) and os.path.exists(target + ".zip"):
-                target += ".zip"  # SB3 accepts the name without its suffix
-            with zipfile.ZipFile(target) as archive:
-                data = json.loads(archive.read("data"))
-        else:  # a file object: read, then put the position back for SB3
-            start = path.tell()
-            try:
-                with zipfile.ZipFile(path) as archive:
-                    data = json.loads(archive.read("data"))
-            finally:
-                path.seek(start)
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, AttributeError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBase, own: str) -> None:
     """Refuse, with a ValueError naming what the file holds and what loads it, a saved model of another kind.
 
@@ -103,7 +81,7 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
     :param own: the policy-module prefix of the kind ``cls`` loads (one of ``_SAVED_KINDS``).
     :raises ValueError: when the file holds another known kind of model.
     """
-    data = _saved_data(path)
+    data = read_saved_model_data(path)
     policy = data.get("policy_class") if data is not None else None
     module = policy.get("__module__") if isinstance(policy, dict) else None
     if not isinstance(module, str) or module.startswith(own):

@@ -37,7 +37,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from crl_sb3._io import DuplicateKeyError, atomic_write_text, json_kind, parse_json, read_text_file
+from crl_sb3._io import (
+    DuplicateKeyError,
+    atomic_write_text,
+    json_kind,
+    parse_json,
+    read_saved_model_data,
+    read_text_file,
+)
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, PatientModel, make_patient
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import (
@@ -404,12 +411,11 @@ def _all_observations(model: Any) -> np.ndarray:
 
 def _load_model(path: Path) -> Any:
     """Load a saved QLearning / CRLDQN / CRLQRDQN by what its ``data`` says it is."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-        module = str(data["policy_class"]["__module__"])
-    except (KeyError, TypeError, ValueError) as err:
-        raise ValueError(f"{path}: a .zip that is not a saved Stable-Baselines3 model ({err})") from None
+    data = read_saved_model_data(path)
+    policy = data.get("policy_class") if data is not None else None
+    if not isinstance(policy, dict) or "__module__" not in policy:
+        raise ValueError(f"{path}: a .zip that is not a saved Stable-Baselines3 model (no policy class in its data)")
+    module = str(policy["__module__"])
     # lazy imports: the policy table itself needs no torch
     if module.startswith("crl_sb3.qlearning"):
         from crl_sb3.qlearning import QLearning
