@@ -141,7 +141,7 @@ def evaluate(
             branch = int(branch_codes[0])
         return int(action[0])
 
-    for step in rollout(env, act, model.crl_rule, seed=seed, episodes=n_episodes):
+    for step in rollout(env, act, model.crl_give_choice_rule, seed=seed, episodes=n_episodes):
         ep = step.episode
         returns[ep] += step.reward
         lengths[ep] += 1

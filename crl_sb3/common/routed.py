@@ -26,17 +26,21 @@ from gymnasium import spaces
 
 from crl_sb3._io import read_saved_model_data
 from crl_sb3.common.methods import get_method
-from crl_sb3.common.prior import Prior, prior_actions
+from crl_sb3.common.prior import BoundPrior, Prior, PriorError, bind_prior, require_prior
 from crl_sb3.common.routing import Router
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, SafetyTracker
-from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, state_indices
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.safety import EnvMaskRule, Rule, RuleSet, check_mask, observation_row, rule_list, show_observation
+from crl_sb3.envs.spaces import GIVE_CHOICE, free_action_count, is_rt_spaces, state_indices
 
 _Routed = TypeVar("_Routed", bound="RoutingMixin")
 HorizonUnit = Literal["timesteps", "episodes"]
 HORIZON_UNITS: tuple[str, ...] = ("timesteps", "episodes")
 #: per-session bookkeeping that a saved model must not carry (a loaded model starts afresh)
 _NOT_SAVED = (
+    "_crl_rules",
+    "_crl_bound",
+    "_crl_prior_source",
     "_crl_tracker",
     "_crl_last_branches",
     "_crl_stateless_calls",
@@ -97,19 +101,39 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
 
 
 def check_env_spaces(observation_space: spaces.Space[Any], action_space: spaces.Space[Any]) -> None:
-    """Refuse envs whose spaces are not the reminiscence-therapy ones."""
-    if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != N_ACTIONS:
+    """Refuse envs CRL routing cannot act in: it chooses among ``Discrete`` actions.
+
+    Any observation space the algorithm accepts is fine (``Box``, ``Dict``, ...): priors and
+    rules that need a ``Discrete`` observation say so when they are given.
+    """
+    if not isinstance(action_space, spaces.Discrete):
         raise ValueError(
-            f"CRL routing needs the 7 discrete actions of ReminiscenceTherapy-v0, got action space {action_space}"
+            f"CRL routing chooses among discrete actions (a Discrete action space); got action space {action_space}: "
+            "a continuous action cannot be routed between the learner, a prior and a random branch"
         )
-    ok = (isinstance(observation_space, spaces.Discrete) and int(observation_space.n) == N_STATES) or (
-        isinstance(observation_space, spaces.MultiDiscrete) and list(observation_space.nvec) == [3, 3, 2]
-    )
-    if not ok:
+
+
+#: ``rule=`` default: the GiveChoice rule on the RT env, the env's own mask (if any) elsewhere
+AUTO_RULE = "auto"
+
+
+def resolve_rule(rule: Any, observation_space: Any, action_space: Any) -> Any:
+    """``rule=`` for an env's spaces: ``"auto"`` resolved, every rule checked.
+
+    :raises TypeError: for anything but a rule, a list of rules, ``None`` or ``"auto"``.
+    :raises ValueError: for a ``GiveChoiceRule`` on an env that is not ``ReminiscenceTherapy-v0``'s spaces.
+    """
+    rt = is_rt_spaces(observation_space, action_space)
+    if isinstance(rule, str) and rule == AUTO_RULE:
+        return DEFAULT_RULE if rt else EnvMaskRule()
+    items = rule_list(rule)
+    if not rt and any(isinstance(r, GiveChoiceRule) for r in items):
         raise ValueError(
-            "CRL routing needs the 18-state observation of ReminiscenceTherapy-v0 (Discrete(18) or "
-            f"MultiDiscrete([3, 3, 2])): the prior and the safety rule are defined on it; got {observation_space}"
+            "GiveChoiceRule is defined on ReminiscenceTherapy-v0's 18 states (its Neg and confused streaks) and forces "
+            f"its GiveChoice action; this env has observation space {observation_space} and action space "
+            f"{action_space}. Use EnvMaskRule() (the env's own mask), your own SafetyRule, or rule=None"
         )
+    return rule
 
 
 class RoutingMixin:
@@ -117,10 +141,14 @@ class RoutingMixin:
 
     crl_method: str
     crl_schedule: WeightSchedule
+    #: the prior as a table (one action per state, -1 = none) where it is one, else ``None``
     crl_prior: np.ndarray | None
-    crl_rule: GiveChoiceRule | None
+    #: the safety rule(s) as given (``"auto"`` resolved once the spaces are known)
+    crl_rule: Rule | str
     crl_seed: int | None
     crl_rl_epsilon: float
+    #: the free actions are ``0 .. crl_n_free - 1`` (the six robot actions on the RT env)
+    crl_n_free: int | None = None
     #: SB3's step counter (the algorithm class the mixin goes in front of defines it)
     num_timesteps: int
     #: the declared horizon of the dynamic schedule (``None``: not declared) and its unit
@@ -131,7 +159,10 @@ class RoutingMixin:
     #: the policy-module prefix of the saved kind ``load`` reads (``None``: no check)
     _crl_loads: str | None = None
     _crl_router: Router | None = None
-    _crl_tracker: SafetyTracker | None = None
+    _crl_rules: RuleSet | None = None
+    _crl_bound: BoundPrior | None = None
+    #: a prior that is not a table (a callable, a model): used, not saved
+    _crl_prior_source: Any = None
     _crl_last_branches: np.ndarray | None = None
     #: the progress the router used at the last step (what the callback and the logger report)
     _crl_last_progress: float | None = None
@@ -146,7 +177,7 @@ class RoutingMixin:
         method: str | None = "rl",
         prior: Prior = None,
         schedule: WeightSchedule | None = None,
-        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rule: Rule | str = AUTO_RULE,
         rl_epsilon: float = 0.0,
         seed: int | None = None,
         horizon: int | None = None,
@@ -158,23 +189,94 @@ class RoutingMixin:
             schedule = preset.schedule
         self.crl_method = method or "custom"
         self.crl_schedule = schedule
-        self.crl_prior = prior_actions(prior)
-        if rule is not None and not isinstance(rule, GiveChoiceRule):
-            raise TypeError(f"rule must be a GiveChoiceRule or None, got {rule!r}")
-        self.crl_rule = rule
         if not 0.0 <= float(rl_epsilon) <= 1.0:
             raise ValueError(f"rl_epsilon must be in [0, 1], got {rl_epsilon!r}")
         self.crl_rl_epsilon = float(rl_epsilon)
         self.crl_seed = seed
         self.crl_horizon, self.crl_horizon_unit = check_horizon(horizon, horizon_unit)
-        # builds the router now so that a schedule without its prior fails at construction
-        Router(schedule, self.crl_prior, seed)
+        spaces_known = self._crl_spaces() is not None
+        if spaces_known:
+            check_env_spaces(*self._crl_spaces())  # type: ignore[misc]
+        self.crl_rule = self._crl_resolve_rule(rule)
         self._crl_router = None
-        self._crl_tracker = None
+        self._crl_rules = None
+        self.set_prior(prior)
+
+    def _crl_spaces(self) -> tuple[Any, Any] | None:
+        obs_space, act_space = getattr(self, "observation_space", None), getattr(self, "action_space", None)
+        return None if obs_space is None or act_space is None else (obs_space, act_space)
+
+    def _crl_resolve_rule(self, rule: Any) -> Any:
+        known = self._crl_spaces()
+        if known is None:  # no env yet (SB3's load sets the spaces and the saved rule afterwards)
+            if not (isinstance(rule, str) and rule == AUTO_RULE):
+                rule_list(rule)  # checks the type now
+            return rule
+        self.crl_n_free = free_action_count(*known)
+        return resolve_rule(rule, *known)
+
+    def set_prior(self, prior: Prior) -> None:
+        """Give the model a (new) prior: any [`Prior`][crl_sb3.common.prior.Prior] form, checked against its spaces.
+
+        A table prior (a table, a mapping, a ``CausalPrior``) is saved with the model; a callable or
+        an SB3 model is not (pickling user code or a second model is fragile): give it again after
+        ``load``, with ``Model.load(path, env, prior=...)`` or this method.
+
+        :param prior: the prior (``None``: no prior, which only methods with w_DAG = 0 accept).
+        :raises ValueError: for a prior the method needs and did not get, or one that does not fit the env.
+        """
+        require_prior(self.crl_schedule, prior)
+        known = self._crl_spaces()
+        if known is None:
+            from crl_sb3.common.prior import prior_actions
+
+            self.crl_prior = None if prior is None or callable(prior) else prior_actions(prior)
+            self._crl_prior_source = prior if callable(prior) else None
+            self._crl_bound = None
+        else:
+            bound = bind_prior(prior, *known)
+            self._crl_bound = bound
+            self.crl_prior = bound.table if bound is not None else None
+            self._crl_prior_source = prior if bound is not None and bound.table is None else None
+            # builds the router now so that a schedule without its prior fails at construction
+            Router(self.crl_schedule, bound, self.crl_seed, n_free=self.crl_n_free or 1)
+        self._crl_router = None
+
+    def _crl_prior(self) -> BoundPrior | None:
+        """The bound prior (a loaded model binds its saved table at first use)."""
+        if self._crl_bound is None:
+            known = self._crl_spaces()
+            source = self._crl_prior_source if self._crl_prior_source is not None else self.crl_prior
+            if source is not None and known is not None:
+                self._crl_bound = bind_prior(source, *known)
+        if self._crl_bound is None and self.crl_schedule.needs_prior:
+            raise PriorError(
+                f"this {type(self).__name__} routes through a prior (method {self.crl_method!r}) but has none: a prior "
+                "given as a callable or an SB3 model is not saved with the model; give it again with "
+                f"{type(self).__name__}.load(path, env, prior=...) or model.set_prior(...)"
+            )
+        return self._crl_bound
+
+    def _crl_rule_now(self) -> Any:
+        """The rule, ``"auto"`` resolved (a model built without an env resolves it at first use)."""
+        if isinstance(self.crl_rule, str):
+            self.crl_rule = self._crl_resolve_rule(self.crl_rule)
+        elif self.crl_n_free is None and self._crl_spaces() is not None:
+            self.crl_n_free = free_action_count(*self._crl_spaces())  # type: ignore[misc]
+        return self.crl_rule
+
+    @property
+    def crl_give_choice_rule(self) -> GiveChoiceRule | None:
+        """The model's [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], if it has one (the RT env's paper rule)."""
+        rules = rule_list(self._crl_rule_now())
+        return next((r for r in rules if isinstance(r, GiveChoiceRule)), None)
 
     # -- saving and loading ----------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), *_NOT_SAVED]  # type: ignore[misc]
+        excluded = [*super()._excluded_save_params(), *_NOT_SAVED]  # type: ignore[misc]
+        if self._crl_prior_source is not None:
+            excluded.append("_crl_router")  # it holds the callable or model prior, which is not saved
+        return excluded
 
     @classmethod
     def load(
@@ -198,11 +300,13 @@ class RoutingMixin:
         :param custom_objects: objects to use instead of the saved ones.
         :param print_system_info: print the saving and the current system's versions.
         :param force_reset: reset the env before training.
-        :param kwargs: attributes to set on the loaded model.
+        :param kwargs: attributes to set on the loaded model; ``prior=`` gives the model its prior again
+            (a callable or model prior is not saved), as [`set_prior`][].
         :raises ValueError: when the file holds another kind of model (the message names it and its loader).
         """
         if cls._crl_loads is not None:
             check_saved_model(cls, path, cls._crl_loads)
+        prior = kwargs.pop("prior", None)
         loaded: _Routed = super().load(  # type: ignore[misc]
             path,
             env=env,
@@ -212,16 +316,24 @@ class RoutingMixin:
             force_reset=force_reset,
             **kwargs,
         )
+        if prior is not None:
+            loaded.set_prior(prior)
         return loaded
 
     # -- the learner ---------------------------------------------------------------------
     def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """Q-values ``(n, 7)`` of a batch of observations (implemented per algorithm)."""
+        """Q-values ``(n, n_actions)`` of a batch of observations (implemented per algorithm)."""
         raise NotImplementedError
 
-    def learner_actions(self, observation: np.ndarray) -> np.ndarray:
-        """The learner's greedy action among the robot actions 0-5 (GiveChoice is the rule's)."""
-        return np.asarray(self.q_values(observation))[:, :N_ROBOT_ACTIONS].argmax(axis=1).astype(np.int64)
+    def learner_actions(self, observation: np.ndarray, masks: np.ndarray | None = None) -> np.ndarray:
+        """The learner's greedy action: its best free action (0-5 on the RT env: GiveChoice is the
+        rule's), or its best allowed one under ``masks`` ``(n, n_actions)``."""
+        q = np.asarray(self.q_values(observation))
+        if masks is None:
+            self._crl_rule_now()
+            n_free = self.crl_n_free or q.shape[1]
+            return q[:, :n_free].argmax(axis=1).astype(np.int64)
+        return np.where(np.asarray(masks, dtype=bool), q, -np.inf).argmax(axis=1).astype(np.int64)
 
     def crl_progress(self) -> float:
         """Training progress in [0, 1] (what the dynamic schedule reads).
@@ -300,31 +412,54 @@ class RoutingMixin:
             stacklevel=4,
         )
 
-    def _crl_ensure(self, n_envs: int) -> tuple[Router, SafetyTracker]:
+    def _crl_ensure(self, n_envs: int) -> tuple[Router, RuleSet]:
+        rule = self._crl_rule_now()
         if self._crl_router is None:
-            self._crl_router = Router(self.crl_schedule, self.crl_prior, self.crl_seed)
-        if self._crl_tracker is None or len(self._crl_tracker.neg) != n_envs:
-            self._crl_tracker = SafetyTracker(self.crl_rule, n_envs)
-        return self._crl_router, self._crl_tracker
+            self._crl_router = Router(self.crl_schedule, self._crl_prior(), self.crl_seed, n_free=self._crl_free())
+        if self._crl_rules is None or self._crl_rules.n_envs != n_envs:
+            rules = RuleSet(rule, n_envs, self._crl_n_actions(), self._crl_free(), give_choice=GIVE_CHOICE)
+            env = getattr(self, "env", None)
+            rules.bind(env)
+            reset_infos = getattr(env, "reset_infos", None)
+            infos = list(reset_infos) if reset_infos is not None and len(reset_infos) == n_envs else None
+            rules.start(getattr(self, "_last_obs", None), infos)
+            self._crl_rules = rules
+        return self._crl_router, self._crl_rules
+
+    def _crl_n_actions(self) -> int:
+        return int(self.action_space.n)  # type: ignore[attr-defined]
+
+    def _crl_free(self) -> int:
+        self._crl_rule_now()
+        return self.crl_n_free if self.crl_n_free is not None else self._crl_n_actions()
+
+    def _crl_states(self, obs: Any) -> np.ndarray | None:
+        """State indices of a batch (table priors and the RT rule need them), or ``None``."""
+        bound = self._crl_bound
+        if bound is not None and bound.table is not None:
+            return bound.states(obs)
+        return None
 
     def _sample_action(
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
-        router, tracker = self._crl_ensure(n_envs)
+        router, rules = self._crl_ensure(n_envs)
         obs = self._last_obs  # type: ignore[attr-defined]
-        states = state_indices(obs)
+        forced, allowed = rules.constraints(obs)
         epsilon = self.crl_rl_epsilon
 
         def learner() -> np.ndarray:
-            greedy = self.learner_actions(obs)
+            greedy = self.learner_actions(obs, allowed)
             if epsilon > 0:
-                coins, random_actions = router.draw(len(states))
-                greedy = np.where(np.array(coins) < epsilon, np.array(random_actions), greedy)
+                coins, random_actions = router.draw(len(greedy))
+                rows = [i for i, c in enumerate(coins) if c < epsilon]
+                greedy = greedy.copy()
+                greedy[rows] = router.random_allowed(random_actions, allowed, rows)
             return greedy
 
         progress = self.crl_progress()
         self._crl_last_progress = progress
-        actions, branches = router.route(learner, states, tracker.forced(), progress)
+        actions, branches = router.route(learner, self._crl_states(obs), forced, progress, masks=allowed, obs=obs)
         self._crl_last_branches = branches
         return actions, actions
 
@@ -344,55 +479,105 @@ class RoutingMixin:
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        _, tracker = self._crl_ensure(len(dones))
-        next_states = state_indices(new_obs)
-        for i, done in enumerate(dones):  # where done, new_obs is already the next episode's start
-            if done and infos[i].get("terminal_observation") is not None:
-                next_states[i] = state_indices(np.asarray(infos[i]["terminal_observation"])[None])[0]
-        self._crl_fires_next = tracker.update(buffer_action, next_states, dones)
-        self._crl_next_states = next_states
+        _, rules = self._crl_ensure(len(dones))
+        next_obs = _reached_observations(new_obs, dones, infos)
+        reset_infos = getattr(getattr(self, "env", None), "reset_infos", None)
+        forced_next, allowed_next = rules.advance(
+            self._last_obs,  # type: ignore[attr-defined]
+            buffer_action,
+            next_obs,
+            dones,
+            infos,
+            new_obs,
+            reset_infos,
+        )
+        self._crl_forced_next = forced_next
+        self._crl_fires_next = forced_next >= 0
+        self._crl_allowed_next = allowed_next
+        self._crl_next_obs = next_obs
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
 
     # -- RL-only execution -------------------------------------------------------------------
     def predict(
         self,
         observation: Any,
-        state: tuple[np.ndarray, ...] | None = None,
+        state: tuple[Any, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """The learner's greedy action with the safety rule (RL-only execution).
+        action_masks: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple[Any, ...] | None]:
+        """The learner's greedy action with the safety rules (RL-only execution).
 
-        The rule's counters travel in ``state``: pass back what the previous call returned and
-        ``episode_start`` (as ``evaluate_policy`` does); with ``state=None`` the counters start
-        at zero. A model with a rule that is called a second time with ``state=None`` (and not
-        at the start of every session, ``episode_start`` all true) warns once: that is a loop
-        that drops the rule. ``deterministic`` is accepted for API compatibility: execution is
-        greedy.
+        The rules' state travels in ``state``: pass back what the previous call returned and
+        ``episode_start`` (as ``evaluate_policy`` does); with ``state=None`` the rules start a
+        session. A model with a rule that is called a second time with ``state=None`` (and not at
+        the start of every session, ``episode_start`` all true, and without ``action_masks``) warns
+        once: that is a loop that drops the rule. ``action_masks`` (sb3-contrib's convention, one
+        row per observation) is the env's mask for this step: ``model.predict(obs,
+        action_masks=env.action_masks())`` keeps a plain loop safe; a mask that leaves one action
+        forces it. ``deterministic`` is accepted for API compatibility: execution is greedy.
 
         :param observation: one observation or a batch (one per env).
-        :param state: what the previous call returned (``None``: counters at zero).
+        :param state: what the previous call returned (``None``: a new session).
         :param episode_start: per env, whether this observation starts a new session.
         :param deterministic: ignored (execution is greedy).
-        :return: the actions and the new state (the counters and the actions taken).
+        :param action_masks: the allowed actions now, shape ``(n_actions,)`` or ``(n, n_actions)``.
+        :return: the actions and the new state.
+        :raises ValueError: for a mask of the wrong shape or dtype, conflicting rules, or no allowed action.
         """
-        obs = np.asarray(observation)
-        single = obs.ndim == 0 or (obs.ndim == 1 and isinstance(self.observation_space, spaces.MultiDiscrete))  # type: ignore[attr-defined]
-        batch = obs[None] if single else obs
-        states = state_indices(batch)
-        n = len(states)
-        tracker = SafetyTracker(self.crl_rule, n)
-        if state is not None:
+        rule = self._crl_rule_now()
+        batch, single = self._crl_batch(observation)
+        n = _batch_len(batch)
+        n_actions = self._crl_n_actions()
+        rules = RuleSet(rule, n, n_actions, self._crl_free(), give_choice=GIVE_CHOICE)
+        gc = rules.tracker
+        starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(n)
+        sessions: _PredictSessions | None = None
+        if state is not None and gc is not None:
             # advance the counters with the previous action and the state it led to; a new
             # episode (or no previous action) starts them at zero
-            tracker.neg, tracker.conf, last = (np.array(x, dtype=np.int64).reshape(n) for x in state)
-            starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool)
-            tracker.update(np.maximum(last, 0), states, starts | (last < 0))
-        elif self.crl_rule is not None and not (episode_start is not None and np.all(episode_start)):
+            gc.neg, gc.conf, last = (np.array(x, dtype=np.int64).reshape(n) for x in state[:3])
+            gc.update(np.maximum(last, 0), state_indices(batch), starts | (last < 0))
+        elif (
+            state is None
+            and action_masks is None
+            and _stateful(rule)
+            and not (episode_start is not None and np.all(episode_start))
+        ):
             self._crl_note_stateless_call()
-        actions = np.where(tracker.forced(), GIVE_CHOICE, self.learner_actions(batch))
-        new_state = (tracker.neg.copy(), tracker.conf.copy(), actions.copy())
+        if rules.templates:
+            previous = state[3] if state is not None and len(state) > 3 else None
+            sessions = previous if isinstance(previous, _PredictSessions) else _PredictSessions(rules)
+            last_actions = np.array(state[2], dtype=np.int64).reshape(n) if state is not None else np.full(n, -1)
+            sessions.observe(batch, last_actions, starts)
+            rules = sessions.rules
+            if gc is not None:
+                rules.tracker = gc
+        forced, allowed = rules.constraints(batch)
+        if action_masks is not None:
+            forced, allowed = _with_env_masks(forced, allowed, action_masks, n, n_actions, rules.free_mask, batch)
+        greedy = self.learner_actions(batch, allowed)
+        actions = np.where(forced >= 0, forced, greedy).astype(np.int64)
+        zeros = np.zeros(n, dtype=np.int64)
+        neg = gc.neg.copy() if gc is not None else zeros
+        conf = gc.conf.copy() if gc is not None else zeros
+        new_state: tuple[Any, ...] = (neg, conf, actions.copy())
+        if sessions is not None:
+            new_state = (*new_state, sessions)
         return (actions[0] if single else actions), new_state
+
+    def _crl_batch(self, observation: Any) -> tuple[Any, bool]:
+        """``observation`` as a batch, and whether it was a single observation."""
+        space = self.observation_space  # type: ignore[attr-defined]
+        if isinstance(observation, dict):
+            first = next(iter(space.spaces.values())) if isinstance(space, spaces.Dict) else None
+            key = next(iter(observation))
+            one = first is not None and np.asarray(observation[key]).shape == first.shape
+            return ({k: np.asarray(v)[None] for k, v in observation.items()} if one else observation), one
+        obs = np.asarray(observation)
+        shape = getattr(space, "shape", None) or ()
+        single = obs.shape == tuple(shape)
+        return (obs[None] if single else obs), single
 
     def _crl_note_stateless_call(self) -> None:
         """Warn once per model at the second stateless call: a loop that drops the safety rule."""
@@ -410,3 +595,102 @@ class RoutingMixin:
             UserWarning,
             stacklevel=3,
         )
+
+
+class _PredictSessions:
+    """The per-env rule sessions ``predict`` carries in its ``state`` (rules that are not GiveChoiceRule)."""
+
+    def __init__(self, rules: RuleSet) -> None:
+        self.rules = rules
+        self.previous: Any = None
+
+    def observe(self, batch: Any, last_actions: np.ndarray, starts: np.ndarray) -> None:
+        """Advance each env's rules to ``batch``: reset at a session start, else update with the last step."""
+        for i, session in enumerate(self.rules.sessions):
+            obs = observation_row(batch, i)
+            if self.previous is None or starts[i] or last_actions[i] < 0:
+                for r in session:
+                    r.reset(obs, {})
+            else:
+                prev = observation_row(self.previous, i)
+                for r in session:
+                    r.update(prev, int(last_actions[i]), obs, {})
+        self.previous = batch
+        self.rules._obs = batch
+
+    def __repr__(self) -> str:
+        return f"<rule sessions of {self.rules.n_envs} env(s)>"
+
+
+def _stateful(rule: Any) -> bool:
+    """Whether a rule needs ``predict``'s state (an env mask alone does not: it comes with ``action_masks``)."""
+    return any(not isinstance(r, EnvMaskRule) for r in rule_list(rule))
+
+
+def _batch_len(batch: Any) -> int:
+    if isinstance(batch, dict):
+        return len(next(iter(batch.values())))
+    return len(batch)
+
+
+def _with_env_masks(
+    forced: np.ndarray,
+    allowed: np.ndarray | None,
+    action_masks: Any,
+    n: int,
+    n_actions: int,
+    free_mask: np.ndarray,
+    batch: Any,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rules' constraints with the env's mask of this step (``predict(action_masks=...)``) on top."""
+    masks = np.asarray(action_masks)
+    if masks.ndim == 1:
+        masks = masks[None]
+    if masks.shape[0] != n:
+        raise ValueError(
+            f"action_masks has {masks.shape[0]} rows for {n} observation(s); give one mask per observation"
+        )
+    forced = forced.copy()
+    out = np.zeros((n, n_actions), dtype=bool)
+    for i in range(n):
+        m = check_mask(masks[i], n_actions, "action_masks")
+        obs = show_observation(observation_row(batch, i))
+        if forced[i] >= 0:
+            if not m[forced[i]]:
+                raise ValueError(
+                    f"safety rules conflict at observation {obs}: the model's rule forces action {int(forced[i])}, "
+                    f"which action_masks excludes (allowed: {np.flatnonzero(m).tolist()})"
+                )
+            out[i, forced[i]] = True
+            continue
+        if int(m.sum()) == 1:  # one allowed action: forced (sb3-contrib's semantics)
+            forced[i] = int(np.flatnonzero(m)[0])
+            out[i, forced[i]] = True
+            continue
+        base = free_mask if allowed is None else allowed[i]
+        out[i] = base & m
+        if not out[i].any():
+            raise ValueError(
+                f"no action is allowed at observation {obs}: action_masks {m.astype(int).tolist()} and the rules "
+                f"leave nothing among the allowed actions {np.flatnonzero(base).tolist()}"
+            )
+    return forced, out
+
+
+def _reached_observations(new_obs: Any, dones: np.ndarray, infos: list[dict[str, Any]]) -> Any:
+    """The observations the step reached: ``new_obs``, with the terminal observation where an episode ended."""
+    done_rows = [
+        i for i, d in enumerate(np.asarray(dones).reshape(-1)) if d and infos[i].get("terminal_observation") is not None
+    ]
+    if not done_rows:
+        return new_obs
+    if isinstance(new_obs, dict):
+        out = {k: np.array(v, copy=True) for k, v in new_obs.items()}
+        for i in done_rows:
+            for k in out:
+                out[k][i] = infos[i]["terminal_observation"][k]
+        return out
+    reached = np.array(new_obs, copy=True)
+    for i in done_rows:
+        reached[i] = infos[i]["terminal_observation"]
+    return reached

@@ -11,16 +11,16 @@ import torch as th
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import AUTO_RULE, HorizonUnit, RoutingMixin, check_env_spaces
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.safety import Rule
 
 
 class TorchQValues:
     """``q_values`` for algorithms whose policy has a ``q_net`` (DQN) or quantiles (QR-DQN)."""
 
     def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """Q-values ``(n, 7)`` of a batch of observations (QR-DQN: the mean over quantiles)."""
+        """Q-values ``(n, n_actions)`` of a batch of observations (QR-DQN: the mean over quantiles)."""
         policy = self.policy  # type: ignore[attr-defined]
         obs_tensor, _ = policy.obs_to_tensor(observation)
         net = policy.q_net if hasattr(policy, "q_net") else policy.quantile_net
@@ -47,7 +47,7 @@ class RoutedQNetwork(TorchQValues, RoutingMixin):
         method: str | None = "rl",
         prior: Prior = None,
         schedule: WeightSchedule | None = None,
-        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rule: Rule | str = AUTO_RULE,
         rl_epsilon: float = 0.0,
         horizon: int | None = None,
         horizon_unit: HorizonUnit = "timesteps",

@@ -14,10 +14,10 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.dqn.policies import DQNPolicy
 
 from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import AUTO_RULE, HorizonUnit, RoutingMixin, check_env_spaces
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.dqn.base import RoutedQNetwork, TorchQValues
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.safety import Rule
 
 #: why ``wrap`` refuses an on-policy algorithm (PPO, A2C, ...)
 _ON_POLICY_REASON = (
@@ -41,7 +41,8 @@ class CRLDQN(RoutedQNetwork, DQN):
     ``rl_epsilon`` inside the RL branch), not DQN's unused epsilon schedule.
 
     :param policy: the policy model (``"MlpPolicy"``, ...), as SB3's DQN.
-    :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its registered id.
+    :param env: the environment (any ``Discrete`` action space; any observation space SB3's
+        algorithm accepts) or its registered id.
     :param learning_rate: the learning rate, or a function of the progress remaining (1 to 0).
     :param buffer_size: size of the replay buffer.
     :param learning_starts: steps of routed transitions collected before learning starts.
@@ -68,15 +69,18 @@ class CRLDQN(RoutedQNetwork, DQN):
     :param _init_setup_model: build the networks now (SB3's ``load`` passes ``False``).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (``rl``, the default,
         ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action
-        indices); needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]: a ``CausalPrior``, a table of action
+        indices (-1 = none), a mapping state -> action, a callable ``obs -> action | None`` or an
+        SB3 model (a guide policy); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule (overrides ``method``).
-    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rule: the safety rule(s): ``"auto"`` (default: the GiveChoice rule on the RT env, the
+        env's own mask elsewhere), a [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], a
+        [`SafetyRule`][crl_sb3.envs.safety.SafetyRule], a list of them, or ``None``.
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
     :param horizon: the dynamic schedule's length (default: the budget of the ``learn()`` call that
         starts counting timesteps); declare it to train in chunks with ``reset_num_timesteps=False``.
     :param horizon_unit: ``"timesteps"`` (default) or ``"episodes"``.
-    :raises ValueError: for envs that are not ``ReminiscenceTherapy-v0``'s spaces, an unknown
+    :raises ValueError: for a non-``Discrete`` action space, an unknown
         method, a missing or malformed prior and invalid CRL arguments.
     """
 
@@ -114,7 +118,7 @@ class CRLDQN(RoutedQNetwork, DQN):
         method: str | None = "rl",
         prior: Prior = None,
         schedule: WeightSchedule | None = None,
-        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rule: Rule | str = AUTO_RULE,
         rl_epsilon: float = 0.0,
         horizon: int | None = None,
         horizon_unit: HorizonUnit = "timesteps",
@@ -170,7 +174,7 @@ def wrap(
     prior: Prior = None,
     method: str | None = "crl_dynamic",
     schedule: WeightSchedule | None = None,
-    rule: GiveChoiceRule | None = DEFAULT_RULE,
+    rule: Rule | str = AUTO_RULE,
     rl_epsilon: float = 0.0,
     seed: int | None = None,
     horizon: int | None = None,
@@ -179,16 +183,19 @@ def wrap(
     """Turn an existing SB3 off-policy model with discrete actions into a CRL-routed one.
 
     ``model = crl_sb3.wrap(DQN("MlpPolicy", env), prior=prior, method="crl_dynamic")`` -- the
-    returned model takes over the given one's networks, hyperparameters, logger and env, as an
-    instance of a routed subclass of its class (``CRLDQN`` for a DQN), so ``learn``, ``save`` and
-    ``load`` work as before. Use the returned model, not the one passed in.
+    returned model takes over the given one's networks, hyperparameters, logger, env and seed, as
+    an instance of a routed subclass of its class (``CRLDQN`` for a DQN), so ``learn``, ``save``
+    and ``load`` work as before. The model passed in is used up: the two would share one policy,
+    so any later use of the old instance raises a ``RuntimeError`` that says to use the returned one.
 
     :param model: the SB3 off-policy model to route (DQN, QR-DQN, ...).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action indices); needed
-        when w_DAG > 0.
+    :param prior: any [`Prior`][crl_sb3.common.prior.Prior] form (a table, a mapping, a callable, an SB3
+        model, a ``CausalPrior``); needed when w_DAG > 0.
     :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
     :param schedule: an explicit weight schedule (overrides ``method``).
-    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rule: the safety rule(s): ``"auto"`` (default: the GiveChoice rule on the RT env, the
+        env's own mask elsewhere), a [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], a
+        [`SafetyRule`][crl_sb3.envs.safety.SafetyRule], a list of them, or ``None``.
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
     :param seed: seed of the router's own generator (default: the model's ``seed``, so that
         ``wrap(DQN(..., seed=0), ...)`` is as reproducible as ``CRLDQN(..., seed=0)``; ``None`` with
@@ -236,4 +243,31 @@ def wrap(
     new._crl_configure(method, prior, schedule, rule, rl_epsilon, router_seed, horizon, horizon_unit)
     if hasattr(new, "exploration_rate"):
         new.exploration_rate = 0.0
+    # the old instance shares the policy with the new one: using it would train or act unrouted
+    model.__dict__.clear()
+    # a subclass of the model's own class: CPython swaps the class only between equal layouts
+    model.__class__ = type(f"UsedUp{base.__name__}", (base,), dict(_WrappedModel.__dict__))
+    object.__setattr__(model, "_crl_wrapped_as", f"{routed.__name__} (from crl_sb3.wrap)")
     return cast(BaseAlgorithm, new)
+
+
+class _WrappedModel:
+    """What a model passed to [`wrap`][] becomes: every use says to use the returned model.
+
+    (Its methods are copied into a subclass of the model's class, the one layout CPython lets
+    an instance switch to.)
+    """
+
+    _crl_wrapped_as: str
+
+    def __getattribute__(self, name: str) -> Any:
+        if name in ("__class__", "__dict__", "_crl_wrapped_as", "__repr__", "__setattr__"):
+            return object.__getattribute__(self, name)
+        raise RuntimeError(
+            f"this model was passed to crl_sb3.wrap, which returned a new model ({self._crl_wrapped_as}) that took "
+            f"over its policy and env; use the model wrap returned (model = crl_sb3.wrap(model, ...)), not this one "
+            f"(asked for {name!r})"
+        )
+
+    def __repr__(self) -> str:
+        return f"<model used up by crl_sb3.wrap: use the returned {self._crl_wrapped_as}>"

@@ -12,10 +12,10 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import HorizonUnit
+from crl_sb3.common.routed import AUTO_RULE, HorizonUnit
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.dqn.base import RoutedQNetwork
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.safety import Rule
 
 
 class CRLQRDQN(RoutedQNetwork, QRDQN):
@@ -27,7 +27,8 @@ class CRLQRDQN(RoutedQNetwork, QRDQN):
     ``CRLQRDQN.load``, and its weights with plain ``QRDQN.load``; ``wrap(QRDQN(...))`` builds one.
 
     :param policy: the policy model (``"MlpPolicy"``, ...), as sb3-contrib's QR-DQN.
-    :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its registered id.
+    :param env: the environment (any ``Discrete`` action space; any observation space SB3's
+        algorithm accepts) or its registered id.
     :param learning_rate: the learning rate, or a function of the progress remaining (1 to 0).
     :param buffer_size: size of the replay buffer.
     :param learning_starts: steps of routed transitions collected before learning starts.
@@ -54,15 +55,18 @@ class CRLQRDQN(RoutedQNetwork, QRDQN):
     :param _init_setup_model: build the networks now (SB3's ``load`` passes ``False``).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (``rl``, the default,
         ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action
-        indices); needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]: a ``CausalPrior``, a table of action
+        indices (-1 = none), a mapping state -> action, a callable ``obs -> action | None`` or an
+        SB3 model (a guide policy); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule (overrides ``method``).
-    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rule: the safety rule(s): ``"auto"`` (default: the GiveChoice rule on the RT env, the
+        env's own mask elsewhere), a [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], a
+        [`SafetyRule`][crl_sb3.envs.safety.SafetyRule], a list of them, or ``None``.
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0).
     :param horizon: the dynamic schedule's length (default: the budget of the ``learn()`` call that
         starts counting timesteps); declare it to train in chunks with ``reset_num_timesteps=False``.
     :param horizon_unit: ``"timesteps"`` (default) or ``"episodes"``.
-    :raises ValueError: for envs that are not ``ReminiscenceTherapy-v0``'s spaces, an unknown
+    :raises ValueError: for a non-``Discrete`` action space, an unknown
         method, a missing or malformed prior and invalid CRL arguments.
     """
 
@@ -100,7 +104,7 @@ class CRLQRDQN(RoutedQNetwork, QRDQN):
         method: str | None = "rl",
         prior: Prior = None,
         schedule: WeightSchedule | None = None,
-        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rule: Rule | str = AUTO_RULE,
         rl_epsilon: float = 0.0,
         horizon: int | None = None,
         horizon_unit: HorizonUnit = "timesteps",

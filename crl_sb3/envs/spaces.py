@@ -8,7 +8,7 @@ The state is the triple (response relevance RP, emotion E, confusion C) of the p
 from __future__ import annotations
 
 from enum import IntEnum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -136,6 +136,26 @@ def observation_state(obs: object) -> int:
     if isinstance(obs, (int, np.integer)):
         return int(obs)
     return int(state_indices(np.asarray(obs)[None])[0])
+
+
+def is_rt_spaces(observation_space: Any, action_space: Any) -> bool:
+    """Whether the spaces are ``ReminiscenceTherapy-v0``'s: ``Discrete(7)`` actions over its 18 states.
+
+    On these spaces GiveChoice (6) is the safety action: the learner, the prior and the random
+    branch choose among the six robot actions, and only a rule forces GiveChoice.
+    """
+    from gymnasium import spaces  # the env's own dependency; imported here to keep this module light
+
+    if not isinstance(action_space, spaces.Discrete) or int(action_space.n) != N_ACTIONS:
+        return False
+    if isinstance(observation_space, spaces.Discrete):
+        return int(observation_space.n) == N_STATES
+    return isinstance(observation_space, spaces.MultiDiscrete) and list(observation_space.nvec) == [3, 3, 2]
+
+
+def free_action_count(observation_space: Any, action_space: Any) -> int:
+    """How many actions the learner chooses freely: ``0 .. n - 1`` (6 on the RT env, else all)."""
+    return N_ROBOT_ACTIONS if is_rt_spaces(observation_space, action_space) else int(action_space.n)
 
 
 def state_index(label: str) -> int:

@@ -12,11 +12,10 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import AUTO_RULE, HorizonUnit, RoutingMixin
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, state_indices
-from crl_sb3.qlearning.policies import QTablePolicy
+from crl_sb3.envs.safety import Rule
+from crl_sb3.qlearning.policies import QTablePolicy, check_tabular_spaces, table_states
 
 
 class QLearning(RoutingMixin, OffPolicyAlgorithm):
@@ -24,23 +23,31 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
 
     ``Q(s, a) += alpha * (target - Q(s, a))`` after every step, in the order the envs stepped:
     ``target = r`` when the episode terminated, else ``r + gamma * V(s')`` -- bootstrapping
-    through truncation (``TimeLimit.truncated``), never through termination. ``V(s')`` is
-    ``max over a in 0-5 of Q(s', a)``, except where the safety rule will fire in s' and
-    ``bootstrap="forced"`` (default): there the next action is GiveChoice for sure, so
-    ``V(s') = Q(s', GiveChoice)``. ``bootstrap="max"`` is plain Q-learning.
+    through truncation (``TimeLimit.truncated``), never through termination. With
+    ``bootstrap="forced"`` (default) ``V(s')`` is the value of what can happen next: ``Q(s', f)``
+    where a safety rule forces action ``f`` in s' (GiveChoice on the RT env), else the max of
+    ``Q(s', a)`` over the actions allowed in s' (the free ones -- the robot actions 0-5 on the RT
+    env -- within the rules' masks). ``bootstrap="max"`` is plain Q-learning: the max over the
+    free actions.
+
+    Any env with a ``Discrete`` observation space and a ``Discrete`` action space: the Q-table is
+    sized from the spaces (``(18, 7)`` on the RT env, whose factored observation is read as its
+    18 states too).
 
     The learn / predict / save / load / callback / logger machinery is SB3's; the replay
     buffer records every executed transition (it is not sampled: ``gradient_steps=0``).
 
     :param policy: ``"TabularPolicy"`` (the only one).
-    :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its id.
+    :param env: the environment (``Discrete`` observations and actions) or its id.
     :param learning_rate: alpha, a float or an SB3 schedule (paper: 0.05).
     :param gamma: discount (paper: 0.95).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (ignored with ``schedule``).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior`` or 18 action indices,
-        -1 = none); needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior``, a table of action
+        indices with -1 = none, a mapping, a callable, an SB3 model); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule.
-    :param rule: the GiveChoice safety rule (``None`` disables it).
+    :param rule: the safety rule(s): ``"auto"`` (default: the GiveChoice rule on the RT env, the
+        env's own mask elsewhere), a [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], a
+        [`SafetyRule`][crl_sb3.envs.safety.SafetyRule], a list of them, or ``None``.
     :param rl_epsilon: extra epsilon-greedy inside the RL branch (default 0: the router's random
         branch is the exploration).
     :param bootstrap: ``"forced"`` or ``"max"`` (see above).
@@ -55,7 +62,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         train in chunks with ``learn(..., reset_num_timesteps=False)``.
     :param horizon_unit: ``"timesteps"`` (default) or ``"episodes"``.
     :raises ValueError: for a learning rate outside (0, 1], a discount outside [0, 1], an
-        unknown ``bootstrap`` or ``device``, and envs that are not ``ReminiscenceTherapy-v0``'s spaces.
+        unknown ``bootstrap`` or ``device``, and envs without ``Discrete`` observations and actions.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": QTablePolicy}
@@ -71,7 +78,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         method: str | None = "rl",
         prior: Prior = None,
         schedule: WeightSchedule | None = None,
-        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        rule: Rule | str = AUTO_RULE,
         rl_epsilon: float = 0.0,
         bootstrap: Literal["forced", "max"] = "forced",
         buffer_size: int = 100_000,
@@ -113,7 +120,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         )
         self.bootstrap = bootstrap
         if env is not None:
-            check_env_spaces(self.observation_space, self.action_space)
+            check_tabular_spaces(self.observation_space, self.action_space)
         self._crl_configure(method, prior, schedule, rule, rl_epsilon, seed, horizon, horizon_unit)
         if _init_setup_model:
             self._setup_model()
@@ -135,8 +142,8 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         trained_episodes=epochs * episodes_per_epoch)`` is the model that run would have built with
         ``harness.train(model, episodes=...)``: the same table, and the same routing state.
 
-        :param q_table: the Q-table, shape ``(18, 7)`` (copied into the model).
-        :param env: the environment (``ReminiscenceTherapy-v0`` spaces) or its id.
+        :param q_table: the Q-table, shape ``(n_states, n_actions)`` -- ``(18, 7)`` on the RT env (copied).
+        :param env: the environment or its id.
         :param method: the preset the table was trained with (as the constructor's).
         :param prior: the prior it was trained with; needed when w_DAG > 0.
         :param seed: seeds the env, SB3 and the router.
@@ -148,12 +155,16 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
             that is not a positive integer, and what the constructor refuses.
         """
         table = np.asarray(q_table, dtype=np.float64)
-        if table.shape != (N_STATES, N_ACTIONS) or not np.isfinite(table).all():
-            raise ValueError(f"q_table must be a finite array of shape (18, 7), got shape {table.shape}")
         not_int = isinstance(trained_episodes, bool) or not isinstance(trained_episodes, (int, np.integer))
         if trained_episodes is not None and (not_int or trained_episodes < 1):
             raise ValueError(f"trained_episodes must be a positive integer or None, got {trained_episodes!r}")
         model = cls("TabularPolicy", env, method=method, prior=prior, seed=seed, **kwargs)
+        shape = model.q_table.shape
+        if table.shape != shape or not np.isfinite(table).all():
+            raise ValueError(
+                f"q_table must be a finite array of shape ({shape[0]}, {shape[1]}), got shape {table.shape}"
+                + ("" if np.isfinite(table).all() else " with non-finite values")
+            )
         model.q_table[:] = table
         if trained_episodes is not None:
             model.crl_episode_budget = int(trained_episodes)
@@ -162,11 +173,11 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
 
     @property
     def q_table(self) -> np.ndarray:
-        """The Q-table ``(18, 7)`` (a live view)."""
+        """The Q-table ``(n_states, n_actions)`` (a live view)."""
         return self.policy.table()
 
     def q_values(self, observation: np.ndarray) -> np.ndarray:
-        return self.q_table[state_indices(observation)]
+        return self.q_table[table_states(self.observation_space, observation)]
 
     def _store_transition(
         self,
@@ -177,20 +188,25 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        states = state_indices(np.asarray(self._last_obs))
+        states = table_states(self.observation_space, np.asarray(self._last_obs))
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        next_states = table_states(self.observation_space, np.asarray(self._crl_next_obs))
         q = self.q_table
         alpha = float(self.lr_schedule(self._current_progress_remaining))
+        n_free = self._crl_free()
+        forced_next, allowed_next = self._crl_forced_next, self._crl_allowed_next
         for i in range(len(dones)):
-            s, a, s1 = int(states[i]), int(buffer_action[i]), int(self._crl_next_states[i])
+            s, a, s1 = int(states[i]), int(buffer_action[i]), int(next_states[i])
             terminated = bool(dones[i]) and not infos[i].get("TimeLimit.truncated", False)
             if terminated:
                 target = float(reward[i])
             else:
-                if self.bootstrap == "forced" and self._crl_fires_next[i]:
-                    value = q[s1, GIVE_CHOICE]
+                if self.bootstrap == "forced" and forced_next[i] >= 0:
+                    value = q[s1, forced_next[i]]
+                elif self.bootstrap == "forced" and allowed_next is not None:
+                    value = q[s1][allowed_next[i]].max()
                 else:
-                    value = q[s1, :N_ROBOT_ACTIONS].max()
+                    value = q[s1, :n_free].max()
                 target = float(reward[i]) + self.gamma * float(value)
             q[s, a] += alpha * (target - q[s, a])
 

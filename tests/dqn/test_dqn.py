@@ -11,6 +11,7 @@ import crl_sb3
 from crl_sb3.common.callbacks import CRLCallback
 from crl_sb3.dqn import CRLDQN, wrap
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
+from crl_sb3.envs.rule import DEFAULT_RULE
 from crl_sb3.harness import make_model, train
 from crl_sb3.qlearning import QLearning
 from tests.recorder import Recorder
@@ -84,8 +85,14 @@ def test_save_load_keeps_predictions_prior_rule_and_schedule(tmp_path, prior, ba
 def test_wrap_turns_an_existing_sb3_model_into_a_routed_one(prior):
     env = gym.make("ReminiscenceTherapy-v0")
     plain = DQN("MlpPolicy", env, learning_starts=50, seed=0, policy_kwargs={"net_arch": [16]})
+    policy = plain.policy
     model = crl_sb3.wrap(plain, prior=prior, method="crl_static")
-    assert isinstance(model, CRLDQN) and model.policy is plain.policy
+    assert isinstance(model, CRLDQN) and model.policy is policy
+    # the old instance shared that policy: it is used up, and says which model to use
+    with pytest.raises(RuntimeError, match="use the model wrap returned"):
+        plain.learn(10)
+    with pytest.raises(RuntimeError, match="use the model wrap returned"):
+        plain.predict(0)
     model.learn(300)
     assert model._crl_router.counts[2] > 0  # the DAG branch was used
 
@@ -114,7 +121,7 @@ def test_qrdqn_takes_the_same_routing(prior, tmp_path):
 
 
 class OtherStates(gym.Env):
-    """Seven actions, but 16 states: a prior and a rule for 18 states cannot apply."""
+    """Seven actions, but 16 states: not the RT env (its GiveChoice rule and 18-state prior do not apply)."""
 
     observation_space = gym.spaces.Discrete(16)
     action_space = gym.spaces.Discrete(7)
@@ -134,10 +141,15 @@ def test_on_policy_and_continuous_algorithms_are_refused():
         wrap(A2C("MlpPolicy", gym.make("ReminiscenceTherapy-v0")))
     with pytest.raises(TypeError, match="discrete actions"):
         wrap(SAC("MlpPolicy", gym.make("Pendulum-v1")))
-    with pytest.raises(ValueError, match="7 discrete actions"):
-        CRLDQN("MlpPolicy", gym.make("CartPole-v1"))
-    with pytest.raises(ValueError, match="18-state observation"):
-        QLearning("TabularPolicy", OtherStates(), method="rl")
+    # any Discrete action space routes (issue 14); a continuous one is refused by name
+    with pytest.raises(ValueError, match="discrete actions"):
+        CRLDQN("MlpPolicy", gym.make("Pendulum-v1"))
+    assert CRLDQN("MlpPolicy", gym.make("CartPole-v1")).crl_n_free == 2
+    assert QLearning("TabularPolicy", OtherStates(), method="rl").q_table.shape == (16, 7)
+    with pytest.raises(ValueError, match="Discrete observation space"):
+        QLearning("TabularPolicy", gym.make("CartPole-v1"))
+    with pytest.raises(ValueError, match="GiveChoiceRule is defined on ReminiscenceTherapy-v0"):
+        CRLDQN("MlpPolicy", gym.make("CartPole-v1"), rule=DEFAULT_RULE)
     with pytest.raises(ValueError, match="pass prior="):
         make_model("crl_dynamic", "tabular")
     with pytest.raises(ValueError, match="unknown backend"):
