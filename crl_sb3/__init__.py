@@ -20,6 +20,7 @@ from crl_sb3.envs import (
     make_patient,
 )
 from crl_sb3.envs.rule import GiveChoiceRule
+from crl_sb3.envs.safety import EnvMaskRule, SafetyRule
 from crl_sb3.version import __version__
 
 ENV_ID = "ReminiscenceTherapy-v0"
@@ -57,12 +58,14 @@ __all__ = [
     "STATE_LABELS",
     "Action",
     "CRLCallback",
+    "EnvMaskRule",
     "GiveChoiceRule",
     "PatientModel",
     "PatientParams",
     "QLearning",
     "ReminiscenceTherapyEnv",
     "RewardConfig",
+    "SafetyRule",
     "SessionModel",
     "SessionRules",
     "__version__",

@@ -6,7 +6,7 @@ import gymnasium as gym
 
 
 class Recorder(gym.Wrapper):
-    """Records what the env executed and the env's own streaks before each step."""
+    """Records what the env executed and (on the RT env) its own streaks before each step."""
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         super().__init__(env)
@@ -21,7 +21,7 @@ class Recorder(gym.Wrapper):
 
     def step(self, action: Any) -> Any:
         self.actions.append(int(action))
-        self.streaks_before.append((self._info["neg_streak"], self._info["conf_streak"]))
+        self.streaks_before.append((self._info.get("neg_streak", 0), self._info.get("conf_streak", 0)))
         out = self.env.step(action)
         self._info = out[4]
         return out

@@ -11,6 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from crl_sb3.common.evaluation import SingleEnvView, evaluate, is_vec_env
 from crl_sb3.common.routing import BRANCHES
 from crl_sb3.envs.metrics import MODES
+from crl_sb3.envs.spaces import is_rt_spaces
 
 
 class CRLCallback(BaseCallback):
@@ -56,6 +57,12 @@ class CRLCallback(BaseCallback):
     def _on_training_start(self) -> None:
         if not hasattr(self.model, "crl_schedule"):
             raise TypeError(f"CRLCallback needs a CRL-routed model, got {type(self.model).__name__}")
+        if self.eval_env is not None and not is_rt_spaces(self.model.observation_space, self.model.action_space):
+            raise ValueError(
+                "CRLCallback's evaluation reports the paper's metrics of ReminiscenceTherapy-v0 (returns > 150, early "
+                f"stops, ...); this model's env has observation space {self.model.observation_space}: use "
+                "CRLCallback() without eval_env for the routing curves, and SB3's EvalCallback for the evaluation"
+            )
 
     def _on_step(self) -> bool:
         model: Any = self.model

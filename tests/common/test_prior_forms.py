@@ -130,7 +130,9 @@ def test_an_sb3_model_is_a_guide_policy_its_greedy_action_the_suggestion():
     model = wrap(DQN("MlpPolicy", env, learning_starts=10, seed=0), prior=guide, schedule=WeightSchedule.static(0, 1))
     model.learn(100)
     stored_obs = model.replay_buffer.observations[:100, 0]
-    np.testing.assert_array_equal(model.replay_buffer.actions[:100, 0, 0], guide.predict(stored_obs, deterministic=True)[0])
+    np.testing.assert_array_equal(
+        model.replay_buffer.actions[:100, 0, 0], guide.predict(stored_obs, deterministic=True)[0]
+    )
 
 
 def test_a_guide_policy_for_another_space_is_refused():

@@ -10,7 +10,7 @@ from crl_sb3.common.routing import BRANCHES, Router
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.rule import DEFAULT_RULE
 from crl_sb3.envs.safety import EnvMaskRule, RuleSet, SafetyRule
-from crl_sb3.envs.spaces import Action, GIVE_CHOICE
+from crl_sb3.envs.spaces import GIVE_CHOICE, Action
 
 DP = int(Action.DifficultPrompt)
 
