@@ -95,6 +95,7 @@ nav:
       - The environment card: env.md
       - The causal pipeline: causal.md
       - "SB3 and the CRL agents": sb3.md
+      - "On-policy algorithms: MaskablePPO": maskable-ppo.md
       - The reproduction report: reproduction.md
       - Deployment as a dialogue agent: deploy.md
       - Performance: performance.md

@@ -29,6 +29,11 @@ from importlib import resources  # the experiment configs ship in the wheel
 
 configs = resources.files("crl_sb3.reproduce") / "configs"
 assert (configs / "quick.yaml").is_file() and (configs / "paper.yaml").is_file()
+# and the RL Zoo's hyperparameter files (read through crl_sb3: crl_sb3.zoo needs the zoo extra)
+zoo = resources.files("crl_sb3") / "zoo" / "hyperparams"
+for algo in ("dqn", "qrdqn", "crl_dqn", "crl_qrdqn", "qlearning"):
+    text = (zoo / f"{algo}.yml").read_text()
+    assert "ReminiscenceTherapy-v0:" in text, f"{algo}.yml has no ReminiscenceTherapy-v0 entry"
 print(f"installed wheel {crl_sb3.__version__} at {where.parent}: gym.make and step OK")
 PY
 "$WORK/venv/bin/crl-sb3" simulate --episodes 50

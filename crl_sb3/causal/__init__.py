@@ -1,4 +1,6 @@
-"""The causal pipeline: transition data -> PC / LiNGAM graphs -> CATE table -> CausalPrior.
+"""The causal pipeline: transition data -> PC / LiNGAM graphs -> CATE table -> CausalPrior, on
+the RT env or on any env whose state is a tuple of named discrete factors
+([`FactorSpec`][crl_sb3.causal.factored.FactorSpec]).
 
 Needs the ``causal`` extra (``pip install "crl-sb3[causal]"``); ``import crl_sb3`` alone does
 not import it.
@@ -14,9 +16,18 @@ from crl_sb3.causal.dataset import (
     validate_dataset,
 )
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
-from crl_sb3.causal.effects import CateResult, difference_in_means, estimate_cate
+from crl_sb3.causal.effects import CateResult, difference_in_means, estimate_cate, estimate_factored_cate
+from crl_sb3.causal.factored import (
+    FactorSpec,
+    FactorSpecError,
+    collect_factored_transitions,
+    factored_schema,
+    rt_factors,
+    taxi_factors,
+    validate_factored_dataset,
+)
 from crl_sb3.causal.graph import CausalGraph, Edge, GraphScore
-from crl_sb3.causal.pipeline import run_discovery
+from crl_sb3.causal.pipeline import FactoredDiscovery, discover_prior, run_discovery
 from crl_sb3.causal.prior import CausalPrior, CausalPriorError, load_overrides
 
 __all__ = [
@@ -27,16 +38,26 @@ __all__ = [
     "CausalPriorError",
     "DatasetError",
     "Edge",
+    "FactorSpec",
+    "FactorSpecError",
+    "FactoredDiscovery",
     "GraphScore",
+    "collect_factored_transitions",
     "collect_transitions",
     "dataset_hash",
     "difference_in_means",
     "discover_lingam",
     "discover_pc",
+    "discover_prior",
     "estimate_cate",
+    "estimate_factored_cate",
+    "factored_schema",
     "load_dataset",
     "load_overrides",
+    "rt_factors",
     "run_discovery",
     "save_dataset",
+    "taxi_factors",
     "validate_dataset",
+    "validate_factored_dataset",
 ]

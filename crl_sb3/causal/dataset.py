@@ -11,8 +11,9 @@ from __future__ import annotations
 import hashlib
 import io
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
@@ -25,6 +26,8 @@ from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, STATE_C, STATE_E, 
 
 STATE_COLUMNS_T = ("RP_t", "E_t", "C_t")
 STATE_COLUMNS_T1 = ("RP_t1", "E_t1", "C_t1")
+#: A dataset schema: column -> allowed values (``None``: any finite number, checked by name).
+Schema: TypeAlias = Mapping[str, tuple[int, ...] | None]
 #: Column -> allowed values (``None``: any finite number).
 SCHEMA: dict[str, tuple[int, ...] | None] = {
     "RP_t": (0, 1, 2),
@@ -45,8 +48,9 @@ COLUMNS: tuple[str, ...] = tuple(SCHEMA)
 #: far beyond any reward config overflow the estimators' sums of squares (1e308 became "Input y
 #: contains NaN" deep inside the CATE fit), so they are refused at the door.
 REWARD_LIMIT = 1e6
-#: Columns that count (episodes, steps within one): whole numbers >= 0.
-COUNT_COLUMNS = ("episode", "step")
+#: Columns that count (episodes, steps within one) or hold a bitmask (the factored datasets'
+#: ``allowed`` actions): whole numbers >= 0.
+COUNT_COLUMNS = ("episode", "step", "allowed")
 
 
 class DatasetError(ValueError):
@@ -105,22 +109,30 @@ def collect_transitions(
     )
 
 
-def validate_dataset(df: Any) -> pd.DataFrame:
-    """Check a frame against [`SCHEMA`][] and return it with canonical dtypes.
+def validate_dataset(df: Any, schema: Schema | None = None) -> pd.DataFrame:
+    """Check a frame against [`SCHEMA`][] (or another schema) and return it with canonical dtypes.
 
+    :param df: the frame.
+    :param schema: column -> allowed values, in column order (default: [`SCHEMA`][], the RT
+        record; a factored env's comes from
+        [`factored_schema`][crl_sb3.causal.factored.factored_schema]). ``Reward`` is a float,
+        ``forced`` a bool, ``A_t1`` a nullable integer, every other column an int64.
     :raises DatasetError: naming the first problem (missing / extra columns, NaN, values
         outside their domain, an empty frame).
     """
+    if schema is None:
+        schema = SCHEMA
+    columns = tuple(schema)
     if not isinstance(df, pd.DataFrame):
         raise DatasetError(f"expected a pandas DataFrame, got {type(df).__name__}")
-    missing = [c for c in COLUMNS if c not in df.columns]
-    extra = [c for c in df.columns if c not in SCHEMA]
+    missing = [c for c in columns if c not in df.columns]
+    extra = [c for c in df.columns if c not in schema]
     if missing or extra:
         raise DatasetError(f"dataset columns do not match the schema: missing {missing}, extra {extra}")
     if len(df) == 0:
         raise DatasetError("dataset is empty (0 rows)")
     out = pd.DataFrame(index=pd.RangeIndex(len(df)))
-    for col in COLUMNS:
+    for col in columns:
         raw = df[col].reset_index(drop=True)
         values = pd.to_numeric(raw, errors="coerce")
         problems = (("missing (NaN)", raw.isna()), ("non-numeric", values.isna() & raw.notna()))
@@ -130,7 +142,7 @@ def validate_dataset(df: Any) -> pd.DataFrame:
             if mask.any():
                 row = int(np.flatnonzero(mask.to_numpy())[0])
                 raise DatasetError(f"column {col!r} has a {what} value at row {row}")
-        allowed = SCHEMA[col]
+        allowed = schema[col]
         if allowed is not None:
             present = values.dropna()
             outside = ~present.isin(allowed)
@@ -179,16 +191,22 @@ def state_index(df: pd.DataFrame, suffix: str = "t") -> np.ndarray:
     return encode_array(*(df[f"{v}_{suffix}"].to_numpy() for v in ("RP", "E", "C")))
 
 
-def dataset_hash(df: pd.DataFrame) -> str:
-    """SHA-256 of the dataset's canonical CSV text (for provenance)."""
-    canonical = validate_dataset(df).to_csv(index=False, lineterminator="\n").encode()
+def dataset_hash(df: pd.DataFrame, schema: Schema | None = None) -> str:
+    """SHA-256 of the dataset's canonical CSV text (for provenance).
+
+    :param schema: as in [`validate_dataset`][] (default: the RT record).
+    """
+    canonical = validate_dataset(df, schema).to_csv(index=False, lineterminator="\n").encode()
     return hashlib.sha256(canonical).hexdigest()
 
 
-def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
-    """Validate and write a dataset as ``.parquet`` or ``.csv``, atomically."""
+def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str], schema: Schema | None = None) -> Path:
+    """Validate and write a dataset as ``.parquet`` or ``.csv``, atomically.
+
+    :param schema: as in [`validate_dataset`][] (default: the RT record).
+    """
     path = Path(path)
-    clean = validate_dataset(df)
+    clean = validate_dataset(df, schema)
     if path.suffix == ".parquet":
         return atomic_write(path, lambda tmp: clean.to_parquet(tmp, index=False))
     if path.suffix == ".csv":
@@ -196,8 +214,11 @@ def save_dataset(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     raise DatasetError(f"datasets are .parquet or .csv files, got {path.name!r}")
 
 
-def load_dataset(path: str | os.PathLike[str]) -> pd.DataFrame:
-    """Read and validate a dataset written by [`save_dataset`][] (or by hand)."""
+def load_dataset(path: str | os.PathLike[str], schema: Schema | None = None) -> pd.DataFrame:
+    """Read and validate a dataset written by [`save_dataset`][] (or by hand).
+
+    :param schema: as in [`validate_dataset`][] (default: the RT record).
+    """
     path = Path(path)
     expected = "a dataset file (.parquet or .csv)"
     if path.is_dir():
@@ -217,6 +238,6 @@ def load_dataset(path: str | os.PathLike[str]) -> pd.DataFrame:
     except Exception as exc:  # pyarrow / the CSV parser raise many types
         raise DatasetError(f"{path}: cannot be read as {path.suffix[1:]} ({exc})") from None
     try:
-        return validate_dataset(df)
+        return validate_dataset(df, schema)
     except DatasetError as exc:
         raise DatasetError(f"{path}: {exc}") from None

@@ -5,6 +5,9 @@ identified with DoWhy on the discovered graph (backdoor) and estimated with Econ
 ``LinearDML`` (discrete treatment, the one-hot state as the effect modifier X, no controls: the
 t+1 variables are mediators of the action's effect and must not be adjusted for). Cells with
 fewer than ``min_count`` rows for the action or for EasyPrompt are masked, never filled.
+
+On a factored env, [`estimate_factored_cate`][] gives the same table over that env's states and
+actions by the per-state difference in means (see its docstring for why that estimator).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import pandas as pd
 
 from crl_sb3._io import atomic_write, atomic_write_text
 from crl_sb3.causal.dataset import DatasetError, state_index, validate_dataset
+from crl_sb3.causal.factored import FactorSpec, allowed_matrix, factored_state_index, validate_factored_dataset
 from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
@@ -40,6 +44,10 @@ class CateResult:
     :param refutations: per action, the placebo and data-subset refuters of its average effect.
     :param identification: how DoWhy identified the effect.
     :param unvisited: labels of the states with no row at all.
+    :param states: a factored env's state labels in index order (``None``: the RT env's 18); its
+        table has a row per (state, free action), the state's reference action included, and the
+        columns ``reference`` (the action the effects are relative to) and ``allowed``.
+    :param actions: a factored env's free action names in index order (``None``: the RT env's).
     """
 
     table: pd.DataFrame
@@ -47,13 +55,26 @@ class CateResult:
     identification: dict[str, Any] = field(default_factory=dict)
     unvisited: list[str] = field(default_factory=list)
     settings: dict[str, Any] = field(default_factory=dict)
+    states: tuple[str, ...] | None = None
+    actions: tuple[str, ...] | None = None
 
     def cell(self, state: str, action: str) -> pd.Series:
         rows = self.table[(self.table["state"] == state) & (self.table["action"] == action)]
         return rows.iloc[0]
 
     def effects(self) -> np.ndarray:
-        """Effects as an ``(18, 6)`` array (column 0 = EasyPrompt = 0); NaN where masked."""
+        """Effects as an ``(18, 6)`` array (column 0 = EasyPrompt = 0); NaN where masked.
+
+        On a factored env ``(n_states, n_free_actions)``: each state's reference action 0, NaN
+        where masked or not allowed.
+        """
+        if self.states is not None and self.actions is not None:
+            out = np.full((len(self.states), len(self.actions)), np.nan)
+            keep = ~self.table["masked"].to_numpy()
+            out[self.table["state_index"].to_numpy()[keep], self.table["action_index"].to_numpy()[keep]] = self.table[
+                "effect"
+            ].to_numpy()[keep]
+            return out
         out = np.full((N_STATES, N_ROBOT_ACTIONS), np.nan)
         out[:, 0] = 0.0
         for row in self.table.itertuples():
@@ -65,7 +86,13 @@ class CateResult:
         atomic_write(path, lambda tmp: self.table.to_csv(tmp, index=False))
 
     def to_markdown(self) -> str:
-        """The paper's appendix layout: a row per state, per action AvgEffect [95% CI] and Count."""
+        """The paper's appendix layout: a row per state, per action AvgEffect [95% CI] and Count.
+
+        On a factored env: a row per state with at least one allowed action, ``—`` for an action
+        not allowed there, ``reference`` for the action the state's effects are relative to.
+        """
+        if self.states is not None and self.actions is not None:
+            return _factored_markdown(self.table, self.actions)
         head = "| State | " + " | ".join(f"{ACTION_NAMES[a]} (A_{a})" for a in ACTIONS) + " |"
         lines = [head, "|---|" + "---|" * len(ACTIONS)]
         for label in STATE_LABELS:
@@ -81,6 +108,26 @@ class CateResult:
 
     def save_markdown(self, path: str | os.PathLike[str]) -> None:
         atomic_write_text(path, self.to_markdown())
+
+
+def _factored_markdown(table: pd.DataFrame, actions: tuple[str, ...]) -> str:
+    """A row per state with an allowed action (the table is state-major: a state's cells are adjacent)."""
+    lines = ["| State | " + " | ".join(actions) + " |", "|---|" + "---|" * len(actions)]
+    cells: list[str] = []
+    for c in table.itertuples():
+        if not c.allowed:
+            cells.append("—")
+        elif c.masked:
+            cells.append(f"masked (n={int(c.count)}/{int(c.baseline_count)})")
+        elif c.action == c.reference:
+            cells.append(f"reference n={int(c.count)}")
+        else:
+            cells.append(f"{c.effect:+.2f} [{c.ci_low:+.2f}, {c.ci_high:+.2f}] n={int(c.count)}")
+        if c.action_index == len(actions) - 1:
+            if any(cell != "—" for cell in cells):
+                lines.append(f"| {c.state} | " + " | ".join(cells) + " |")
+            cells = []
+    return "\n".join(lines) + "\n"
 
 
 def effect_rows(df: pd.DataFrame) -> pd.DataFrame:
@@ -376,3 +423,125 @@ def _has_path(graph: CausalGraph, src: str, dst: str) -> bool:
                 seen.add(nxt)
                 frontier.append(nxt)
     return False
+
+
+# -- factored envs -------------------------------------------------------------------------------
+def factored_effect_rows(df: pd.DataFrame, factors: FactorSpec) -> pd.DataFrame:
+    """Validated unforced rows of a factored dataset with a free action, ready for effect estimation."""
+    clean = validate_factored_dataset(df, factors)
+    n_free = len(factors.free_actions)
+    data = clean[(~clean["forced"]) & (clean["A_t"] < n_free)].reset_index(drop=True)
+    if len(data) == 0:
+        raise DatasetError(f"no unforced rows with a free action (0-{n_free - 1}): nothing to estimate effects from")
+    actions = sorted(int(a) for a in data["A_t"].unique())
+    if len(actions) < 2:
+        raise DatasetError(
+            f"a single action ({factors.free_actions[actions[0]]}) in the data: effects need at least two"
+        )
+    if data["Reward"].nunique() < 2:
+        raise DatasetError("Reward is constant: there is no effect to estimate")
+    return data
+
+
+def _cell_statistics(s: np.ndarray, a: np.ndarray, r: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
+    """Per (state, action): row count, mean reward and the squared standard error of the mean
+    (two passes, so that large rewards lose no digits; NaN where a cell has too few rows)."""
+    cell = s * shape[1] + a
+    size = shape[0] * shape[1]
+    count = np.bincount(cell, minlength=size)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, np.bincount(cell, weights=r, minlength=size) / count, np.nan)
+        square = np.bincount(cell, weights=(r - mean[cell]) ** 2, minlength=size)
+        var = np.where(count >= 2, square / (count - 1) / count, np.nan)
+    return count.reshape(shape), mean.reshape(shape), var.reshape(shape)
+
+
+def estimate_factored_cate(
+    df: pd.DataFrame,
+    factors: FactorSpec,
+    graph: CausalGraph | None = None,
+    min_count: int = MIN_COUNT,
+    reference: int = 0,
+) -> CateResult:
+    """Per-state effects of each free action on the reward on a factored env: difference in means.
+
+    ``effect(a, s) = mean Reward | (S = s, A = a)  -  mean Reward | (S = s, A = ref(s))`` with a 95%
+    normal interval. The reference ``ref(s)`` is ``reference`` where it is allowed in ``s``, else the
+    lowest-numbered action allowed there (Taxi masks moves into walls, so no one action is allowed
+    everywhere); on the RT env it is EasyPrompt everywhere, as in [`estimate_cate`][].
+
+    Why the difference in means: in each state the random policy drew uniformly among the allowed
+    actions, so within a state the action is randomized and the state blocks every backdoor path
+    (whatever the mask, as long as the env is Markov in its state); the per-state mean is then the
+    exact estimator of the per-state contrast, the one EconML's ``LinearDML`` with a one-hot state
+    reproduces on the RT env (to a fifth of a standard error), at a fraction of the cost on hundreds
+    of states.
+
+    Cells: an action never allowed in a state (in its unforced rows) is *not allowed* there
+    (``allowed=False``, no number, and no bar to a suggestion); an allowed cell with fewer than
+    ``min_count`` rows for the action or the reference is *masked*; a state never visited has no
+    allowed cell. ``masked`` is true for both (no number is given).
+
+    :param df: a factored dataset (see
+        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]); its
+        unforced rows with a free action are used.
+    :param factors: the env's factors (knowing its actions).
+    :param graph: the discovered graph, to report whether it has a directed path ``A_t -> Reward``.
+    :param min_count: rows needed for the action and for the reference in a state.
+    :param reference: the preferred reference action.
+    """
+    if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
+        raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
+    names = factors.free_actions
+    if isinstance(reference, bool) or not isinstance(reference, (int, np.integer)) or not 0 <= reference < len(names):
+        raise ValueError(f"reference must be a free action in [0, {len(names)}), got {reference!r}")
+    data = factored_effect_rows(df, factors)
+    shape = (factors.n_states, len(names))
+    s = factored_state_index(data, factors)
+    count, mean, var = _cell_statistics(s, data["A_t"].to_numpy(), data["Reward"].to_numpy(dtype=float), shape)
+    seen = allowed_matrix(data["allowed"].to_numpy(), factors.n_actions)[:, : shape[1]]
+    allowed = np.stack([np.bincount(s, weights=seen[:, k], minlength=shape[0]) > 0 for k in range(shape[1])], axis=1)
+    ref = np.where(allowed[:, reference], reference, np.argmax(allowed, axis=1))  # argmax: the first allowed
+    rows = np.arange(shape[0])
+    effect = mean - mean[rows, ref][:, None]
+    se = np.sqrt(var + var[rows, ref][:, None])
+    is_ref = np.arange(shape[1])[None, :] == ref[:, None]
+    effect[is_ref], se[is_ref] = 0.0, 0.0  # the reference against itself, by definition
+    baseline = count[rows, ref][:, None] * np.ones(shape[1], dtype=np.int64)
+    masked = ~allowed | (count < min_count) | (baseline < min_count)
+    shown = np.where(masked, np.nan, effect)
+    z = 1.959963984540054  # the normal 97.5% quantile
+    labels = np.asarray(factors.state_labels, dtype=object)
+    visited = np.asarray(allowed.any(axis=1), dtype=bool)
+    reference_names = [names[int(r)] if v else None for r, v in zip(ref, visited)]
+    table = pd.DataFrame(
+        {
+            "state": np.repeat(labels, shape[1]),
+            "state_index": np.repeat(rows, shape[1]),
+            "action": np.tile(np.asarray(names, dtype=object), shape[0]),
+            "action_index": np.tile(np.arange(shape[1]), shape[0]),
+            "reference": np.repeat(np.asarray(reference_names, dtype=object), shape[1]),
+            "allowed": allowed.ravel(),
+            "effect": shown.ravel(),
+            "ci_low": np.where(masked, np.nan, effect - z * se).ravel(),
+            "ci_high": np.where(masked, np.nan, effect + z * se).ravel(),
+            "count": count.ravel(),
+            "baseline_count": baseline.ravel(),
+            "masked": masked.ravel(),
+            "dim_effect": np.where(allowed, effect, np.nan).ravel(),
+            "dim_se": np.where(allowed, se, np.nan).ravel(),
+        }
+    )
+    identification = {
+        "estimand": "per-state contrast (the state at t adjusted for by stratification)",
+        "adjusted_for": list(factors.columns_t),
+        "directed_path_A_to_Reward": None if graph is None else _has_path(graph, "A_t", "Reward"),
+    }
+    settings = {
+        "estimator": "difference in means per state",
+        "min_count": min_count,
+        "reference": names[reference],
+        "rows": len(data),
+    }
+    unvisited = [str(labels[k]) for k in range(shape[0]) if not visited[k]]
+    return CateResult(table, [], identification, unvisited, settings, states=factors.state_labels, actions=names)

@@ -87,6 +87,9 @@ class CausalGraph:
     :param rejected: edges the method proposed that point back in time, with the reason;
         they are never kept in [`edges`][].
     :param info: method settings (alpha, test, ...).
+    :param nodes: the variables (default: the RT record's, [`NODES`][crl_sb3.envs.truth.NODES]).
+    :param tiers: variable -> temporal tier (default: [`TIERS`][], the RT record's); needed for
+        other nodes, e.g. a factored env's ([`FactorSpec.tiers`][crl_sb3.causal.factored.FactorSpec.tiers]).
     """
 
     edges: list[Edge]
@@ -94,22 +97,37 @@ class CausalGraph:
     rejected: list[tuple[Edge, str]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
     nodes: tuple[str, ...] = NODES
+    tiers: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        self.nodes = tuple(self.nodes)
+        if not self.tiers:
+            if self.nodes != NODES:
+                raise ValueError("a graph over other variables than the RT record's needs tiers= (variable -> tier)")
+            self.tiers = TIERS
+        if set(self.tiers) != set(self.nodes):
+            raise ValueError(f"tiers {sorted(self.tiers)} do not name exactly the nodes {sorted(self.nodes)}")
+        tiers = self.tiers
         kept: list[Edge] = []
         for e in self.edges:
             unknown = {e.source, e.target} - set(self.nodes)
             if unknown:
                 raise ValueError(f"edge {e.source} -> {e.target} names unknown variables {sorted(unknown)}")
-            if e.kind == "directed" and TIERS[e.source] > TIERS[e.target]:
+            if e.kind == "directed" and tiers[e.source] > tiers[e.target]:
                 self.rejected.append((e, "points back in time"))
-            elif e.kind == "undirected" and TIERS[e.source] != TIERS[e.target]:
+            elif e.kind == "undirected" and tiers[e.source] != tiers[e.target]:
                 # background knowledge orients every cross-tier edge forwards
-                s, t = sorted((e.source, e.target), key=TIERS.__getitem__)
+                s, t = sorted((e.source, e.target), key=tiers.__getitem__)
                 kept.append(Edge(s, t, "directed", e.weight))
             else:
                 kept.append(e)
         self.edges = kept
+
+    @property
+    def scored_children(self) -> tuple[str, ...]:
+        """The children whose parents [`score`][] looks at: the t+1 tier and the reward (tier >= 2;
+        [`SCORED_CHILDREN`][] on the RT record)."""
+        return tuple(n for n in self.nodes if self.tiers[n] >= 2)
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -137,10 +155,12 @@ class CausalGraph:
         return [e for e, _ in self.rejected]
 
     def score(self, truth: CausalGraph) -> GraphScore:
-        """SHD, precision and recall against ``truth`` over edges into [`SCORED_CHILDREN`][]."""
+        """SHD, precision and recall against ``truth`` over edges into [`scored_children`][]
+        ([`SCORED_CHILDREN`][] on the RT record)."""
+        children = self.scored_children
 
         def scored(g: CausalGraph) -> dict[frozenset[str], Edge]:
-            return {e.pair(): e for e in g.edges if e.target in SCORED_CHILDREN or e.source in SCORED_CHILDREN}
+            return {e.pair(): e for e in g.edges if e.target in children or e.source in children}
 
         found, true = scored(self), scored(truth)
         tp = [p for p in found if p in true]
@@ -176,7 +196,7 @@ class CausalGraph:
             "version": GRAPH_VERSION,
             "method": self.method,
             "nodes": list(self.nodes),
-            "tiers": TIERS,
+            "tiers": self.tiers,
             "edges": [edge(e) for e in self.edges],
             "rejected": [{**edge(e), "reason": why} for e, why in self.rejected],
             "info": self.info,
@@ -191,7 +211,9 @@ class CausalGraph:
             rejected = [(Edge(d["source"], d["target"], d["kind"], d["weight"]), d["reason"]) for d in doc["rejected"]]
         except (KeyError, TypeError) as exc:
             raise ValueError(f"malformed graph document: {exc!r}") from None
-        graph = cls(edges, str(doc["method"]), info=dict(doc.get("info", {})))
+        nodes = tuple(doc.get("nodes", NODES))
+        tiers = {} if nodes == NODES else dict(doc.get("tiers", {}))  # the RT record's tiers are TIERS
+        graph = cls(edges, str(doc["method"]), info=dict(doc.get("info", {})), nodes=nodes, tiers=tiers)
         graph.rejected = rejected
         return graph
 
@@ -209,8 +231,8 @@ class CausalGraph:
     def to_dot(self) -> str:
         """Graphviz DOT text (``dot`` itself is not needed to write it)."""
         lines = [f'digraph "{self.method}" {{', "  rankdir=LR;"]
-        for tier in sorted(set(TIERS.values())):
-            names = " ".join(f'"{n}"' for n in self.nodes if TIERS[n] == tier)
+        for tier in sorted(set(self.tiers.values())):
+            names = " ".join(f'"{n}"' for n in self.nodes if self.tiers[n] == tier)
             lines.append(f"  {{ rank=same; {names} }}")
         for e in self.edges:
             attrs = [] if e.weight is None else [f'label="{e.weight:.3g}"']
@@ -227,7 +249,7 @@ class CausalGraph:
 
         g = nx.DiGraph()
         for n in self.nodes:
-            g.add_node(n, tier=TIERS[n])
+            g.add_node(n, tier=self.tiers[n])
         for e in self.edges:
             g.add_edge(e.source, e.target, kind=e.kind, weight=e.weight)
             if e.kind == "undirected":
@@ -242,18 +264,21 @@ class CausalGraph:
         import matplotlib.pyplot as plt
         from matplotlib.patches import FancyArrowPatch
 
+        tiers = self.tiers
         columns: dict[int, list[str]] = {}
         for n in self.nodes:
-            columns.setdefault(TIERS[n], []).append(n)
+            columns.setdefault(tiers[n], []).append(n)
+        half = max(1.0, max((len(names) - 1) / 2 for names in columns.values()))  # 1 on the RT record
         pos = {}
         for tier, names in columns.items():
             for i, n in enumerate(names):
                 pos[n] = (tier * 2.2, (len(names) - 1) / 2 - i)
-        pos["A_t"] = (2.2, -1.5)  # below the state rows, so its arrows do not hide E_t -> E_t1
-        fig, ax = plt.subplots(figsize=(9, 4.8))
+        if "A_t" in pos:
+            pos["A_t"] = (2.2, -half - 0.5)  # below the state rows, so its arrows do not hide E_t -> E_t1
+        fig, ax = plt.subplots(figsize=(9, 4.8 + 1.2 * (half - 1)))
         for e in self.edges:
             (x0, y0), (x1, y1) = pos[e.source], pos[e.target]
-            same = TIERS[e.source] == TIERS[e.target]
+            same = tiers[e.source] == tiers[e.target]
             arrow = FancyArrowPatch(
                 (x0, y0),
                 (x1, y1),
@@ -275,12 +300,12 @@ class CausalGraph:
                 ha="center",
                 va="center",
                 fontsize=10,
-                bbox={"boxstyle": "round,pad=0.4", "fc": colours[TIERS[n]], "ec": "#555555"},
+                bbox={"boxstyle": "round,pad=0.4", "fc": colours.get(tiers[n], "#eeeeee"), "ec": "#555555"},
             )
         for tier, label in ((0, "state at t"), (1, "action"), (2, "state at t+1"), (3, "reward")):
-            ax.text(tier * 2.2, 2.0, label, ha="center", fontsize=9, color="#666666")
+            ax.text(tier * 2.2, half + 1.0, label, ha="center", fontsize=9, color="#666666")
         ax.set_xlim(-1, 7.6)
-        ax.set_ylim(-1.9, 2.3)
+        ax.set_ylim(-half - 0.9, half + 1.3)
         ax.axis("off")
         ax.set_title(title or f"Causal graph ({self.method})")
         fig.tight_layout()

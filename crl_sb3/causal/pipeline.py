@@ -1,5 +1,6 @@
 """The whole causal pipeline in one call: ``crl-sb3 discover`` writes a review folder;
-[`learned_prior`][] gives the prior alone, in memory."""
+[`learned_prior`][] gives the prior alone, in memory; [`discover_prior`][] runs it on any factored
+env (Gymnasium's Taxi, ours, ...)."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ import os
 import shutil
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import pandas as pd
 from tqdm import tqdm
 
 from crl_sb3._io import clean_leftovers, move_into_place, staging_folder
@@ -18,11 +21,17 @@ from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3._workers import joblib_workers_die_with_parent
 from crl_sb3.causal.dataset import collect_transitions, dataset_hash, load_dataset, save_dataset, validate_dataset
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
-from crl_sb3.causal.effects import MIN_COUNT, estimate_cate
+from crl_sb3.causal.effects import MIN_COUNT, CateResult, estimate_cate, estimate_factored_cate
+from crl_sb3.causal.factored import (
+    FactorSpec,
+    collect_factored_transitions,
+    factored_schema,
+)
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.prior import CausalPrior, load_overrides
 from crl_sb3.causal.report import write_report
 from crl_sb3.envs.patient import make_patient
+from crl_sb3.envs.safety import Rule
 from crl_sb3.envs.truth import ground_truth_graph
 
 STAGES = ("collect", "pc", "lingam", "cate+refuters", "report")
@@ -47,6 +56,95 @@ def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) 
     """
     df = collect_transitions(steps, seed, persona=persona)
     return CausalPrior.from_cate(estimate_cate(df, discover_pc(df), random_state=seed, refute=False))
+
+
+@dataclass
+class FactoredDiscovery:
+    """What [`discover_prior`][] found on a factored env.
+
+    :param data: the collected transitions (see
+        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]).
+    :param factors: the env's factors, checked against it (action names filled in).
+    :param graph: the discovered graph (PC or DirectLiNGAM).
+    :param cate: the per-state effect table.
+    :param prior: the prior over the env's states and free actions (``prior.as_array()``: one
+        action per state, -1 = no suggestion).
+    :param timings: seconds per stage (``collect``, ``discover``, ``effects``).
+    """
+
+    data: pd.DataFrame
+    factors: FactorSpec
+    graph: CausalGraph
+    cate: CateResult
+    prior: CausalPrior
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def discover_prior(
+    env: Any,
+    factors: FactorSpec | None = None,
+    steps: int = 20_000,
+    seed: int = 0,
+    rule: Rule | Literal["default"] = "default",
+    method: Literal["pc", "lingam"] = "pc",
+    estimator: Literal["difference_in_means"] = "difference_in_means",
+    min_count: int = MIN_COUNT,
+    alpha: float = 0.01,
+    reference: int = 0,
+    env_mask: bool = True,
+) -> FactoredDiscovery:
+    """The causal pipeline on a factored env: collect, discover, estimate per state, build the prior.
+
+    :param env: a Gymnasium env with a ``Discrete`` (or ``MultiDiscrete``) observation and a
+        ``Discrete`` action space, or its id (``"Taxi-v4"``).
+    :param factors: its factors (default: [`FactorSpec.for_env`][crl_sb3.causal.factored.FactorSpec.for_env]).
+    :param steps: random-policy transitions to collect.
+    :param seed: seeds collection and LiNGAM.
+    :param rule: safety rules on top of the env's own mask (``"default"``: the GiveChoice rule on
+        the RT env, none elsewhere; see
+        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]).
+    :param method: the discovery method, ``"pc"`` or ``"lingam"``.
+    :param estimator: the per-state effect estimator; ``"difference_in_means"`` (see
+        [`estimate_factored_cate`][crl_sb3.causal.effects.estimate_factored_cate] for why).
+    :param min_count: rows needed for an action and the state's reference action in a state.
+    :param alpha: PC's significance level.
+    :param reference: the preferred reference action of the effects.
+    :param env_mask: respect the env's own action mask.
+    """
+    if method not in ("pc", "lingam"):
+        raise ValueError(f"method must be 'pc' or 'lingam', got {method!r}")
+    if estimator != "difference_in_means":
+        raise ValueError(f"estimator must be 'difference_in_means', got {estimator!r}")
+    if isinstance(env, str):
+        import gymnasium as gym
+
+        env = gym.make(env)
+    factors = (factors if factors is not None else FactorSpec.for_env(env)).check_env(env)
+    timings: dict[str, float] = {}
+    started = time.perf_counter()
+    data = collect_factored_transitions(env, factors, steps, seed, rule=rule, env_mask=env_mask)
+    timings["collect"] = round(time.perf_counter() - started, 3)
+    started = time.perf_counter()
+    if method == "pc":
+        graph = discover_pc(data, alpha=alpha, factors=factors)
+    else:
+        graph = discover_lingam(data, random_state=seed, factors=factors)
+    timings["discover"] = round(time.perf_counter() - started, 3)
+    started = time.perf_counter()
+    cate = estimate_factored_cate(data, factors, graph, min_count=min_count, reference=reference)
+    spec = getattr(env, "spec", None)
+    provenance = {
+        "dataset_sha256": dataset_hash(data, factored_schema(factors)),
+        "env": getattr(spec, "id", None) or type(env.unwrapped).__name__,
+        "factors": dict(zip(factors.names, factors.sizes)),
+        "graph_method": method,
+        "seed": seed,
+        "steps": steps,
+        "alpha": alpha,
+    }
+    prior = CausalPrior.from_cate(cate, provenance)
+    timings["effects"] = round(time.perf_counter() - started, 3)
+    return FactoredDiscovery(data, factors, graph, cate, prior, timings)
 
 
 def run_discovery(

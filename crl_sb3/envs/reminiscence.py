@@ -21,7 +21,7 @@ from crl_sb3.envs.patient import (
     perturbed,
 )
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.envs.rule import next_streaks
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     GIVE_CHOICE,
@@ -47,6 +47,18 @@ _EMOTION_RGB = ((210, 70, 60), (190, 190, 190), (90, 190, 110))
 _CONFUSION_RGB = ((90, 140, 220), (240, 140, 40))
 
 
+#: The action mask while the rule is quiet: the six robot actions (0-5), not GiveChoice.
+#: An immutable tuple of 7 bools: the very object put in ``info["action_mask"]``.
+ROBOT_ACTIONS_MASK: tuple[bool, ...] = tuple(a < N_ROBOT_ACTIONS for a in range(N_ACTIONS))
+#: The action mask when the rule fires: GiveChoice (6) alone (an immutable tuple, as above).
+GIVE_CHOICE_MASK: tuple[bool, ...] = tuple(a == GIVE_CHOICE for a in range(N_ACTIONS))
+# The same as read-only arrays, indexed by "the rule fires": what action_masks() copies (a
+# copy is 2x faster than np.array(tuple)).
+_MASK_ARRAYS = tuple(np.array(m, dtype=bool) for m in (ROBOT_ACTIONS_MASK, GIVE_CHOICE_MASK))
+for _m in _MASK_ARRAYS:
+    _m.setflags(write=False)
+
+
 class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     """A robot-led reminiscence-therapy session with a simulated person living with dementia.
 
@@ -62,9 +74,14 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     ``Discrete(7)``: 0 EasyPrompt, 1 ModeratePrompt, 2 DifficultPrompt, 3 Repeat, 4 Explain,
     5 Comfort, 6 GiveChoice. GiveChoice lets the patient choose to stop (the episode ends),
     to see a new picture (state back to ``[NR, Neu, No]``) or to continue (state unchanged).
-    The safety rule that forces GiveChoice after 2 turns of Neg emotion or confusion belongs
-    to the agent ([`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], applied by the CRL router):
-    the env executes the action it is given and reports the streaks in ``info``.
+    GiveChoice is never a free choice: the safety rule ``rule``
+    ([`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], by default after 2 turns of Neg
+    emotion or of confusion) forces it. The env publishes the rule as an action mask in
+    sb3-contrib's convention ([`action_masks`][crl_sb3.envs.reminiscence.ReminiscenceTherapyEnv.action_masks]:
+    the six robot actions while the rule is quiet, GiveChoice alone when it fires), for
+    ``MaskablePPO`` or any masked agent. The mask is the agent's guide, not enforced: the env
+    executes any valid action it is given (the CRL router applies the rule itself) and
+    reports the streaks in ``info``.
 
     ## Observation Space
     ``Discrete(18)`` with index ``6*RP + 2*(E+1) + C`` (RP: 0 NR, 1 IR, 2 RR; E: -1 Neg,
@@ -87,8 +104,18 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     ## Information
     ``info`` holds ``state`` (label), ``round``, ``triggers_used``, ``neg_streak``,
     ``conf_streak``, ``action`` (name), the events ``new_trigger``, ``early_stop``,
-    ``goal_reached`` and ``reward_components`` (resp, emotion, confusion, eta, new_trigger,
-    early_stop, goal).
+    ``goal_reached``, ``reward_components`` (resp, emotion, confusion, eta, new_trigger,
+    early_stop, goal) and ``action_mask``: the mask for the next decision (the values of
+    ``action_masks()`` after the step) as an immutable tuple of 7 bools, one of the constants
+    [`ROBOT_ACTIONS_MASK`][crl_sb3.envs.reminiscence.ROBOT_ACTIONS_MASK] and
+    [`GIVE_CHOICE_MASK`][crl_sb3.envs.reminiscence.GIVE_CHOICE_MASK]. A tuple rather than an
+    array: shared by every step at no cost, it still compares by value (``info == other`` keeps
+    working) and passes Gymnasium's ``check_env``, which refuses an array shared between steps;
+    ``np.asarray(info["action_mask"])`` gives the bool array (Gymnasium's Taxi puts an int8
+    array there, for ``action_space.sample(mask)``: use ``env.action_masks().astype(np.int8)``).
+    The info of ``reset()`` has no ``action_mask``: a session starts with both streaks at 0,
+    where no rule fires, and ``action_masks()`` gives that mask. The mask does not restrict
+    ``step()``.
 
     ## Arguments
     :param persona: a persona name (``default``, ``mild``, ``moderate``, ``severe``), a table
@@ -102,9 +129,15 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     :param observation_mode: ``"discrete"`` or ``"factored"``.
     :param round_cap: ``"terminated"`` (default) or ``"truncated"``: how the cap is reported.
     :param render_mode: ``"ansi"``, ``"human"`` or ``"rgb_array"``.
+    :param rule: the GiveChoice safety rule the action mask follows
+        ([`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], the paper's k = 2 by default);
+        ``None``: no rule, the mask is always the six robot actions. It only shapes the mask:
+        the env's dynamics and ``step()`` are the same for every rule.
 
     ## Version History
     * v0: initial version.
+    * v0 (same id, same dynamics and rewards): ``action_masks()`` and ``info["action_mask"]``
+      added, with the ``rule`` argument.
     """
 
     metadata = {"render_modes": ["ansi", "human", "rgb_array"], "render_fps": 4}  # noqa: RUF012  (Gymnasium's convention)
@@ -120,6 +153,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         observation_mode: Literal["discrete", "factored"] = "discrete",
         round_cap: Literal["terminated", "truncated"] = "terminated",
         render_mode: str | None = None,
+        rule: GiveChoiceRule | None = DEFAULT_RULE,
     ) -> None:
         for name, value in (("n_triggers", n_triggers), ("max_rounds", max_rounds)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -136,6 +170,10 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             raise ValueError(f"round_cap must be 'terminated' or 'truncated', got {round_cap!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if rule is not None and not isinstance(rule, GiveChoiceRule):
+            raise TypeError(
+                f"rule must be a crl_sb3.envs.rule.GiveChoiceRule or None, got {rule!r} of type {type(rule).__name__}"
+            )
         self.patient: PatientModel = make_patient(persona, params)
         if param_noise and self.patient.params is None:
             raise ValueError("param_noise needs a parametric persona; a loaded table has no parameters")
@@ -146,6 +184,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         self.observation_mode = observation_mode
         self.round_cap = round_cap
         self.render_mode = render_mode
+        self._rule = rule
         self.action_space: spaces.Space[int] = spaces.Discrete(N_ACTIONS)  # type: ignore[assignment]
         self.observation_space: spaces.Space[Any] = (
             spaces.Discrete(N_STATES) if observation_mode == "discrete" else spaces.MultiDiscrete([3, 3, 2])
@@ -155,6 +194,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         self._load_sampler(self.patient)
         self._start_session()
         self._done = True  # no episode until reset()
+        self._has_reset = False  # action_masks() needs a session
 
     def _start_session(self) -> None:
         self._state = START_STATE
@@ -165,6 +205,34 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         self._done = False
         self._last_action: int | None = None
         self._last_reward = 0.0
+
+    @property
+    def rule(self) -> GiveChoiceRule | None:
+        """The GiveChoice rule the action mask follows (``None``: no rule); fixed at construction."""
+        return self._rule
+
+    def _fires(self) -> bool:
+        rule = self._rule
+        return rule is not None and rule.fires(self._neg, self._conf)
+
+    def action_masks(self) -> np.ndarray:
+        """The allowed actions now, in sb3-contrib's convention (what ``MaskablePPO`` reads).
+
+        The six robot actions (0-5) while ``rule`` is quiet; GiveChoice (6) alone when it fires
+        for the current streaks (``rule.fires(neg_streak, conf_streak)``); with ``rule=None``
+        always the six robot actions. A guide for the agent: ``step()`` does not enforce it.
+        After the episode's end it is the mask of the final state (no action can be taken
+        before ``reset()``).
+
+        :return: a new bool array of shape ``(7,)``, ``True`` = allowed (the caller's to keep
+            or change; ``info["action_mask"]`` holds the same values as a tuple).
+        :raises RuntimeError: before the first ``reset()`` (there is no session yet).
+        """
+        if not self._has_reset:
+            raise RuntimeError("action_masks() called before reset(); call reset() first")
+        # a copy (0.4 us), not the constant: torch warns when a read-only array reaches
+        # predict(action_masks=...), and the caller may keep or change what it gets
+        return _MASK_ARRAYS[1 if self._fires() else 0].copy()
 
     # -- the tabular model ---------------------------------------------------------------
     def _load_sampler(self, patient: PatientModel) -> None:
@@ -240,6 +308,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             noisy = perturbed(self.patient.params, self.param_noise, self.np_random)
             self._load_sampler(compile_params(noisy, name=f"{self.patient.name}+noise"))
         self._start_session()
+        self._has_reset = True
         if self.render_mode == "human":
             self.render()
         return self._observation(), self._info()
@@ -308,6 +377,11 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             "early_stop": ev_stop,
             "goal": ev_goal,
         }
+        # inline (not _fires()): one method call less per step of the benchmarked hot path
+        rule = self._rule
+        info["action_mask"] = (
+            GIVE_CHOICE_MASK if rule is not None and rule.fires(self._neg, self._conf) else ROBOT_ACTIONS_MASK
+        )
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, terminated, truncated, info

@@ -79,7 +79,7 @@ def test_conflicts_and_malformed_masks_are_clear_errors(rules, message):
 
 
 def test_rule_of_the_wrong_type_is_refused():
-    with pytest.raises(TypeError, match="rule must be a GiveChoiceRule, a crl_sb3.SafetyRule"):
+    with pytest.raises(TypeError, match=r"rule must be a GiveChoiceRule, a crl_sb3\.SafetyRule"):
         RuleSet([lambda obs: True], 1, 4)
     with pytest.raises(TypeError, match="rule must be"):
         QLearning("TabularPolicy", gym.make("Taxi-v4"), rule="mask")
