@@ -113,9 +113,8 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     working) and passes Gymnasium's ``check_env``, which refuses an array shared between steps;
     ``np.asarray(info["action_mask"])`` gives the bool array (Gymnasium's Taxi puts an int8
     array there, for ``action_space.sample(mask)``: use ``env.action_masks().astype(np.int8)``).
-    The info of ``reset()`` has no ``action_mask``: a session starts with both streaks at 0,
-    where no rule fires, and ``action_masks()`` gives that mask. The mask does not restrict
-    ``step()``.
+    The info of ``reset()`` holds it too (a session starts with both streaks at 0, where no
+    rule fires: the six robot actions). The mask does not restrict ``step()``.
 
     ## Arguments
     :param persona: a persona name (``default``, ``mild``, ``moderate``, ``severe``), a table
@@ -311,7 +310,9 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         self._has_reset = True
         if self.render_mode == "human":
             self.render()
-        return self._observation(), self._info()
+        info = self._info()
+        info["action_mask"] = ROBOT_ACTIONS_MASK  # streaks at 0: the rule is quiet
+        return self._observation(), info
 
     def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Execute one robot action.

@@ -76,7 +76,14 @@ def test_reset_starts_at_nr_neu_no_with_the_first_picture():
     env = ReminiscenceTherapyEnv()
     obs, info = env.reset(seed=3)
     assert obs == START_STATE
-    assert info == {"state": "NR_Neu_No", "round": 0, "triggers_used": 1, "neg_streak": 0, "conf_streak": 0}
+    assert info == {
+        "state": "NR_Neu_No",
+        "round": 0,
+        "triggers_used": 1,
+        "neg_streak": 0,
+        "conf_streak": 0,
+        "action_mask": (True,) * 6 + (False,),  # issue 14: the mask in info, from the start
+    }
 
 
 def test_same_seed_same_trajectory_and_different_seeds_differ():
