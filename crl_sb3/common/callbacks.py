@@ -56,7 +56,10 @@ class CRLCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         if not hasattr(self.model, "crl_schedule"):
-            raise TypeError(f"CRLCallback needs a CRL-routed model, got {type(self.model).__name__}")
+            raise TypeError(
+                f"CRLCallback needs a CRL-routed model, got {type(self.model).__name__}: use crl_sb3.CRLDQN, CRLQRDQN, "
+                "QLearning or crl_sb3.wrap(model); in the RL Zoo, `python -m crl_sb3.zoo train --algo crl_dqn`"
+            )
         if self.eval_env is not None and not is_rt_spaces(self.model.observation_space, self.model.action_space):
             raise ValueError(
                 "CRLCallback's evaluation reports the paper's metrics of ReminiscenceTherapy-v0 (returns > 150, early "

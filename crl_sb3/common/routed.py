@@ -414,8 +414,11 @@ class RoutingMixin:
 
     def _crl_ensure(self, n_envs: int) -> tuple[Router, RuleSet]:
         rule = self._crl_rule_now()
+        bound = self._crl_prior()
         if self._crl_router is None:
-            self._crl_router = Router(self.crl_schedule, self._crl_prior(), self.crl_seed, n_free=self._crl_free())
+            self._crl_router = Router(self.crl_schedule, bound, self.crl_seed, n_free=self._crl_free())
+        elif self._crl_router.bound is None and bound is not None:
+            self._crl_router.bound = bound  # a router saved before priors were bound (an older zip)
         if self._crl_rules is None or self._crl_rules.n_envs != n_envs:
             rules = RuleSet(rule, n_envs, self._crl_n_actions(), self._crl_free(), give_choice=GIVE_CHOICE)
             env = getattr(self, "env", None)

@@ -60,6 +60,17 @@ class Router:
         self._ints: list[int] = []
         self._prior_list = None if self.prior_actions is None else self.prior_actions.tolist()
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # a router saved before masks existed (an older model's zip): the RT env's defaults
+        state.setdefault("bound", None)
+        state.setdefault("n_free", N_ROBOT_ACTIONS)
+        state.setdefault("mask_rng", np.random.default_rng(0x6D61736B))
+        if len(state.get("counts", ())) < len(BRANCHES):
+            counts = np.zeros(len(BRANCHES), dtype=np.int64)
+            counts[: len(state["counts"])] = state["counts"]
+            state["counts"] = counts
+        self.__dict__.update(state)
+
     def draw(self, n: int) -> tuple[list[float], list[int]]:
         """``n`` coins in [0, 1) and ``n`` uniform free actions from the router's generator.
 

@@ -1,5 +1,7 @@
 """Priors of every form (issue 14 §1): tables, mappings, callables, SB3 models, CausalPrior-likes, on any env."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -162,3 +164,15 @@ def test_a_table_prior_is_saved_with_the_model(tmp_path):
     loaded = QLearning.load(tmp_path / "q.zip", env=taxi())
     np.testing.assert_array_equal(loaded.crl_prior, table)
     loaded.learn(50)
+
+
+def test_a_model_saved_before_masks_existed_loads_and_trains_on(tmp_path):
+    # saved by the release before issue 14 (commit 42175a8): its router has no mask fields
+    old = Path(__file__).parent / "data" / "qlearning-0.x-crl_static.zip"
+    model = QLearning.load(old, env=gym.make("ReminiscenceTherapy-v0"))
+    np.testing.assert_array_equal(model.crl_prior, np.arange(18) % 6)
+    before = model._crl_router.counts.copy()
+    model.learn(300, reset_num_timesteps=False)
+    after = model._crl_router.counts
+    assert len(after) == len(BRANCHES) and after.sum() == before.sum() + 300
+    assert after[BRANCHES.index("dag")] > before[BRANCHES.index("dag")]
