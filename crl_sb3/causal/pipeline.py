@@ -92,6 +92,7 @@ def discover_prior(
     alpha: float = 0.01,
     reference: int = 0,
     env_mask: bool = True,
+    ties: Literal["lowest", "none"] = "none",
 ) -> FactoredDiscovery:
     """The causal pipeline on a factored env: collect, discover, estimate per state, build the prior.
 
@@ -110,6 +111,10 @@ def discover_prior(
     :param alpha: PC's significance level.
     :param reference: the preferred reference action of the effects.
     :param env_mask: respect the env's own action mask.
+    :param ties: a state whose best effect several actions share gets no suggestion (``"none"``,
+        the default here: a deterministic env's equal step costs are no preference) or the
+        lowest-numbered of them (``"lowest"``, the RT pipeline's rule; see
+        [`CausalPrior.from_cate`][crl_sb3.causal.prior.CausalPrior.from_cate]).
     """
     if method not in ("pc", "lingam"):
         raise ValueError(f"method must be 'pc' or 'lingam', got {method!r}")
@@ -142,7 +147,7 @@ def discover_prior(
         "steps": steps,
         "alpha": alpha,
     }
-    prior = CausalPrior.from_cate(cate, provenance)
+    prior = CausalPrior.from_cate(cate, {**provenance, "ties": ties}, ties=ties)
     timings["effects"] = round(time.perf_counter() - started, 3)
     return FactoredDiscovery(data, factors, graph, cate, prior, timings)
 

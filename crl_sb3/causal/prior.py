@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -138,14 +138,25 @@ class CausalPrior:
 
     # -- building ------------------------------------------------------------------------
     @classmethod
-    def from_cate(cls, cate: CateResult, provenance: dict[str, Any] | None = None) -> CausalPrior:
+    def from_cate(
+        cls, cate: CateResult, provenance: dict[str, Any] | None = None, ties: Literal["lowest", "none"] = "lowest"
+    ) -> CausalPrior:
         """Suggest the best-effect action (EasyPrompt = 0) in every fully supported state.
 
         On a factored env's table (``cate.states`` set): in each state with at least one allowed
         action and no masked allowed cell, the allowed action with the best effect (the state's
-        reference counts 0; ties go to the lowest-numbered action); actions not allowed there are
-        left out, and a state with a thin cell or none allowed gets ``None``.
+        reference counts 0); actions not allowed there are left out, and a state with a thin cell
+        or none allowed gets ``None``.
+
+        :param cate: the effect table.
+        :param provenance: recorded in the prior (dataset hash, seed, ...).
+        :param ties: when several actions share the best effect (to 1e-12): ``"lowest"`` suggests
+            the lowest-numbered of them (the RT pipeline's rule; its estimates never tie), ``"none"``
+            suggests nothing -- the data do not prefer one, as in a deterministic env whose moves all
+            cost the same (Taxi).
         """
+        if ties not in ("lowest", "none"):
+            raise ValueError(f"ties must be 'lowest' or 'none', got {ties!r}")
         prov = {
             "min_count": cate.settings.get("min_count"),
             "estimator": cate.settings.get("estimator"),
@@ -153,7 +164,7 @@ class CausalPrior:
             **(provenance or {}),
         }
         if cate.states is not None and cate.actions is not None:
-            suggested, behind = _factored_suggestions(cate)
+            suggested, behind = _factored_suggestions(cate, ties)
             return cls(suggested, {}, behind, prov, states=cate.states, actions=cate.actions)
         table = cate.table
         estimated: dict[str, str | None] = {}
@@ -164,11 +175,8 @@ class CausalPrior:
             effects[label] = {ACTION_NAMES[0]: 0.0}
             for row in rows.itertuples():
                 effects[label][str(row.action)] = None if row.masked else float(row.effect)
-            if supported:
-                values = {a: v for a, v in effects[label].items() if v is not None}
-                estimated[label] = max(values, key=lambda a: (values[a], -ACTION_NAMES.index(a)))
-            else:
-                estimated[label] = None
+            values = {a: v for a, v in effects[label].items() if v is not None}
+            estimated[label] = _best(values, ACTION_NAMES, ties) if supported else None
         return cls(estimated, {}, effects, prov)
 
     # -- queries -------------------------------------------------------------------------
@@ -293,7 +301,22 @@ def _read_json(path: Path, expected: str) -> Any:
     return read_json_file(path, expected, CausalPriorError)
 
 
-def _factored_suggestions(cate: CateResult) -> tuple[dict[str, str | None], dict[str, dict[str, float | None]]]:
+def _best(values: dict[str, float], order: Sequence[str], ties: str) -> str | None:
+    """The action with the best effect; a tie (to 1e-12) goes to the lowest-numbered action, or
+    to nobody with ``ties="none"``."""
+    if not values:
+        return None
+    index = {a: i for i, a in enumerate(order)}
+    if ties == "lowest":  # exact ties, as the RT pipeline always did
+        return max(values, key=lambda a: (values[a], -index[a]))
+    top = max(values.values())
+    best = [a for a, v in values.items() if v >= top - 1e-12 * max(1.0, abs(top))]
+    return best[0] if len(best) == 1 else None
+
+
+def _factored_suggestions(
+    cate: CateResult, ties: str = "lowest"
+) -> tuple[dict[str, str | None], dict[str, dict[str, float | None]]]:
     """The suggestion and the effects behind it per state of a factored env's table (see
     [`CausalPrior.from_cate`][])."""
     assert cate.states is not None
@@ -306,9 +329,7 @@ def _factored_suggestions(cate: CateResult) -> tuple[dict[str, str | None], dict
         effects[label][str(row.action)] = None if row.masked else float(row.effect)
         if row.masked:
             thin.add(label)
-    order = {name: i for i, name in enumerate(cate.actions or ())}
     for label, values in effects.items():
-        scores = {a: v for a, v in values.items() if v is not None}
-        if scores and label not in thin:  # every allowed cell has a number
-            estimated[label] = max(scores, key=lambda a: (scores[a], -order[a]))
+        if label not in thin:  # every allowed cell has a number
+            estimated[label] = _best({a: v for a, v in values.items() if v is not None}, cate.actions or (), ties)
     return estimated, effects
