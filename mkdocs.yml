@@ -96,6 +96,7 @@ nav:
       - The causal pipeline: causal.md
       - "SB3 and the CRL agents": sb3.md
       - "On-policy algorithms: MaskablePPO": maskable-ppo.md
+      - The RL Zoo: zoo.md
       - The reproduction report: reproduction.md
       - Deployment as a dialogue agent: deploy.md
       - Performance: performance.md
