@@ -13,6 +13,7 @@ import numpy as np
 from crl_sb3.common.routing import BRANCHES, RL, SAFETY, Router
 from crl_sb3.envs.metrics import MODES, EvalMode, paper_metrics
 from crl_sb3.envs.rollout import rollout
+from crl_sb3.envs.safety import give_choice_rule_of
 from crl_sb3.envs.spaces import GIVE_CHOICE, state_indices
 
 
@@ -141,7 +142,7 @@ def evaluate(
             branch = int(branch_codes[0])
         return int(action[0])
 
-    for step in rollout(env, act, model.crl_give_choice_rule, seed=seed, episodes=n_episodes):
+    for step in rollout(env, act, give_choice_rule_of(model.crl_rule), seed=seed, episodes=n_episodes):
         ep = step.episode
         returns[ep] += step.reward
         lengths[ep] += 1

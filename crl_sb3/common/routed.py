@@ -30,7 +30,16 @@ from crl_sb3.common.prior import BoundPrior, Prior, PriorError, bind_prior, requ
 from crl_sb3.common.routing import Router
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.safety import EnvMaskRule, Rule, RuleSet, check_mask, observation_row, rule_list, show_observation
+from crl_sb3.envs.safety import (
+    EnvMaskRule,
+    Rule,
+    RuleSet,
+    check_mask,
+    give_choice_rule_of,
+    observation_row,
+    rule_list,
+    show_observation,
+)
 from crl_sb3.envs.spaces import GIVE_CHOICE, free_action_count, is_rt_spaces, state_indices
 
 _Routed = TypeVar("_Routed", bound="RoutingMixin")
@@ -268,8 +277,7 @@ class RoutingMixin:
     @property
     def crl_give_choice_rule(self) -> GiveChoiceRule | None:
         """The model's [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], if it has one (the RT env's paper rule)."""
-        rules = rule_list(self._crl_rule_now())
-        return next((r for r in rules if isinstance(r, GiveChoiceRule)), None)
+        return give_choice_rule_of(self._crl_rule_now())
 
     # -- saving and loading ----------------------------------------------------------------
     def _excluded_save_params(self) -> list[str]:

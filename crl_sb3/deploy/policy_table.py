@@ -47,6 +47,7 @@ from crl_sb3._io import (
 )
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, PatientModel, make_patient
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
+from crl_sb3.envs.safety import give_choice_rule_of
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     N_ROBOT_ACTIONS,
@@ -263,7 +264,10 @@ class PolicyTable:
                 "a model from crl_sb3.wrap(...), or use PolicyTable.from_q_table"
             )
         actions = np.asarray(learner(_all_observations(model)), dtype=np.int64).reshape(-1)
-        used_rule: GiveChoiceRule | None = getattr(model, "crl_rule", DEFAULT_RULE) if isinstance(rule, str) else rule
+        model_rule = getattr(model, "crl_rule", DEFAULT_RULE)
+        # the model's GiveChoice rule ("auto" not yet resolved is the RT env's default)
+        model_gc = DEFAULT_RULE if model_rule == "auto" else give_choice_rule_of(model_rule)
+        used_rule: GiveChoiceRule | None = model_gc if isinstance(rule, str) else rule
         return cls.from_actions(
             actions,
             source=source or type(model).__name__,

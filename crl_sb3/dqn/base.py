@@ -56,6 +56,9 @@ class RoutedQNetwork(TorchQValues, RoutingMixin):
     ) -> None:
         if algorithm_kwargs.get("n_steps", 1) == 1:  # n-step returns came with SB3 2.7: older ones lack the argument
             algorithm_kwargs.pop("n_steps", None)
+        space = getattr(env, "action_space", None)
+        if space is not None:  # before SB3's own assertion, which does not say why
+            check_env_spaces(getattr(env, "observation_space", None), space)  # type: ignore[arg-type]
         # the networks are built once the CRL arguments are known to be valid
         super().__init__(policy, cast(GymEnv, env), learning_rate, _init_setup_model=False, **algorithm_kwargs)  # type: ignore[call-arg]
         if env is not None:

@@ -123,6 +123,13 @@ def rule_list(rule: Any) -> list[GiveChoiceRule | SafetyRule]:
     return items
 
 
+def give_choice_rule_of(rule: Any) -> GiveChoiceRule | None:
+    """The [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule] among ``rule=`` (``None``: there is none)."""
+    if isinstance(rule, str):  # "auto" not resolved yet
+        return None
+    return next((r for r in rule_list(rule) if isinstance(r, GiveChoiceRule)), None)
+
+
 def check_mask(mask: Any, n_actions: int, where: str) -> np.ndarray:
     """A rule's mask as a boolean array of shape ``(n_actions,)``.
 
@@ -397,6 +404,7 @@ __all__ = [
     "SafetyRule",
     "check_forced",
     "check_mask",
+    "give_choice_rule_of",
     "observation_row",
     "rule_list",
     "show_observation",
