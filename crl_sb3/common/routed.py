@@ -421,6 +421,9 @@ class RoutingMixin:
         )
 
     def _crl_ensure(self, n_envs: int) -> tuple[Router, RuleSet]:
+        router, rules = self._crl_router, self._crl_rules
+        if router is not None and rules is not None and rules.n_envs == n_envs and router.bound is self._crl_bound:
+            return router, rules  # every step but the first: nothing to build or check
         rule = self._crl_rule_now()
         bound = self._crl_prior()
         if self._crl_router is None:

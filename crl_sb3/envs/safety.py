@@ -311,11 +311,13 @@ class RuleSet:
         action is always allowed. :param obs: the current observations (default: the last seen).
         """
         obs = self._obs if obs is None else obs
+        if not self.templates:  # the RT env's default: the GiveChoice rule alone (the hot path)
+            if self.tracker is None:
+                return np.full(self.n_envs, -1, dtype=np.int64), None
+            return np.where(self.tracker.forced(), self.give_choice, -1), None
         forced = np.full(self.n_envs, -1, dtype=np.int64)
         if self.tracker is not None:
             forced[self.tracker.forced()] = self.give_choice
-        if not self.templates:
-            return forced, None
         if self._cached is not None and not self._method_masks and obs is self._obs:
             own_forced, own_allowed = self._cached
         else:
