@@ -95,6 +95,7 @@ nav:
       - The environment card: env.md
       - The causal pipeline: causal.md
       - "SB3 and the CRL agents": sb3.md
+      - CRL on your own environment: your-env.md
       - "On-policy algorithms: MaskablePPO": maskable-ppo.md
       - The RL Zoo: zoo.md
       - The reproduction report: reproduction.md
