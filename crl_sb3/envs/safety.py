@@ -194,7 +194,10 @@ class RuleSet:
         self._obs: Any = None
         self._infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
         #: the template rules' (forced, allowed) for the current observations, from advance()
-        self._cached: tuple[np.ndarray, np.ndarray] | None = None
+        self._cached: tuple[np.ndarray, np.ndarray | None] | None = None
+        #: the rules are the env's own mask alone: read for all envs at once
+        self._env_mask_only = len(self.templates) == 1 and type(self.templates[0]) is EnvMaskRule
+        self._mask_cache: dict[tuple[str, tuple[int, ...], bytes], tuple[int, np.ndarray]] = {}
 
     @property
     def is_trivial(self) -> bool:
@@ -257,6 +260,13 @@ class RuleSet:
         if not self.templates:
             self._obs = new_obs
             return forced_next, None
+        if self._env_mask_only and self.tracker is None and not self._method_masks:
+            # the env's own mask alone (Taxi, or an env without one): vectorized, no per-env objects
+            current = [reset_infos[i] if done[i] else infos[i] for i in range(self.n_envs)]
+            next_constraints = self._env_masks(infos, next_obs)
+            self._obs, self._infos = new_obs, current
+            self._cached = self._env_masks(current, new_obs)
+            return next_constraints
         masks_next = np.zeros((self.n_envs, self.n_actions), dtype=bool)
         next_infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
         cached_forced = np.full(self.n_envs, -1, dtype=np.int64)
@@ -279,6 +289,35 @@ class RuleSet:
         self._obs, self._infos = new_obs, next_infos
         self._cached = (cached_forced, cached_allowed)
         return forced_next, masks_next
+
+    def _env_masks(self, infos: Sequence[dict[str, Any]], obs: Any) -> tuple[np.ndarray, np.ndarray | None]:
+        """The env's mask of every env at once (the EnvMaskRule alone).
+
+        An env's masks come from a small set (Taxi: a few dozen), so each distinct mask is checked
+        and turned into (forced, allowed) once, then looked up by its bytes.
+        """
+        key = self.templates[0].key  # type: ignore[attr-defined]
+        raw = [info.get(key) if isinstance(info, dict) else None for info in infos]
+        n = self.n_envs
+        if all(r is None for r in raw):
+            return np.full(n, -1, dtype=np.int64), None
+        forced = np.full(n, -1, dtype=np.int64)
+        allowed = np.empty((n, self.n_actions), dtype=bool)
+        cache = self._mask_cache
+        for i, r in enumerate(raw):
+            if r is None:
+                allowed[i] = self.free_mask
+                continue
+            arr = np.asarray(r)
+            k = (arr.dtype.str, arr.shape, arr.tobytes())
+            hit = cache.get(k)
+            if hit is None:  # first sight of this mask: checked, with the observation in any error
+                hit = self._combine(i, observation_row(obs, i), infos[i], -1, None)
+                if len(cache) >= 4096:
+                    cache.clear()
+                cache[k] = hit
+            forced[i], allowed[i] = hit
+        return forced, allowed
 
     def _with_tracker(self, gc_forced: int, forced: int, allowed: np.ndarray, obs: Any) -> tuple[int, np.ndarray]:
         """The rules' constraints with the GiveChoice rule's forced action (``gc_forced``, -1: quiet) on top."""
@@ -318,8 +357,14 @@ class RuleSet:
         forced = np.full(self.n_envs, -1, dtype=np.int64)
         if self.tracker is not None:
             forced[self.tracker.forced()] = self.give_choice
-        if self._cached is not None and not self._method_masks and obs is self._obs:
-            own_forced, own_allowed = self._cached
+        if self._env_mask_only and self.tracker is None and not self._method_masks:
+            if self._cached is not None and obs is self._obs:
+                cached_forced, cached_allowed = self._cached
+                return cached_forced.copy(), None if cached_allowed is None else cached_allowed.copy()
+            return self._env_masks(self._infos, obs)
+        cached = self._cached
+        if cached is not None and cached[1] is not None and not self._method_masks and obs is self._obs:
+            own_forced, own_allowed = cached[0], cached[1]
         else:
             method_masks = None
             if self._method_masks:
