@@ -1,17 +1,19 @@
 """Env steps per second of CRL-routed DQN vs plain SB3 DQN on Taxi-v4, CartPole-v1 and FrozenLake-v1.
 
-As ``benchmarks/agents_speed.py`` measures the RT env: the same hyperparameters
-(``harness.DQN_DEFAULTS``) for every variant, runs interleaved over several rounds (the order
-rotated each round) so that load from other processes hits all alike. Prints, per variant, the
-median steps/s and the median per-round ratio to plain DQN (target >= 0.95) in CPU time of this
-process (what the other processes of a shared machine disturb least), the ratio of the best
-rounds, and the wall-clock figures. Variants: ``CRLDQN`` with ``method="rl"`` (the default rule,
-``EnvMaskRule``); ``method="rl", rule=None`` (the routing alone); ``method="crl_dynamic"`` with
-the example's prior (Taxi: its table; CartPole: the heuristic callable; FrozenLake: a "head for
-the goal" table); on FrozenLake also the ``AvoidHoles`` rule. ``--profile ENV:VARIANT`` prints
-where a variant's time goes (cProfile) instead.
+As ``benchmarks/agents_speed.py`` measures the RT env, with the same hyperparameters
+(``harness.DQN_DEFAULTS``) for every variant, and interleaved more finely: in each round every
+variant trains ``--steps`` steps from scratch (same seed), the variants taking turns every
+``--chunk`` steps (``learn(chunk, reset_num_timesteps=False)``; the order rotated each round), so
+that load from other processes hits all alike. Prints, per variant, the median steps/s and the
+median per-round ratio to plain DQN (target >= 0.95) in CPU time of this process (what the other
+processes of a shared machine disturb least), the ratio of the best rounds, and the wall-clock
+figures. Variants: ``CRLDQN`` with ``method="rl"`` (the default rule, ``EnvMaskRule``);
+``method="rl", rule=None`` (the routing alone); ``method="crl_dynamic"`` with the example's prior
+(Taxi: its table; CartPole: the heuristic callable; FrozenLake: a "head for the goal" table); on
+FrozenLake also the ``AvoidHoles`` rule. ``--profile ENV:VARIANT`` prints where a variant's time
+goes (cProfile) instead.
 
-    python benchmarks/plugin_envs.py [--steps 3000] [--rounds 7] [--profile Taxi-v4:rl]
+    python benchmarks/plugin_envs.py [--steps 3000] [--rounds 7] [--chunk 500] [--profile Taxi-v4:rl]
 """
 
 from __future__ import annotations
@@ -70,24 +72,36 @@ def variants(env_id: str) -> dict[str, Callable[[gym.Env[Any, Any]], dict[str, A
     return out
 
 
-def build(env_id: str, variant: str, seed: int) -> Any:
+def build(env_id: str, variant: str, seed: int, horizon: int) -> Any:
     env = gym.make(env_id)
     crl = variants(env_id)[variant]
     if crl is None:
         return DQN("MlpPolicy", env, seed=seed, device="cpu", **DQN_DEFAULTS)
-    return CRLDQN("MlpPolicy", env, seed=seed, device="cpu", **DQN_DEFAULTS, **crl(env))
+    # the whole round is the dynamic schedule's horizon, trained in chunks
+    return CRLDQN("MlpPolicy", env, seed=seed, device="cpu", horizon=horizon, **DQN_DEFAULTS, **crl(env))
 
 
-def speed(env_id: str, variant: str, steps: int, seed: int) -> tuple[float, float]:
-    """(steps per CPU second of this process, steps per wall-clock second) of one ``learn(steps)``."""
-    model = build(env_id, variant, seed)
-    cpu, wall = time.process_time(), time.perf_counter()
-    model.learn(steps)
-    return steps / (time.process_time() - cpu), steps / (time.perf_counter() - wall)
+def round_speeds(env_id: str, order: list[str], steps: int, chunk: int, seed: int) -> dict[str, tuple[float, float]]:
+    """One round: every variant trains ``steps`` steps, the variants taking turns every ``chunk`` steps.
+
+    Taking turns this often spreads the load of other processes over all variants alike (a whole
+    run each, one after the other, sees different loads). Returns, per variant, (steps per CPU
+    second of this process, steps per wall-clock second).
+    """
+    models = {name: build(env_id, name, seed, steps) for name in order}
+    cpu = dict.fromkeys(order, 0.0)
+    wall = dict.fromkeys(order, 0.0)
+    for done in range(0, steps, chunk):
+        for name in order:
+            c, w = time.process_time(), time.perf_counter()
+            models[name].learn(min(chunk, steps - done), reset_num_timesteps=done == 0)
+            cpu[name] += time.process_time() - c
+            wall[name] += time.perf_counter() - w
+    return {name: (steps / cpu[name], steps / wall[name]) for name in order}
 
 
 def profile(env_id: str, variant: str, steps: int) -> None:
-    model = build(env_id, variant, 0)
+    model = build(env_id, variant, 0, steps)
     profiler = cProfile.Profile()
     profiler.runcall(model.learn, steps)
     pstats.Stats(profiler).sort_stats("cumulative").print_stats(30)
@@ -97,6 +111,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--chunk", type=int, default=500, help="steps per turn (a multiple of train_freq, 4)")
     parser.add_argument("--envs", nargs="+", default=["Taxi-v4", "CartPole-v1", "FrozenLake-v1"])
     parser.add_argument("--profile", help="ENV:VARIANT, e.g. Taxi-v4:crl_dynamic: profile it instead")
     args = parser.parse_args()
@@ -111,11 +126,11 @@ def main() -> None:
         cpu: dict[str, list[float]] = {name: [] for name in names}
         wall: dict[str, list[float]] = {name: [] for name in names}
         for r in range(args.rounds):
-            for name in names[r % len(names) :] + names[: r % len(names)]:  # rotate: no variant always first
-                c, w = speed(env_id, name, args.steps, r)
+            order = names[r % len(names) :] + names[: r % len(names)]  # rotated: no variant always first
+            for name, (c, w) in round_speeds(env_id, order, args.steps, args.chunk, r).items():
                 cpu[name].append(c)
                 wall[name].append(w)
-        print(f"\n{env_id} ({args.steps} steps x {args.rounds} rounds, DQN_DEFAULTS)")
+        print(f"\n{env_id} ({args.steps} steps x {args.rounds} rounds, turns of {args.chunk} steps, DQN_DEFAULTS)")
         print(f"  {'':<14} {'CPU steps/s':>11} {'/ DQN':>6} {'best':>6}  per round | {'wall steps/s':>12} {'/ DQN':>6}")
         for name in names:
             c_ratios = [x / d for x, d in zip(cpu[name], cpu["DQN"])]

@@ -1,6 +1,6 @@
 """CRL on Gymnasium's Taxi-v4: tabular Q-learning vs CRL with a partial "head for the target" prior.
 
-The prior is domain knowledge on a quarter of the states only: when the taxi stands in the row or
+The prior is domain knowledge on a fifth of the states only (96 of 500): when the taxi stands in the row or
 the column of its target (the passenger, or once aboard the destination) with no wall between,
 move towards it; on the spot, pick up or drop off; elsewhere, no suggestion (-1). The safety rule
 is the env's own mask (``info["action_mask"]``: no move into a wall, no pickup or dropoff where

@@ -121,9 +121,12 @@ def test_cartpole_buffer_holds_the_executed_actions(arm):
     model.learn(800)  # warm-up included: routed and stored as executed
     audit(model, [log])
     assert branch_counts(model)["dag"] > 0
-    if arm == "crl_heuristic":  # the DAG branch executes the prior's action: at least that many agree
-        agree = sum(a == cartpole_crl.heuristic(o) for a, o in zip(log.actions, log.observations))
-        assert agree >= branch_counts(model)["dag"]
+    # the DAG branch executes the prior's action: at least that many executed actions agree with it
+    if arm == "crl_heuristic":
+        suggested = np.array([cartpole_crl.heuristic(o) for o in log.observations])
+    else:
+        suggested, _ = guide.predict(np.array(log.observations), deterministic=True)
+    assert (np.array(log.actions) == suggested).sum() >= branch_counts(model)["dag"]
 
 
 @pytest.mark.parametrize("slippery", [True, False])
@@ -153,6 +156,22 @@ def test_frozenlake_rule_masks_aims_at_holes_and_predict_keeps_it():
     actions, _ = model.predict(np.arange(16))
     assert rule.masks[np.arange(16), actions].all()
     np.testing.assert_array_equal(actions, greedy_policy(model.q_table, rule.masks))
+
+
+def test_frozenlake_rule_costs_success_in_one_state_only():
+    """On the slippery 4x4 lake the rule's cost is state 6, between two holes, where the best move aims at one."""
+    env = gym.make("FrozenLake-v1")
+    mdp, rule = ToyTextMDP(env), frozenlake_safe.AvoidHoles(env.unwrapped.desc)
+    best, within = mdp.success_probabilities(100)[0], mdp.success_probabilities(100, masks=rule.masks)[0]
+    assert within < best - 0.05
+    # one backup of the best 99-step success probabilities: the first move's success, per state and move
+    later = mdp.success_probabilities(99)
+    w = mdp.p * (mdp.r > 0) + mdp.p * mdp.cont * (mdp.r <= 0) * later[mdp.s1]
+    q = np.bincount(mdp.s * 4 + mdp.a, weights=w, minlength=64).reshape(16, 4)
+    frozen = np.flatnonzero(np.isin(np.asarray(env.unwrapped.desc, dtype="U1").reshape(-1), ["S", "F"]))
+    best_masked = [int(s) for s in frozen if not rule.masks[s, q[s].argmax()]]
+    assert best_masked == [6]
+    assert q[6, [0, 2]].min() > q[6, [1, 3]].max() + 0.2  # aiming at a hole beats sliding into one
 
 
 # -- exact evaluation vs Monte Carlo --------------------------------------------------------------
@@ -224,6 +243,38 @@ def test_taxi_prior_is_domain_knowledge_where_it_speaks():
     assert masks[given, prior[given]].all()  # never an action the env's mask excludes
     best = q_star[given].max(axis=1)
     np.testing.assert_allclose(q_star[given, prior[given]], best, atol=1e-9)  # an optimal action
+
+
+class InfoMask(gym.Wrapper):
+    """``action_masks()`` from the last ``info["action_mask"]`` (the snippet of docs/your-env.md)."""
+
+    def reset(self, **kwargs: Any) -> Any:
+        obs, info = self.env.reset(**kwargs)
+        self.mask = info["action_mask"]
+        return obs, info
+
+    def step(self, action: Any) -> Any:
+        out = self.env.step(action)
+        self.mask = out[4]["action_mask"]
+        return out
+
+    def action_masks(self) -> np.ndarray:
+        return self.mask.astype(bool)
+
+
+def test_taxi_evaluation_needs_the_mask_and_the_documented_wrapper_gives_it():
+    from sb3_contrib.common.maskable.evaluation import evaluate_policy as masked_evaluation
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    env = gym.make("Taxi-v4")
+    mdp, masks = ToyTextMDP(env), taxi_crl.env_masks(env)
+    q = mdp.q_values(mdp.optimal_values(taxi_crl.GAMMA), taxi_crl.GAMMA) - 8.0  # every allowed value < 0
+    q[~masks] = 0.0  # as after training under the mask: the masked entries were never updated
+    model = QLearning.from_q_table(q, env, gamma=taxi_crl.GAMMA)
+    plain, _ = evaluate_policy(model, make_vec_env("Taxi-v4", n_envs=1, seed=0), n_eval_episodes=5)
+    masked, _ = masked_evaluation(model, make_vec_env("Taxi-v4", n_envs=1, seed=0, wrapper_class=InfoMask), 5)
+    assert plain < 0 < 5 < masked  # SB3's loop: masked no-ops; with the mask: the optimal policy (~8)
 
 
 def test_iqm_ci_handles_runs_that_never_reach_the_target():
