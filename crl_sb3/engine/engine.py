@@ -76,6 +76,8 @@ class BatchResult:
         [`METRICS`][crl_sb3.envs.metrics.METRICS]).
     :param steps: training steps per run.
     :param final: ``(runs, 2 modes, 7 metrics)``, the final evaluation (zeros without one).
+    :param greedy: ``(runs, epochs, 18)``, the greedy robot action per state at the end of each
+        epoch (the policy each epoch's evaluation runs); [`crl_sb3.engine.exact`][] values it exactly.
     """
 
     specs: list[RunSpec]
@@ -83,6 +85,7 @@ class BatchResult:
     evaluation: np.ndarray
     steps: np.ndarray
     final: np.ndarray
+    greedy: np.ndarray
     seconds: float = 0.0
     info: dict[str, Any] = field(default_factory=dict)
 
@@ -176,6 +179,7 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     eval_out = np.zeros((n, n_epochs, len(MODES), len(METRICS)))
     steps_out = np.zeros(n, dtype=np.int64)
     final_out = np.zeros((n, len(MODES), len(METRICS)))
+    greedy_out = np.zeros((n, n_epochs, N_STATES), dtype=np.int8)
     is_neg = IS_NEG.astype(np.bool_)  # the rule's conditions, for the kernels' twin of next_streaks
     is_conf = IS_CONFUSED.astype(np.bool_)
     previous = numba.get_num_threads()
@@ -199,8 +203,9 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
             eval_out,
             steps_out,
             final_out,
+            greedy_out,
         )
     finally:
         numba.set_num_threads(previous)
     seconds = time.perf_counter() - start
-    return BatchResult(specs, q_out, eval_out, steps_out, final_out, seconds, {"threads": n_threads})
+    return BatchResult(specs, q_out, eval_out, steps_out, final_out, greedy_out, seconds, {"threads": n_threads})

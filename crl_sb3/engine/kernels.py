@@ -288,6 +288,7 @@ def run_batch(
     eval_out,
     steps_out,
     final_out,
+    greedy_out,
 ):
     """Run every configuration (one per row of ``schedules`` / ``hyper`` / ``ints`` / ``seeds``).
 
@@ -295,7 +296,9 @@ def run_batch(
     ``ints[i] = (epochs, episodes_per_epoch, eval_episodes, k_neg, k_conf, max_rounds,
     n_triggers, forced_bootstrap, persona index, final_episodes)``. Writes ``q_out[i]`` (18x7),
     ``eval_out[i, epoch, mode, metric]``, ``steps_out[i]`` (training steps) and
-    ``final_out[i, mode, metric]`` (the final evaluation of the trained policy).
+    ``final_out[i, mode, metric]`` (the final evaluation of the trained policy) and
+    ``greedy_out[i, epoch, s]`` (the greedy robot action of each epoch's final Q-table, the policy
+    the evaluation runs and the exact evaluation values).
     """
     n = schedules.shape[0]
     for i in prange(n):
@@ -340,6 +343,8 @@ def run_batch(
                 )
                 steps += int(buf[1])
                 done_episodes += 1
+            for s in range(q.shape[0]):
+                greedy_out[i, epoch, s] = _greedy(q, s)
             if n_eval > 0:
                 progress = done_episodes / total_episodes
                 w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])

@@ -1,0 +1,454 @@
+"""Exact evaluation of the policies a training run produces, from the session model.
+
+The engine's evaluation plays 30 episodes per epoch and mode (the paper's protocol); the returns
+are bimodal (the -200 stop penalty), so one evaluation's standard error is about 10. But every
+policy the engine produces is known -- each epoch's greedy action per state, and in the
+strategy-consistent mode the routing weights of that epoch -- and the session model is ours, so
+its value can be computed with no sampling at all:
+
+* [`ExactEvaluator.values`][]: expected return and length, stop probability, the share of
+  sessions of at least 40 rounds and the rule's override rate, for any stationary policy;
+* [`ExactEvaluator.shares`][]: the shares of returns > 150 and < 50, from the exact return
+  distribution on the reward lattice (about a second per policy: used for final policies);
+* [`exact_curves`][] / [`exact_final`][]: the per-epoch curves and the final values of a
+  [`BatchResult`][crl_sb3.engine.BatchResult], in the [`METRICS`][crl_sb3.envs.metrics.METRICS]
+  layout of its Monte-Carlo evaluation.
+
+Most epochs repeat an earlier policy (the greedy table flips between a few near-ties), so values
+are cached per distinct policy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from crl_sb3.envs.metrics import HIGH_RETURN, LONG_EPISODE, LOW_RETURN, METRICS, MODES
+from crl_sb3.envs.patient import PatientModel, make_patient
+from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
+from crl_sb3.envs.session import SessionModel, SessionRules
+from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
+
+#: The metrics [`exact_curves`][] fills per epoch; the return shares are left NaN there (their
+#: exact distribution costs about a second per policy) and filled for final policies.
+CURVE_METRICS: tuple[str, ...] = (
+    "mean_return",
+    "mean_length",
+    "share_length_ge_40",
+    "override_rate",
+    "early_stop_rate",
+)
+SHARE_METRICS: tuple[str, ...] = ("share_return_gt_150", "share_return_lt_50")
+#: Lattice units tried for the rewards, coarsest first (the paper's rewards sit on 0.05).
+LATTICE_UNITS: tuple[float, ...] = (1.0, 0.5, 0.25, 0.05, 0.01, 0.005, 0.001)
+#: Largest error allowed for the shares' trigger-free shortcut (see ``exact_kernels``).
+SHARE_TOLERANCE = 1e-9
+
+
+def greedy_policies(actions: np.ndarray) -> np.ndarray:
+    """One-hot action probabilities ``(..., 18, 7)`` of greedy actions ``(..., 18)``."""
+    actions = np.asarray(actions)
+    if actions.shape[-1:] != (N_STATES,) or actions.min(initial=0) < 0 or actions.max(initial=0) >= N_ACTIONS:
+        raise ValueError(f"greedy actions must have shape (..., 18) with entries in 0..6, got {actions.shape}")
+    return np.eye(N_ACTIONS)[actions]
+
+
+def strategy_policy(greedy: np.ndarray, prior: np.ndarray, w_rl: float, w_dag: float) -> np.ndarray:
+    """The routed policy of the strategy-consistent mode as probabilities ``(18, 7)``.
+
+    The router's branches: the learner's greedy action with ``w_rl``; the prior's action with
+    ``w_dag`` (the greedy action where the prior is silent, -1); a uniform robot action otherwise.
+    """
+    greedy = np.asarray(greedy, dtype=np.int64)
+    prior = np.asarray(prior, dtype=np.int64)
+    if not (0 <= w_rl <= 1 and 0 <= w_dag <= 1 and w_rl + w_dag <= 1 + 1e-12):
+        raise ValueError(f"routing weights must be in [0, 1] with w_rl + w_dag <= 1, got {w_rl}, {w_dag}")
+    rows = np.arange(N_STATES)
+    pi = np.zeros((N_STATES, N_ACTIONS))
+    pi[:, :N_ROBOT_ACTIONS] = max(0.0, 1.0 - w_rl - w_dag) / N_ROBOT_ACTIONS
+    pi[rows, greedy] += w_rl
+    guided = np.where(prior >= 0, prior, greedy)
+    pi[rows, guided] += w_dag
+    return pi
+
+
+def lattice_unit(values: np.ndarray) -> float | None:
+    """The coarsest of [`LATTICE_UNITS`][] every value is a multiple of (``None``: none is)."""
+    values = np.asarray(values, dtype=float)
+    for unit in LATTICE_UNITS:
+        scaled = values / unit
+        if np.all(np.abs(scaled - np.round(scaled)) < 1e-9):
+            return unit
+    return None
+
+
+@dataclass
+class ExactValues:
+    """Exact values of ``P`` policies.
+
+    :param metrics: ``(P, 7)`` in [`METRICS`][crl_sb3.envs.metrics.METRICS] order (the return
+        shares NaN unless asked for).
+    :param p_goal: probability that the session completes.
+    :param p_exhausted: probability that the patient asks for a trigger after the last one.
+    :param visits: expected visits per state at decision time, ``(P, 18)``.
+    :param share_error: bound on the shares' error (0 where computed with the trigger count).
+    :param length_var: variance of the session length.
+    :param return_var: variance of the return (NaN unless the shares were computed).
+    """
+
+    metrics: np.ndarray
+    p_goal: np.ndarray
+    p_exhausted: np.ndarray
+    visits: np.ndarray
+    share_error: np.ndarray
+    length_var: np.ndarray
+    return_var: np.ndarray
+
+
+class ExactEvaluator:
+    """Values stationary policies exactly on one session model, caching each distinct policy.
+
+    :param persona: a persona name or anything ``make_patient`` takes.
+    :param reward: reward terms (default: the paper's).
+    :param rule: the GiveChoice rule (``None``: off).
+    :param n_triggers: memory triggers per session.
+    :param max_rounds: the round cap.
+    """
+
+    def __init__(
+        self,
+        persona: str | PatientModel = "default",
+        reward: RewardConfig | None = None,
+        rule: GiveChoiceRule | None = DEFAULT_RULE,
+        n_triggers: int = 15,
+        max_rounds: int = 50,
+    ) -> None:
+        self.model = SessionModel(make_patient(persona), reward, SessionRules(n_triggers, max_rounds, rule))
+        m = self.model
+        self._events = np.array([m.reward.delta, m.reward.lambda_stop, m.reward.lambda_goal])
+        self._next_n = m.next_n.astype(np.int64)
+        self._next_c = m.next_c.astype(np.int64)
+        self._forced = m.forced.astype(np.bool_)
+        self._kernel = np.ascontiguousarray(m.kernel)
+        self._give_choice = np.ascontiguousarray(m.patient.give_choice)
+        self._values: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._shares: dict[bytes, tuple[float, float, float, float, float]] = {}
+        everything = np.concatenate([m.table.ravel(), self._events, [HIGH_RETURN, LOW_RETURN]])
+        self.unit = lattice_unit(everything)
+        self._slots, self._slot_state = _occupiable(m)
+        self._group_of, self._group_rep = _reward_groups(m.table)
+
+    @staticmethod
+    def _check(policies: np.ndarray) -> np.ndarray:
+        pis = np.ascontiguousarray(policies, dtype=float)
+        if pis.ndim != 3 or pis.shape[1:] != (N_STATES, N_ACTIONS):
+            raise ValueError(f"policies must have shape (P, 18, 7), got {pis.shape}")
+        if not np.all(np.isfinite(pis)) or np.any(pis < 0) or np.any(np.abs(pis.sum(axis=-1) - 1) > 1e-9):
+            raise ValueError("policy rows must be probability distributions over the 7 actions")
+        return pis
+
+    def values(self, policies: np.ndarray, shares: bool = False) -> ExactValues:
+        """Exact values of ``policies`` ``(P, 18, 7)``; ``shares`` adds the return shares.
+
+        :param policies: action probabilities per state; the rule overrides them where it fires.
+        :param shares: also compute the shares of returns > 150 and < 50 (slow: ~1 s per policy).
+        """
+        from crl_sb3.engine import exact_kernels as k  # numba: the engine extra
+
+        pis = self._check(policies)
+        keys = [p.tobytes() for p in pis]
+        missing = [key for key in dict.fromkeys(keys) if key not in self._values]
+        if missing:
+            batch = np.stack([np.frombuffer(key).reshape(N_STATES, N_ACTIONS) for key in missing])
+            out = np.zeros((len(batch), k.N_VALUES))
+            visits = np.zeros((len(batch), N_STATES))
+            m = self.model
+            k.session_values(
+                self._kernel,
+                self._give_choice,
+                m.table,
+                self._events,
+                batch,
+                self._next_n,
+                self._next_c,
+                self._forced,
+                m.rules.n_triggers,
+                m.rules.max_rounds,
+                LONG_EPISODE,
+                out,
+                visits,
+            )
+            for key, row, v in zip(missing, out, visits):
+                self._values[key] = (row, v)
+        rows = np.stack([self._values[key][0] for key in keys])
+        metrics = np.full((len(keys), len(METRICS)), np.nan)
+        metrics[:, METRICS.index("mean_return")] = rows[:, k.V_RETURN]
+        metrics[:, METRICS.index("mean_length")] = rows[:, k.V_LENGTH]
+        metrics[:, METRICS.index("share_length_ge_40")] = rows[:, k.V_LONG]
+        metrics[:, METRICS.index("override_rate")] = rows[:, k.V_FORCED]
+        metrics[:, METRICS.index("early_stop_rate")] = rows[:, k.V_STOP]
+        error: np.ndarray = np.zeros(len(keys))
+        return_var: np.ndarray = np.full(len(keys), np.nan)
+        if shares:
+            share_rows = self.shares(pis, exhausted=rows[:, k.V_EXHAUSTED])
+            metrics[:, METRICS.index("share_return_gt_150")] = share_rows[:, 0]
+            metrics[:, METRICS.index("share_return_lt_50")] = share_rows[:, 1]
+            error, return_var = share_rows[:, 2], share_rows[:, 4]
+        return ExactValues(
+            metrics,
+            rows[:, k.V_GOAL],
+            rows[:, k.V_EXHAUSTED],
+            np.stack([self._values[key][1] for key in keys]),
+            error,
+            rows[:, k.V_LENGTH2] - rows[:, k.V_LENGTH] ** 2,
+            return_var,
+        )
+
+    def shares(self, policies: np.ndarray, exhausted: np.ndarray | None = None) -> np.ndarray:
+        """``(P, 5)``: P(return > 150), P(return < 50), a bound on their error, E[return] and
+        Var[return] (from the same distribution), per policy.
+
+        Exact on the reward lattice. Where the probability of asking for a trigger after the
+        last one is at most [`SHARE_TOLERANCE`][], the trigger count is dropped (the bound is
+        that probability); otherwise the count is kept and the bound is 0.
+        """
+        from crl_sb3.engine import exact_kernels as k
+
+        if self.unit is None:
+            raise ValueError(
+                "the return shares need rewards on a lattice (multiples of one of "
+                f"{LATTICE_UNITS}); these reward terms are not"
+            )
+        pis = self._check(policies)
+        if exhausted is None:
+            exhausted = self.values(pis).p_exhausted
+        keys = [p.tobytes() for p in pis]
+        unique = {key: i for i, key in enumerate(keys)}
+        missing = [key for key in unique if key not in self._shares]
+        if missing:
+            idx = [unique[key] for key in missing]
+            count = np.where(np.asarray(exhausted)[idx] > SHARE_TOLERANCE, self.model.rules.n_triggers, 0)
+            m = self.model
+            unit = self.unit
+            table = np.round(m.table / unit).astype(np.int64)
+            events = np.round(self._events / unit).astype(np.int64)
+            thresholds = np.array([round(HIGH_RETURN / unit), round(LOW_RETURN / unit)], dtype=np.int64)
+            out = np.zeros((len(idx), 4))
+            k.return_shares_many(
+                self._kernel,
+                self._give_choice,
+                table,
+                events,
+                pis[idx],
+                self._next_n,
+                self._next_c,
+                self._forced,
+                self._slots,
+                self._slot_state,
+                self._group_of,
+                self._group_rep,
+                count.astype(np.int64),
+                m.rules.max_rounds,
+                thresholds,
+                out,
+            )
+            for key, row, c, i in zip(missing, out, count, idx):
+                mean, second = row[2] * unit, row[3] * unit**2
+                bound = 0.0 if c else float(np.asarray(exhausted)[i])
+                self._shares[key] = (float(row[0]), float(row[1]), bound, float(mean), float(second - mean**2))
+        return np.array([self._shares[key] for key in keys])
+
+
+def _occupiable(model: SessionModel) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(n, c, s)`` a session can be in: a streak is non-zero only in a state of its kind.
+
+    Returns ``slots[n, c, s]`` (a compact number, -1 where never occupied) and the list of them.
+    """
+    n_dim, c_dim = model.forced.shape
+    slots = np.full((n_dim, c_dim, N_STATES), -1, dtype=np.int64)
+    listed: list[tuple[int, int, int]] = []
+    for n in range(n_dim):
+        for c in range(c_dim):
+            for s in range(N_STATES):
+                if (n == 0 or IS_NEG[s]) and (c == 0 or IS_CONFUSED[s]):
+                    slots[n, c, s] = len(listed)
+                    listed.append((n, c, s))
+    return slots, np.array(listed, dtype=np.int64)
+
+
+def _reward_groups(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Robot actions grouped by their reward column (a move to s' then has one shift per group)."""
+    group_of = np.zeros(N_ROBOT_ACTIONS, dtype=np.int64)
+    reps: list[int] = []
+    for a in range(N_ROBOT_ACTIONS):
+        for g, rep in enumerate(reps):
+            if np.array_equal(table[:, a], table[:, rep]):
+                group_of[a] = g
+                break
+        else:
+            group_of[a] = len(reps)
+            reps.append(a)
+    return group_of, np.array(reps, dtype=np.int64)
+
+
+def _spec_model_key(spec: Any) -> tuple[Any, ...]:
+    return (spec.persona, spec.reward or RewardConfig(), spec.rule, spec.n_triggers, spec.max_rounds)
+
+
+def epoch_weights(spec: Any, epochs: int) -> np.ndarray:
+    """``(epochs, 2)``: the routing weights (w_RL, w_DAG) each epoch's evaluation ran with.
+
+    The engine evaluates after each epoch's training, at the schedule's progress then.
+    """
+    sc = spec.resolved_schedule()
+    progress = (np.arange(1, epochs + 1) * spec.episodes_per_epoch) / (epochs * spec.episodes_per_epoch)
+    w_rl = sc.w_rl_start + progress * (sc.w_rl_end - sc.w_rl_start)
+    w_dag = sc.w_dag_start + progress * (sc.w_dag_end - sc.w_dag_start)
+    return np.stack([w_rl, w_dag], axis=1)
+
+
+def _evaluators(specs: Sequence[Any], cache: dict[tuple[Any, ...], ExactEvaluator] | None) -> list[ExactEvaluator]:
+    cache = {} if cache is None else cache
+    out = []
+    for spec in specs:
+        key = _spec_model_key(spec)
+        if key not in cache:
+            cache[key] = ExactEvaluator(spec.persona, spec.reward, spec.rule, spec.n_triggers, spec.max_rounds)
+        out.append(cache[key])
+    return out
+
+
+def _prior_of(spec: Any) -> np.ndarray:
+    from crl_sb3.common.prior import prior_actions
+
+    return np.full(N_STATES, -1, dtype=np.int64) if spec.prior is None else prior_actions(spec.prior)
+
+
+#: The occupancy shares [`ExactCurves.occupancy`][] holds: the expected share of a session's
+#: rounds spent in a Neg state and in a confused state (the abstract's "desirable patient states").
+OCCUPANCY: tuple[str, ...] = ("occupancy_neg", "occupancy_confused")
+
+
+def occupancy(visits: np.ndarray) -> np.ndarray:
+    """``(..., 2)``: the share of rounds in Neg and in confused states from visits ``(..., 18)``."""
+    visits = np.asarray(visits, dtype=float)
+    total = visits.sum(axis=-1)
+    return np.stack([visits[..., IS_NEG].sum(axis=-1) / total, visits[..., IS_CONFUSED].sum(axis=-1) / total], axis=-1)
+
+
+@dataclass
+class ExactCurves:
+    """Exact values of every epoch's policy of a batch, both modes.
+
+    :param metrics: ``(runs, epochs, 2 modes, 7 metrics)``, the layout of ``BatchResult.evaluation``
+        (the return shares NaN: see [`CURVE_METRICS`][]).
+    :param occupancy: ``(runs, epochs, 2 modes, 2)``, see [`OCCUPANCY`][].
+    """
+
+    metrics: np.ndarray
+    occupancy: np.ndarray
+
+
+@dataclass
+class ExactFinal:
+    """Exact values of each run's final policy, both modes.
+
+    :param metrics: ``(runs, 2 modes, 7 metrics)``; the return shares where asked for (NaN elsewhere).
+    :param occupancy: ``(runs, 2 modes, 2)``.
+    :param share_error: ``(runs, 2 modes)`` bound on the shares' error (NaN where not computed).
+    """
+
+    metrics: np.ndarray
+    occupancy: np.ndarray
+    share_error: np.ndarray
+
+
+def run_policies(spec: Any, greedy: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """``(epochs, 2 modes, 18, 7)``: the policies a run's evaluations ran, per epoch and mode.
+
+    :param spec: the run's [`RunSpec`][crl_sb3.engine.RunSpec] (method, prior, schedule).
+    :param greedy: ``(epochs, 18)`` greedy actions.
+    :param weights: ``(epochs, 2)`` routing weights (default: [`epoch_weights`][]).
+    """
+    greedy = np.asarray(greedy)
+    epochs = greedy.shape[0]
+    weights = epoch_weights(spec, epochs) if weights is None else np.asarray(weights)
+    prior = _prior_of(spec)
+    out = np.empty((epochs, len(MODES), N_STATES, N_ACTIONS))
+    out[:, MODES.index("rl_only")] = greedy_policies(greedy)
+    for e in range(epochs):
+        out[e, MODES.index("strategy")] = strategy_policy(greedy[e], prior, *weights[e])
+    return out
+
+
+def exact_curves(result: Any, cache: dict[tuple[Any, ...], ExactEvaluator] | None = None) -> ExactCurves:
+    """Every epoch's policy of ``result`` (a [`BatchResult`][crl_sb3.engine.BatchResult]) valued exactly.
+
+    :param result: the batch (its ``greedy`` actions and ``specs``).
+    :param cache: evaluators to reuse across calls (keyed by the session model).
+    """
+    greedy = np.asarray(result.greedy)
+    runs, epochs = greedy.shape[:2]
+    metrics = np.full((runs, epochs, len(MODES), len(METRICS)), np.nan)
+    occ = np.zeros((runs, epochs, len(MODES), len(OCCUPANCY)))
+    evaluators = _evaluators(result.specs, cache)
+    for i, spec in enumerate(result.specs):
+        policies = run_policies(spec, greedy[i]).reshape(-1, N_STATES, N_ACTIONS)
+        values = evaluators[i].values(policies)
+        metrics[i] = values.metrics.reshape(epochs, len(MODES), len(METRICS))
+        occ[i] = occupancy(values.visits).reshape(epochs, len(MODES), len(OCCUPANCY))
+    return ExactCurves(metrics, occ)
+
+
+def exact_final(
+    result: Any,
+    cache: dict[tuple[Any, ...], ExactEvaluator] | None = None,
+    shares: bool | np.ndarray = True,
+) -> ExactFinal:
+    """Exact values of each run's final policy: the last epoch's greedy table, routed in the
+    strategy mode with the schedule's end weights (as the engine's final evaluation).
+
+    :param result: the batch.
+    :param cache: evaluators to reuse.
+    :param shares: compute the return shares (about a second per distinct policy) for every run,
+        none, or the runs where this boolean array ``(runs,)`` is true.
+    """
+    greedy = np.asarray(result.greedy)
+    runs = greedy.shape[0]
+    want = np.broadcast_to(np.asarray(shares, dtype=bool), (runs,))
+    metrics = np.full((runs, len(MODES), len(METRICS)), np.nan)
+    occ = np.zeros((runs, len(MODES), len(OCCUPANCY)))
+    error = np.full((runs, len(MODES)), np.nan)
+    evaluators = _evaluators(result.specs, cache)
+    for i, spec in enumerate(result.specs):
+        sc = spec.resolved_schedule()
+        policies = run_policies(spec, greedy[i, -1:], np.array([[sc.w_rl_end, sc.w_dag_end]]))[0]
+        values = evaluators[i].values(policies, shares=bool(want[i]))
+        metrics[i] = values.metrics
+        occ[i] = occupancy(values.visits)
+        if want[i]:
+            error[i] = values.share_error
+    return ExactFinal(metrics, occ, error)
+
+
+__all__ = [
+    "CURVE_METRICS",
+    "OCCUPANCY",
+    "SHARE_METRICS",
+    "ExactCurves",
+    "ExactEvaluator",
+    "ExactFinal",
+    "ExactValues",
+    "epoch_weights",
+    "exact_curves",
+    "exact_final",
+    "greedy_policies",
+    "lattice_unit",
+    "occupancy",
+    "run_policies",
+    "strategy_policy",
+]
