@@ -99,6 +99,8 @@ nav:
       - "On-policy algorithms: MaskablePPO": maskable-ppo.md
       - The RL Zoo: zoo.md
       - The reproduction report: reproduction.md
+      - Statistics and their coverage: statistics.md
+      - Ablations: ablations.md
       - Deployment as a dialogue agent: deploy.md
       - Performance: performance.md
       - What each command writes: outputs.md

@@ -215,12 +215,9 @@ def estimate_cate(
     :param n_jobs: parallel jobs of the refuters (one job per action and refuter; the results
         do not depend on it).
     """
-    from dowhy import CausalModel
-    from sklearn.dummy import DummyClassifier
-    from sklearn.linear_model import LinearRegression, LogisticRegression
+    from sklearn.linear_model import LinearRegression
 
-    if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
-        raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
+    _check_min_count(min_count)
     if refute and (
         isinstance(refute_simulations, bool) or not isinstance(refute_simulations, int) or refute_simulations < 1
     ):
@@ -229,18 +226,15 @@ def estimate_cate(
         raise ValueError(f"n_jobs must be a non-zero integer (joblib's convention: -1 = every CPU), got {n_jobs!r}")
     data = effect_rows(df)
     s = state_index(data)
-    visited = sorted(set(int(x) for x in s))
+    visited = _visited_states(s)
     modifiers = [f"S_{STATE_LABELS[k]}" for k in visited]
-    frame = data[["RP_t", "E_t", "C_t", "A_t", "RP_t1", "E_t1", "C_t1", "Reward"]].copy()
+    frame = data[list(_DOWHY_COLUMNS)].copy()
     for k, name in zip(visited, modifiers):
         frame[name] = (s == k).astype(float)
     propensity_used = _propensity_model(data, s, propensity)
-    model_t = (
-        DummyClassifier(strategy="prior") if propensity_used == "randomized" else LogisticRegression(max_iter=1000)
-    )
     init = {
         "model_y": LinearRegression(fit_intercept=False),  # E[Y | X] with a one-hot X is exact
-        "model_t": model_t,
+        "model_t": _treatment_model(propensity_used),
         "discrete_treatment": True,
         "fit_cate_intercept": False,  # one coefficient per state
         "cv": cv,
@@ -250,14 +244,7 @@ def estimate_cate(
     refute_seconds = 0.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # DoWhy and EconML warn at length about defaults
-        model = CausalModel(
-            data=frame,
-            treatment="A_t",
-            outcome="Reward",
-            graph=_identification_graph(graph, modifiers),
-            effect_modifiers=modifiers,
-        )
-        estimand = model.identify_effect(proceed_when_unidentifiable=False)
+        model, estimand = _identify(frame, _identification_graph(graph, modifiers), modifiers)
         estimates = {}
         for a in ACTIONS:
             estimates[a] = model.estimate_effect(
@@ -271,44 +258,17 @@ def estimate_cate(
             )
         econml = estimates[ACTIONS[0]].estimator.estimator  # one fit covers every treatment level
         X = np.eye(len(visited))
-        dim_effect, dim_se, count = difference_in_means(data)
-        rows = []
+        per_action = {}
         for a in ACTIONS:
             eff = np.asarray(econml.effect(X, T0=0, T1=a)).ravel()
             lo, hi = (np.asarray(v).ravel() for v in econml.effect_interval(X, T0=0, T1=a, alpha=0.05))
-            for st in range(N_STATES):
-                n, n0 = int(count[st, a]), int(count[st, 0])
-                masked = n < min_count or n0 < min_count
-                if st in visited and not masked:
-                    i = visited.index(st)
-                    e, low, high = float(eff[i]), float(lo[i]), float(hi[i])
-                else:
-                    e = low = high = float("nan")
-                rows.append(
-                    {
-                        "state": STATE_LABELS[st],
-                        "action": ACTION_NAMES[a],
-                        "effect": e,
-                        "ci_low": low,
-                        "ci_high": high,
-                        "count": n,
-                        "baseline_count": n0,
-                        "masked": masked,
-                        "dim_effect": float(dim_effect[st, a]),
-                        "dim_se": float(dim_se[st, a]),
-                    }
-                )
+            per_action[a] = (_on_all_states(eff, visited), _on_all_states(lo, visited), _on_all_states(hi, visited))
+        table = _effect_table(data, per_action, min_count)
         refutations = []
         fit_seconds = time.perf_counter() - started
         if refute:
             refutations = _refute(model, estimand, estimates, refute_simulations, random_state, n_jobs)
             refute_seconds = time.perf_counter() - started - fit_seconds
-    identification = {
-        "estimand": "backdoor",
-        "backdoor_set": sorted(estimand.get_backdoor_variables() or []),
-        "directed_path_A_to_Reward": _has_path(graph, "A_t", "Reward"),
-    }
-    unvisited = [STATE_LABELS[k] for k in range(N_STATES) if k not in visited]
     settings = {
         "propensity": propensity_used,
         "min_count": min_count,
@@ -320,7 +280,118 @@ def estimate_cate(
         "fit_seconds": round(fit_seconds, 3),
         "refute_seconds": round(refute_seconds, 3),
     }
-    return CateResult(pd.DataFrame(rows), refutations, identification, unvisited, settings)
+    return CateResult(table, refutations, _identification(estimand, graph), _unvisited_labels(visited), settings)
+
+
+# -- shared by the effect estimators of the RT env (this one and crl_sb3.causal.linear_effects) ----
+#: the columns DoWhy's causal model sees (the record without A_t1 and the bookkeeping)
+_DOWHY_COLUMNS = ("RP_t", "E_t", "C_t", "A_t", "RP_t1", "E_t1", "C_t1", "Reward")
+
+
+def _check_min_count(min_count: Any) -> None:
+    """``min_count`` is an integer >= 2 (a cell's interval needs two rows)."""
+    if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
+        raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
+
+
+def _visited_states(s: np.ndarray) -> list[int]:
+    """The state indices that occur in ``s``, sorted."""
+    return sorted(set(int(x) for x in s))
+
+
+def _unvisited_labels(visited: list[int]) -> list[str]:
+    """The labels of the states not in ``visited``, in index order."""
+    return [STATE_LABELS[k] for k in range(N_STATES) if k not in visited]
+
+
+def _treatment_model(propensity: str, states: Any = None) -> Any:
+    """The treatment (propensity) model of the DML fits.
+
+    :param propensity: ``"randomized"`` (the observed action frequencies) or ``"logistic"`` (a
+        multinomial logistic regression on the features).
+    :param states: a transformer put before the logistic regression (the linear-feature
+        estimator's one-hot state); ``None``: the features as they come (already one-hot).
+    """
+    from sklearn.dummy import DummyClassifier
+    from sklearn.linear_model import LogisticRegression
+
+    if propensity == "randomized":
+        return DummyClassifier(strategy="prior")
+    if states is None:
+        return LogisticRegression(max_iter=1000)
+    from sklearn.pipeline import Pipeline
+
+    return Pipeline([("states", states), ("logistic", LogisticRegression(max_iter=1000))])
+
+
+def _identify(frame: pd.DataFrame, graph: Any, effect_modifiers: list[str]) -> tuple[Any, Any]:
+    """DoWhy's causal model of ``A_t -> Reward`` on ``graph`` and its identified (backdoor) estimand."""
+    from dowhy import CausalModel
+
+    model = CausalModel(
+        data=frame,
+        treatment="A_t",
+        outcome="Reward",
+        graph=graph,
+        effect_modifiers=effect_modifiers,
+    )
+    return model, model.identify_effect(proceed_when_unidentifiable=False)
+
+
+def _identification(estimand: Any, graph: CausalGraph) -> dict[str, Any]:
+    """What `CateResult.identification` records."""
+    return {
+        "estimand": "backdoor",
+        "backdoor_set": sorted(estimand.get_backdoor_variables() or []),
+        "directed_path_A_to_Reward": _has_path(graph, "A_t", "Reward"),
+    }
+
+
+def _on_all_states(values: np.ndarray, visited: list[int]) -> np.ndarray:
+    """Values given for the ``visited`` states, spread over all 18 (NaN elsewhere)."""
+    out = np.full(N_STATES, np.nan)
+    out[visited] = values
+    return out
+
+
+def _effect_table(
+    data: pd.DataFrame, per_action: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]], min_count: int
+) -> pd.DataFrame:
+    """The long CATE table of the RT env (the columns of `CateResult.table`).
+
+    :param data: the rows the effects were estimated from (see `effect_rows`): the counts
+        and the difference-in-means oracle come from them.
+    :param per_action: per action 1-5, the effect and its 95% interval as arrays over the 18
+        states (NaN where there is none).
+    :param min_count: a cell with fewer rows for the action or for EasyPrompt is masked: no
+        number is given.
+    """
+    dim_effect, dim_se, count = difference_in_means(data)
+    rows = []
+    for a in ACTIONS:
+        eff, lo, hi = per_action[a]
+        for st in range(N_STATES):
+            n, n0 = int(count[st, a]), int(count[st, 0])
+            masked = n < min_count or n0 < min_count  # an unvisited state has n = 0: always masked
+            if not masked:
+                e, low, high = float(eff[st]), float(lo[st]), float(hi[st])
+            else:
+                e = low = high = float("nan")
+            rows.append(
+                {
+                    "state": STATE_LABELS[st],
+                    "action": ACTION_NAMES[a],
+                    "effect": e,
+                    "ci_low": low,
+                    "ci_high": high,
+                    "count": n,
+                    "baseline_count": n0,
+                    "masked": masked,
+                    "dim_effect": float(dim_effect[st, a]),
+                    "dim_se": float(dim_se[st, a]),
+                }
+            )
+    return pd.DataFrame(rows)
 
 
 #: the refuters, each with its DoWhy arguments (their order is part of the seed derivation)
@@ -490,8 +561,7 @@ def estimate_factored_cate(
     :param min_count: rows needed for the action and for the reference in a state.
     :param reference: the preferred reference action.
     """
-    if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
-        raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
+    _check_min_count(min_count)
     names = factors.free_actions
     if isinstance(reference, bool) or not isinstance(reference, (int, np.integer)) or not 0 <= reference < len(names):
         raise ValueError(f"reference must be a free action in [0, {len(names)}), got {reference!r}")

@@ -28,6 +28,8 @@ from crl_sb3.causal.factored import (
     factored_schema,
 )
 from crl_sb3.causal.graph import CausalGraph, GraphScore
+from crl_sb3.causal.linear_effects import LinearCateResult, estimate_linear_cate
+from crl_sb3.causal.paper_cate import cate_comparison, true_effects
 from crl_sb3.causal.prior import CausalPrior, load_overrides
 from crl_sb3.causal.report import write_report
 from crl_sb3.envs.patient import make_patient
@@ -35,11 +37,16 @@ from crl_sb3.envs.safety import Rule
 from crl_sb3.envs.truth import ground_truth_graph
 
 STAGES = ("collect", "pc", "lingam", "cate+refuters", "report")
-#: what the review folder holds (graph_truth.* only for data the simulator produced)
+#: the stage ``linear_cate=True`` adds (after ``cate+refuters``)
+LINEAR_STAGE = "cate_linear"
+#: what the review folder holds (graph_truth.* only for data the simulator produced; cate_linear.csv
+#: and cate_comparison.json only with ``linear_cate=True``)
 OUTPUTS = (
     "dataset.parquet",
     "cate.csv",
     "cate.md",
+    "cate_linear.csv",
+    "cate_comparison.json",
     "prior.json",
     "report.md",
     "summary.json",
@@ -166,6 +173,7 @@ def run_discovery(
     n_jobs: int = 1,
     progress: bool = True,
     force: bool = False,
+    linear_cate: bool = False,
 ) -> dict[str, Any]:
     """Collect (or load) data, discover, estimate, build the prior and write the review folder.
 
@@ -189,6 +197,12 @@ def run_discovery(
     :param n_jobs: parallel jobs for the refuters.
     :param progress: show a progress bar on stderr.
     :param force: write into a non-empty folder that crl-sb3 did not write (its files stay untouched).
+    :param linear_cate: also estimate the CATE in the paper's specification, linear in (RP, E, C)
+        (``crl_sb3.causal.linear_effects.estimate_linear_cate``), and set both
+        tables beside the paper's (``crl_sb3.causal.paper_cate.cate_comparison``):
+        writes ``cate_linear.csv`` (the columns of ``cate.csv``) and ``cate_comparison.json``, adds
+        the comparison to the summary (key ``cate_comparison``), its time to the timings (stage
+        ``cate_linear``) and a section to ``report.md``. Off: the folder is what it was without it.
     :return: the summary written to ``summary.json`` (timings included).
     """
     if identify_with not in ("pc", "lingam"):
@@ -203,11 +217,13 @@ def run_discovery(
             raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
     if not 0.0 < float(alpha) < 1.0:
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
+    if not isinstance(linear_cate, bool):
+        raise ValueError(f"linear_cate must be True or False, got {linear_cate!r}")
     folder = check_output_dir(out, "discover", force=force, inputs=(data, overrides), outputs=OUTPUTS)
     override_map = load_overrides(overrides) if overrides is not None else {}
     out = folder.root
     timings: dict[str, float] = {}
-    bar = tqdm(total=len(STAGES), disable=not progress, file=sys.stderr, unit="stage")
+    bar = tqdm(total=len(STAGES) + linear_cate, disable=not progress, file=sys.stderr, unit="stage")
 
     def stage(name: str) -> float:
         bar.set_description(name)
@@ -243,6 +259,11 @@ def run_discovery(
                 n_jobs=n_jobs,
             )
         done("cate+refuters", t)
+        linear: LinearCateResult | None = None
+        if linear_cate:
+            t = stage(LINEAR_STAGE)
+            linear = estimate_linear_cate(df, graphs[identify_with], min_count=min_count, random_state=seed)
+            done(LINEAR_STAGE, t)
         t = stage("report")
         digest = dataset_hash(df)
         provenance = {
@@ -276,12 +297,16 @@ def run_discovery(
             "suggestions": prior.suggestions,
             "dataset_sha256": digest,
         }
+        if linear is not None:
+            summary["cate_comparison"] = cate_comparison(
+                {"per_state": cate, "linear": linear}, true_effects(persona) if data is None else None
+            )
         with folder_lock(out, "discover"):
             folder.claim()
             clean_leftovers(out)
             tmp = staging_folder(out)
             try:
-                _write_review(tmp, df, graphs, truth, cate, prior, scores, summary)
+                _write_review(tmp, df, graphs, truth, cate, prior, scores, summary, linear)
                 done("report", t)
                 summary["timings_s"] = timings
                 (tmp / "summary.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
@@ -308,6 +333,7 @@ def _write_review(
     prior: CausalPrior,
     scores: dict[str, GraphScore],
     summary: dict[str, Any],
+    linear: LinearCateResult | None = None,
 ) -> None:
     """Every file of the review folder but ``summary.json``, into ``tmp``."""
     save_dataset(df, tmp / "dataset.parquet")
@@ -321,4 +347,8 @@ def _write_review(
     cate.to_csv(tmp / "cate.csv")
     cate.save_markdown(tmp / "cate.md")
     prior.save(tmp / "prior.json")
-    (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary))
+    comparison = summary.get("cate_comparison")
+    if linear is not None:
+        linear.to_csv(tmp / "cate_linear.csv")
+        (tmp / "cate_comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
+    (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary, linear, comparison))

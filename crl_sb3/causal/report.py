@@ -4,8 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from crl_sb3.causal.effects import ACTIONS, CateResult
 from crl_sb3.causal.graph import CausalGraph, GraphScore
+from crl_sb3.causal.linear_effects import TERMS, LinearCateResult
+from crl_sb3.causal.paper_cate import PAPER_ACTIONS, PAPER_COEFFICIENTS, cate_cells, paper_effects
 from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS, decode
 
@@ -60,8 +64,16 @@ def write_report(
     graphs: dict[str, CausalGraph],
     scores: dict[str, GraphScore],
     summary: dict[str, Any],
+    linear: LinearCateResult | None = None,
+    comparison: dict[str, Any] | None = None,
 ) -> str:
-    """The text of ``report.md``."""
+    """The text of ``report.md``.
+
+    :param linear: the CATE in the paper's specification (linear in RP, E, C): adds a section
+        that sets it beside the per-state table and the paper's.
+    :param comparison: with ``linear``, the figures of
+        ``crl_sb3.causal.paper_cate.cate_comparison``.
+    """
     used = summary["identification_graph"]
     out = [
         "# Causal review: what the robot's actions do",
@@ -148,6 +160,10 @@ def write_report(
         "Overrides always win over the data; they are recorded in `prior.json` next to the estimate. "
         "Action names: " + ", ".join(ACTION_NAMES[a] for a in (0, *ACTIONS)) + ".",
         "",
+    ]
+    if linear is not None and comparison is not None:
+        out += linear_section(cate, linear, comparison)
+    out += [
         "## Provenance",
         "",
         f"- dataset SHA-256: `{prior.provenance.get('dataset_sha256', '?')}`",
@@ -157,3 +173,82 @@ def write_report(
         "",
     ]
     return "\n".join(out)
+
+
+_COMPARISON_ROWS = (
+    ("per_state", "per state (cate.csv)"),
+    ("linear", "linear in RP, E, C (cate_linear.csv)"),
+)
+
+
+def _figure(value: Any, percent: bool = False) -> str:
+    if value is None:
+        return "—"
+    return f"{value:.0%}" if percent else f"{value:.2f}"
+
+
+def linear_section(cate: CateResult, linear: LinearCateResult, comparison: dict[str, Any]) -> list[str]:
+    """The lines of the report's section on the paper's specification (a linear CATE)."""
+    ours = {"per_state": cate_cells(cate)[0], "linear": cate_cells(linear)[0]}
+    paper = paper_effects()
+    names = [ACTION_NAMES[a] for a in PAPER_ACTIONS]
+    out = [
+        "## 6. The paper's specification: a linear CATE",
+        "",
+        "The paper's table of effects is linear in the state's three features: each of its Repeat, Explain "
+        "and Comfort cells is `b0 + b1·RP + b2·E + b3·C` (RP 0/1/2 = NR/IR/RR, E −1/0/1 = Neg/Neu/Pos, "
+        "C 0/1 = No/Yes) to within 0.001. Beside the per-state table of section 2, the same data were fitted "
+        "with that specification (EconML LinearDML with X = (RP, E, C); everything else as in section 2). "
+        "Effects vs EasyPrompt; `masked` as in section 2. Intervals: `cate.csv`, `cate_linear.csv`.",
+        "",
+        "| State | " + " | ".join(f"{n}: per state | linear | paper" for n in names) + " |",
+        "|---|" + "---:|" * (3 * len(names)),
+    ]
+    for s, label in enumerate(STATE_LABELS):
+        cells = []
+        for k in range(len(names)):
+            for values in (ours["per_state"], ours["linear"]):
+                cells.append("masked" if not np.isfinite(values[s, k]) else f"{values[s, k]:+.2f}")
+            cells.append(f"{paper[s, k]:+.2f}")
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    out += [
+        "",
+        "How close each table comes to the paper's (over the cells both give; slope: of ours on the paper's):",
+        "",
+        "| table | cells | correlation | slope (through 0) | slope (with intercept) | mean size vs paper "
+        "| paper's value inside our 95% interval | same sign |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    rows = [(label, comparison["estimators"][key]["vs_paper"]) for key, label in _COMPARISON_ROWS]
+    if "truth_vs_paper" in comparison:
+        rows.append(("the simulator's exact effects", comparison["truth_vs_paper"]))
+    for label, fig in rows:
+        if "unavailable" in fig:
+            out.append(f"| {label} | {fig['cells']} | — | — | — | — | — | — |")
+            continue
+        out.append(
+            f"| {label} | {fig['cells']} | {_figure(fig['correlation'])} | {_figure(fig['slope_through_origin'])} "
+            f"| {_figure(fig['slope'])} | {_figure(fig['magnitude_ratio'])} | {_figure(fig['share_inside'], True)} "
+            f"| {_figure(fig['share_same_sign'], True)} |"
+        )
+    coefficients = comparison["estimators"]["linear"]["coefficients"]
+    with_truth = any("truth_projection" in c for c in coefficients.get(names[0], {}).values())
+    out += [
+        "",
+        "The linear model's coefficients beside the paper's"
+        + (" and the simulator's (its exact effects projected on the same four terms)" if with_truth else "")
+        + ":",
+        "",
+        "| action | term | ours [95% CI] | paper |" + (" simulator |" if with_truth else ""),
+        "|---|---|---:|---:|" + ("---:|" if with_truth else ""),
+    ]
+    for name in names:
+        for term in TERMS:
+            c = coefficients[name][term]
+            line = f"| {name} | {term} | {c['estimate']:+.2f} [{c['ci_low']:+.2f}, {c['ci_high']:+.2f}] "
+            line += f"| {PAPER_COEFFICIENTS[name][TERMS.index(term)]:+.2f} |"
+            if with_truth:
+                line += f" {c['truth_projection']:+.2f} |"
+            out.append(line)
+    out += ["", f"All five actions' coefficients: `cate_comparison.json`. Fit: {linear.settings['estimator']}.", ""]
+    return out

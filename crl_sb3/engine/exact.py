@@ -375,9 +375,19 @@ def run_policies(spec: Any, greedy: np.ndarray, weights: np.ndarray | None = Non
     :param weights: ``(epochs, 2)`` routing weights (default: [`epoch_weights`][]).
     """
     greedy = np.asarray(greedy)
+    weights = epoch_weights(spec, greedy.shape[0]) if weights is None else np.asarray(weights)
+    return policy_series(greedy, _prior_of(spec), weights)
+
+
+def policy_series(greedy: np.ndarray, prior: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``(epochs, 2 modes, 18, 7)``: per epoch, the greedy policy and its routed (strategy) policy.
+
+    :param greedy: ``(epochs, 18)`` greedy actions.
+    :param prior: 18 prior actions (-1: none).
+    :param weights: ``(epochs, 2)`` routing weights (w_RL, w_DAG) of each epoch's evaluation.
+    """
+    greedy = np.asarray(greedy)
     epochs = greedy.shape[0]
-    weights = epoch_weights(spec, epochs) if weights is None else np.asarray(weights)
-    prior = _prior_of(spec)
     out = np.empty((epochs, len(MODES), N_STATES, N_ACTIONS))
     out[:, MODES.index("rl_only")] = greedy_policies(greedy)
     for e in range(epochs):
@@ -449,6 +459,7 @@ __all__ = [
     "greedy_policies",
     "lattice_unit",
     "occupancy",
+    "policy_series",
     "run_policies",
     "strategy_policy",
 ]

@@ -21,7 +21,7 @@ import os
 import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cache, cached_property, lru_cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -390,13 +390,39 @@ SEVERITY_SHIFT: dict[str, float] = {
 }
 #: Severity of each persona relative to the calibrated default (0).
 PERSONA_SEVERITY: dict[str, float] = {"default": 0.0, "mild": -1.0, "moderate": 0.5, "severe": 1.25}
+#: The calibrated default and its severity shifts.
 PERSONAS: tuple[str, ...] = tuple(PERSONA_SEVERITY)
+#: The simulator ensemble (``crl_sb3.envs.ensemble``, ``docs/env.md``): admissible fits of the
+#: model to the pooled A_3 + A_4 + A_5 counts, package data ``envs/data/ensemble/<name>.json``
+#: written by ``experiments/calibrate_ensemble.py``. ``fit-01`` is the best fit.
+ENSEMBLE_PERSONAS: tuple[str, ...] = tuple(f"fit-{i:02d}" for i in range(1, 11))
+
+
+def known_personas() -> tuple[str, ...]:
+    """Every persona name [`make_patient`][] accepts: [`PERSONAS`][], then [`ENSEMBLE_PERSONAS`][]."""
+    return PERSONAS + ENSEMBLE_PERSONAS
+
+
+def _known_text() -> str:
+    return f"{list(PERSONAS)} and the ensemble's {ENSEMBLE_PERSONAS[0]!r} ... {ENSEMBLE_PERSONAS[-1]!r}"
 
 
 @lru_cache(maxsize=1)
 def default_params() -> PatientParams:
     """The calibrated default persona (package data ``envs/data/default_persona.json``)."""
     text = resources.files("crl_sb3.envs").joinpath("data/default_persona.json").read_text()
+    return PatientParams(json.loads(text)["params"])
+
+
+@cache
+def ensemble_params(name: str) -> PatientParams:
+    """The parameters of a simulator-ensemble persona (package data ``envs/data/ensemble/<name>.json``).
+
+    :param name: one of [`ENSEMBLE_PERSONAS`][].
+    """
+    if name not in ENSEMBLE_PERSONAS:
+        raise ValueError(f"unknown ensemble persona {name!r}; known: {list(ENSEMBLE_PERSONAS)}")
+    text = resources.files("crl_sb3.envs").joinpath(f"data/ensemble/{name}.json").read_text()
     return PatientParams(json.loads(text)["params"])
 
 
@@ -408,14 +434,16 @@ def with_severity(params: PatientParams, severity: float) -> PatientParams:
 def persona_params(persona: str) -> PatientParams:
     """Parameters of a named persona.
 
-    :param persona: one of [`PERSONAS`][].
+    :param persona: one of [`known_personas`][] (the default, its severity shifts, the ensemble).
     """
+    if persona in ENSEMBLE_PERSONAS:
+        return ensemble_params(persona)
     if persona not in PERSONA_SEVERITY:
-        raise ValueError(f"unknown persona {persona!r}; known personas are {list(PERSONAS)}")
+        raise ValueError(f"unknown persona {persona!r}; known personas are {_known_text()}")
     return with_severity(default_params(), PERSONA_SEVERITY[persona])
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=32)
 def _persona_model(persona: str) -> PatientModel:
     return compile_params(persona_params(persona), name=persona)
 
@@ -446,14 +474,18 @@ def make_patient(
         return load_table(persona)
     if not isinstance(persona, str):
         raise TypeError(f"persona must be a name, a table path or a model, got {type(persona).__name__}")
-    if persona not in PERSONA_SEVERITY and os.path.exists(persona):
+    known = known_personas()
+    if persona not in known and os.path.exists(persona):
         # a path the user meant as a table, not a misspelt persona name
         what = "is a folder" if os.path.isdir(persona) else "is not a table file"
-        raise ValueError(f"{persona}: {what}, expected a persona name {list(PERSONAS)} or a table file (.json/.npz)")
+        raise ValueError(
+            f"{persona}: {what}, expected a persona name {list(PERSONAS)} or a table file (.json/.npz), "
+            f"or an ensemble fit {ENSEMBLE_PERSONAS[0]!r} ... {ENSEMBLE_PERSONAS[-1]!r}"
+        )
     if params:
         return compile_params(persona_params(persona).replace(**params), name=f"{persona}+overrides")
-    if persona not in PERSONA_SEVERITY:
-        raise ValueError(f"unknown persona {persona!r}; known personas are {list(PERSONAS)}")
+    if persona not in known:
+        raise ValueError(f"unknown persona {persona!r}; known personas are {_known_text()}")
     return _persona_model(persona)
 
 

@@ -1,8 +1,12 @@
 """Each claim of the paper, set beside what we measured, with a verdict from a stated criterion.
 
 A comparison counts as shown when the probability of improvement's 95% interval lies above
-1/2 (``P(a better than b)``, a random seed of each). The criteria are fixed here, before the
-numbers are seen, and never tuned to make a claim come out; ``docs/reproduction.md`` repeats them.
+1/2 (``P(a better than b)``). The criteria are fixed here, before the numbers are seen, and never
+tuned to make a claim come out; ``docs/reproduction.md`` repeats them.
+
+Two sets of criteria judge the same claims (:data:`CRITERIA`): ``new``, the default, on the
+exact evaluation and curve windows with seed-paired comparisons; ``old``, the criteria of the
+first reproduction (Monte-Carlo statistics, unpaired), kept so that nothing is hidden.
 """
 
 from __future__ import annotations
@@ -12,6 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.analysis import Analysis
 
 REPRODUCED, PARTLY, NOT = "reproduced", "partly reproduced", "not reproduced"
@@ -20,6 +27,67 @@ NAMES = {"rl": "RL", "dag": "DAG-only", "crl_static": "CRL-Static", "crl_dynamic
 COMPARABLE = 0.05
 #: "comparable" shares and lengths: within this many percentage points / this relative difference
 COMPARABLE_SHARE = 0.05
+OLD, NEW = "old", "new"
+#: How each statistic is named in the evidence lines.
+STAT_TEXT: dict[str, str] = {
+    "auc_early": "area under the Monte-Carlo curve, early epochs",
+    "auc_all": "area under the Monte-Carlo curve, all epochs",
+    "final_eval": "final evaluation (Monte Carlo, 100 episodes)",
+    "early_window": "first-200-epochs window",
+    "all_window": "all-epochs window",
+    "late_window": "last-100-epochs window",
+    "final_exact": "the final policy, exact",
+    "episodes_to_threshold_exact": "episodes to 90% of the optimum (exact curve)",
+}
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """Which statistic judges each kind of claim part, and why (written before the runs).
+
+    :param early: "early" / "converging faster" parts.
+    :param all: "cumulative" parts.
+    :param final: "eventually" / "final" parts of the curve claims.
+    :param reasons: one line per statistic: why it judges that part.
+    """
+
+    name: str
+    early: str
+    all: str
+    final: str
+    reasons: tuple[str, ...]
+
+
+CRITERIA: dict[str, Criteria] = {
+    NEW: Criteria(
+        NEW,
+        early="early_window",
+        all="all_window",
+        final="late_window",
+        reasons=(
+            "early parts: the mean over the first 200 epochs (`statistics.early_epochs`) of the exact curve -- the "
+            "paper's figures show the first 200 epochs, and the exact values carry no evaluation noise",
+            "cumulative parts: the mean over all epochs of the exact curve (the area under it)",
+            "'eventually' / final parts: the mean over the last 100 epochs (`statistics.final_epochs`) of the exact "
+            "curve: the paper's claims read the curves' ends, and the last epoch's greedy policy alone drifts "
+            "(the learning rate stays 0.05), so one epoch is one draw of it",
+            "the return shares (> 150, < 50) have no exact per-epoch value (their distribution costs ~1 s per "
+            "policy): their windows average the Monte-Carlo curves, 30 episodes per epoch, i.e. 3,000-6,000 "
+            "episodes per seed; the final policy's exact shares are reported beside them",
+            "comparisons pair seed i of one method with seed i of the other: the runs share their random streams",
+        ),
+    ),
+    OLD: Criteria(
+        OLD,
+        early="auc_early",
+        all="auc_all",
+        final="final_eval",
+        reasons=(
+            "the first reproduction's criteria: early and cumulative parts on the Monte-Carlo curves' areas, final "
+            "parts on the 100-episode final evaluation (standard error ~10 on the return), unpaired comparisons",
+        ),
+    ),
+}
 
 
 @dataclass
@@ -33,12 +101,14 @@ class Claim:
     evidence: list[str] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     track: str = "tabular"
+    criteria: str = NEW
 
     def as_dict(self) -> dict[str, Any]:
         return {
             "key": self.key,
             "title": self.title,
             "track": self.track,
+            "criteria": self.criteria,
             "paper": self.paper,
             "verdict": self.verdict,
             "evidence": self.evidence,
@@ -61,7 +131,7 @@ class _Judge:
 
     def fmt(self, m: str, mode: str, metric: str, stat: str) -> str:
         point, lo, hi = self.iv(m, mode, metric, stat)
-        f = "{:.1%}" if metric.startswith("share") else "{:.1f}"
+        f = "{:.1%}" if metric.startswith(("share", "occupancy")) else "{:,.1f}"
         return f"{NAMES[m]} {f.format(point)} [{f.format(lo)}, {f.format(hi)}]"
 
     def better(self, a: str, b: str, mode: str, metric: str, stat: str) -> tuple[bool, str]:
@@ -92,28 +162,44 @@ class _Judge:
     def has(self, *methods: str) -> bool:
         return all(m in self.methods for m in methods)
 
+    def final_line(self, mode: str, metric: str) -> list[str]:
+        """The final policies' exact values (reported beside the window), if computed for every seed."""
+        if not all(self.a.has_score(self.t, m, mode, metric, "final_exact") for m in self.methods):
+            return []
+        return [f"reported, not judged -- {STAT_TEXT['final_exact']}: " + self.listing(mode, metric, "final_exact")]
+
 
 def _fig(track: str, name: str) -> str:
-    return f"figures/{track}_{name}.png"
+    return f"figures/{track.split('@')[0]}_{name}.png"
 
 
-def track_claims(analysis: Analysis, track: str) -> list[Claim]:
-    """The learning-curve claims (1-7 of ``docs/reproduction.md``) on one track."""
+def track_label(track: str) -> str:
+    """`` (DQN track)``, `` (10 seeds)`` or nothing, for a claim's title."""
+    if track.startswith("dqn"):
+        return " (DQN track)"
+    if "@" in track:
+        return f" ({track.split('@')[1]} seeds)"
+    return ""
+
+
+def track_claims(analysis: Analysis, track: str, criteria: str = NEW) -> list[Claim]:
+    """The learning-curve claims (1-7 of ``docs/reproduction.md``) on one track, under one set of criteria."""
+    c = CRITERIA[criteria]
     j = _Judge(analysis, track)
     opt = analysis.optimal_value
     out: list[Claim] = []
     others = [m for m in j.methods if m != "crl_dynamic"]
-    label = "" if track == "tabular" else " (DQN track)"
+    label = track_label(track)
 
     if j.has("crl_dynamic", "rl"):
         checks, ev = [], []
         for m in others:
-            ok, text = j.better("crl_dynamic", m, "rl_only", "mean_return", "auc_early")
+            ok, text = j.better("crl_dynamic", m, "rl_only", "mean_return", c.early)
             checks.append(ok)
             ev.append(text + (" (shown)" if ok else " (not shown)"))
         ev.insert(
             0,
-            "area under the RL-only return curve, early epochs: " + j.listing("rl_only", "mean_return", "auc_early"),
+            f"{STAT_TEXT[c.early]}, RL-only return: " + j.listing("rl_only", "mean_return", c.early),
         )
         vs_rl = checks[others.index("rl")]
         verdict = REPRODUCED if all(checks) else (PARTLY if vs_rl or any(checks) else NOT)
@@ -126,12 +212,13 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 ev,
                 [_fig(track, "return_rl_only_first"), _fig(track, "sample_efficiency")],
                 track,
+                criteria,
             )
         )
 
-        ok, text = j.better("crl_dynamic", "rl", "rl_only", "mean_return", "auc_all")
+        ok, text = j.better("crl_dynamic", "rl", "rl_only", "mean_return", c.all)
         ev = [
-            "area under the RL-only return curve, all epochs: " + j.listing("rl_only", "mean_return", "auc_all"),
+            f"{STAT_TEXT[c.all]}, RL-only return: " + j.listing("rl_only", "mean_return", c.all),
             text,
         ]
         out.append(
@@ -143,20 +230,22 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 ev,
                 [_fig(track, "return_rl_only")],
                 track,
+                criteria,
             )
         )
 
         rl, dyn = (
-            j.iv("rl", "rl_only", "mean_return", "final_eval")[0],
-            j.iv("crl_dynamic", "rl_only", "mean_return", "final_eval")[0],
+            j.iv("rl", "rl_only", "mean_return", c.final)[0],
+            j.iv("crl_dynamic", "rl_only", "mean_return", c.final)[0],
         )
         gap = abs(rl - dyn) / abs(opt)
-        best = max(j.iv(m, "rl_only", "mean_return", "final_eval")[0] for m in j.methods)
+        best = max(j.iv(m, "rl_only", "mean_return", c.final)[0] for m in j.methods)
         checks = [gap <= COMPARABLE, rl >= best - COMPARABLE * abs(opt)]
         ev = [
-            "final evaluation, RL-only return: " + j.listing("rl_only", "mean_return", "final_eval"),
+            f"{STAT_TEXT[c.final]}, RL-only return: " + j.listing("rl_only", "mean_return", c.final),
             f"|RL - CRL-Dynamic| = {gap:.1%} of the optimal value {opt:.1f} (comparable: <= {COMPARABLE:.0%})",
             f"RL is {'within' if checks[1] else 'not within'} {COMPARABLE:.0%} of the best method's final return",
+            *(j.final_line("rl_only", "mean_return") if criteria == NEW else []),
         ]
         out.append(
             Claim(
@@ -167,12 +256,15 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 ev,
                 [_fig(track, "return_rl_only")],
                 track,
+                criteria,
             )
         )
 
     if j.has("dag"):
-        checks, texts = j.against("dag", "rl_only", "mean_return", "final_eval", anchor_better=False)
-        ev = ["final evaluation, RL-only return: " + j.listing("rl_only", "mean_return", "final_eval"), *texts]
+        checks, texts = j.against("dag", "rl_only", "mean_return", c.final, anchor_better=False)
+        ev = [f"{STAT_TEXT[c.final]}, RL-only return: " + j.listing("rl_only", "mean_return", c.final), *texts]
+        if criteria == NEW:
+            ev += j.final_line("rl_only", "mean_return")
         out.append(
             Claim(
                 "dag_limited",
@@ -182,11 +274,14 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 ev,
                 [_fig(track, "return_rl_only")],
                 track,
+                criteria,
             )
         )
 
-    checks, texts = j.against("rl", "strategy", "mean_return", "final_eval", anchor_better=True)
-    ev = ["final evaluation, strategy-consistent return: " + j.listing("strategy", "mean_return", "final_eval"), *texts]
+    checks, texts = j.against("rl", "strategy", "mean_return", c.final, anchor_better=True)
+    ev = [f"{STAT_TEXT[c.final]}, strategy-consistent return: " + j.listing("strategy", "mean_return", c.final), *texts]
+    if criteria == NEW:
+        ev += j.final_line("strategy", "mean_return")
     out.append(
         Claim(
             "strategy_rl_highest",
@@ -197,21 +292,22 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
             ev,
             [_fig(track, "return_strategy")],
             track,
+            criteria,
         )
     )
 
     if j.has("crl_dynamic", "rl", "dag"):
         gt = "share_return_gt_150"
-        c1, t1 = j.better("crl_dynamic", "dag", "rl_only", gt, "auc_all")
-        rl_s, dyn_s = j.iv("rl", "rl_only", gt, "final_eval")[0], j.iv("crl_dynamic", "rl_only", gt, "final_eval")[0]
+        c1, t1 = j.better("crl_dynamic", "dag", "rl_only", gt, c.all)
+        rl_s, dyn_s = j.iv("rl", "rl_only", gt, c.final)[0], j.iv("crl_dynamic", "rl_only", gt, c.final)[0]
         c2 = dyn_s >= rl_s - COMPARABLE_SHARE
-        c3, t3 = j.better("crl_dynamic", "rl", "rl_only", gt, "auc_early")
-        strat = [j.better("rl", m, "strategy", gt, "final_eval") for m in j.methods if m != "rl"]
+        c3, t3 = j.better("crl_dynamic", "rl", "rl_only", gt, c.early)
+        strat = [j.better("rl", m, "strategy", gt, c.final) for m in j.methods if m != "rl"]
         c4 = all(ok for ok, _ in strat)
         ev = [
             f"RL-only, over all epochs: {t1}",
-            f"RL-only, final: {j.fmt('crl_dynamic', 'rl_only', gt, 'final_eval')} "
-            f"vs {j.fmt('rl', 'rl_only', gt, 'final_eval')} (approaches RL, within {COMPARABLE_SHARE:.0%}: "
+            f"RL-only, final: {j.fmt('crl_dynamic', 'rl_only', gt, c.final)} "
+            f"vs {j.fmt('rl', 'rl_only', gt, c.final)} (approaches RL, within {COMPARABLE_SHARE:.0%}: "
             f"{'yes' if c2 else 'no'})",
             f"RL-only, early epochs (converging faster): {t3}",
             "strategy-consistent, final: " + "; ".join(t for _, t in strat),
@@ -228,16 +324,17 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 ev,
                 [_fig(track, "share_gt150_rl_only"), _fig(track, "share_gt150_strategy")],
                 track,
+                criteria,
             )
         )
 
         lt = "share_return_lt_50"
-        c1, t1 = j.better("crl_dynamic", "rl", "rl_only", lt, "auc_early")
-        dag_worse = [j.better(m, "dag", "rl_only", lt, "final_eval") for m in j.methods if m != "dag"]
+        c1, t1 = j.better("crl_dynamic", "rl", "rl_only", lt, c.early)
+        dag_worse = [j.better(m, "dag", "rl_only", lt, c.final) for m in j.methods if m != "dag"]
         c2 = all(ok for ok, _ in dag_worse)
         rises = []
         for m in [m for m in j.methods if m != "rl"]:
-            s_val, r_val = j.iv(m, "strategy", lt, "final_eval")[0], j.iv(m, "rl_only", lt, "final_eval")[0]
+            s_val, r_val = j.iv(m, "strategy", lt, c.final)[0], j.iv(m, "rl_only", lt, c.final)[0]
             rises.append((s_val > r_val, f"{NAMES[m]} {r_val:.1%} (RL-only) -> {s_val:.1%} (strategy)"))
         c3 = all(ok for ok, _ in rises)
         ev = [
@@ -255,25 +352,26 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                 ev,
                 [_fig(track, "share_lt50_rl_only"), _fig(track, "share_lt50_strategy")],
                 track,
+                criteria,
             )
         )
 
         ln, ge = "mean_length", "share_length_ge_40"
         crl = [m for m in ("crl_static", "crl_dynamic") if m in j.methods]
-        rl_len = j.iv("rl", "rl_only", ln, "final_eval")[0]
-        stable = [abs(j.iv(m, "rl_only", ln, "final_eval")[0] - rl_len) <= COMPARABLE * rl_len for m in crl]
-        c2, t2 = j.better("crl_dynamic", "rl", "rl_only", ge, "auc_early")
-        dag_short = [j.better(m, "dag", "rl_only", ln, "final_eval") for m in j.methods if m != "dag"]
+        rl_len = j.iv("rl", "rl_only", ln, c.final)[0]
+        stable = [abs(j.iv(m, "rl_only", ln, c.final)[0] - rl_len) <= COMPARABLE * rl_len for m in crl]
+        c2, t2 = j.better("crl_dynamic", "rl", "rl_only", ge, c.early)
+        dag_short = [j.better(m, "dag", "rl_only", ln, c.final) for m in j.methods if m != "dag"]
         degrade, dtext = [], []
         for m in [m for m in ("crl_static", "dag") if m in j.methods]:
             for metric in (ln, ge):
-                s_val, r_val = j.iv(m, "strategy", metric, "final_eval")[0], j.iv(m, "rl_only", metric, "final_eval")[0]
+                s_val, r_val = j.iv(m, "strategy", metric, c.final)[0], j.iv(m, "rl_only", metric, c.final)[0]
                 degrade.append(s_val < r_val)
                 f = "{:.1%}" if metric == ge else "{:.1f}"
                 dtext.append(f"{NAMES[m]} {metric}: {f.format(r_val)} (RL-only) -> {f.format(s_val)} (strategy)")
         ev = [
             "final length, RL-only: "
-            + j.listing("rl_only", ln, "final_eval")
+            + j.listing("rl_only", ln, c.final)
             + f" (comparable, within {COMPARABLE:.0%} of RL: {'yes' if all(stable) else 'no'})",
             f"share >= 40 steps, early epochs (converging faster): {t2}",
             "DAG-only limited: " + "; ".join(t for _, t in dag_short),
@@ -296,9 +394,140 @@ def track_claims(analysis: Analysis, track: str) -> list[Claim]:
                     _fig(track, "share_ge40_strategy"),
                 ],
                 track,
+                criteria,
             )
         )
     return out
+
+
+def missing_claims(analysis: Analysis, track: str) -> list[Claim]:
+    """The claims the first reproduction did not judge (new criteria only, on the exact evaluation).
+
+    * early performance in strategy-consistent execution (the paper: "in both cases");
+    * sample efficiency: episodes until the exact return curve's 30-epoch mean first reaches 90%
+      of the optimal value;
+    * "maintaining desirable patient states": the share of rounds in Neg and in confused states.
+    """
+    j = _Judge(analysis, track)
+    label = track_label(track)
+    out: list[Claim] = []
+    if not j.has("crl_dynamic", "rl") or not analysis.has_score(track, "rl", "rl_only", "mean_return", "early_window"):
+        return out
+    c = CRITERIA[NEW]
+    others = [m for m in j.methods if m != "crl_dynamic"]
+    checks, ev = (
+        [],
+        [f"{STAT_TEXT[c.early]}, strategy-consistent return: " + j.listing("strategy", "mean_return", c.early)],
+    )
+    for m in others:
+        ok, text = j.better("crl_dynamic", m, "strategy", "mean_return", c.early)
+        checks.append(ok)
+        ev.append(text + (" (shown)" if ok else " (not shown)"))
+    vs_rl = checks[others.index("rl")]
+    out.append(
+        Claim(
+            "early_strategy",
+            "CRL-Dynamic's superior early performance (strategy-consistent execution)" + label,
+            "In both cases, CRL-Dynamic achieves superior early performance by leveraging causal priors.",
+            REPRODUCED if all(checks) else (PARTLY if vs_rl or any(checks) else NOT),
+            ev,
+            [_fig(track, "return_strategy_first")],
+            track,
+            NEW,
+        )
+    )
+
+    stat = "episodes_to_threshold_exact"
+    ok, text = j.better("crl_dynamic", "rl", "rl_only", "mean_return", stat)
+    ev = [
+        f"{STAT_TEXT[stat]} (fewer is better; never reached counts as infinite): "
+        + j.listing("rl_only", "mean_return", stat),
+        text,
+    ]
+    out.append(
+        Claim(
+            "sample_efficiency",
+            "CRL reaches 90% of the optimum in fewer episodes" + label,
+            "Our causality-informed RL agent achieves improved sample efficiency.",
+            REPRODUCED if ok else NOT,
+            ev,
+            [_fig(track, "sample_efficiency")],
+            track,
+            NEW,
+        )
+    )
+
+    if analysis.has_score(track, "rl", "rl_only", "occupancy_neg", c.early):
+        checks, ev = [], []
+        for metric, what in (("occupancy_neg", "Neg"), ("occupancy_confused", "confused")):
+            ok, text = j.better("crl_dynamic", "rl", "rl_only", metric, c.early)
+            checks.append(ok)
+            ev.append(
+                f"share of rounds in a {what} state, {STAT_TEXT[c.early]}: " + j.listing("rl_only", metric, c.early)
+            )
+            ev.append(f"{text} (lower occupancy is better)")
+            late = [j.iv(m, "rl_only", metric, c.final)[0] for m in ("crl_dynamic", "rl")]
+            kept = late[0] <= late[1] + COMPARABLE_SHARE
+            checks.append(kept)
+            ev.append(
+                f"{STAT_TEXT[c.final]}: CRL-Dynamic {late[0]:.1%} vs RL {late[1]:.1%} "
+                f"(not worse by more than {COMPARABLE_SHARE:.0%}: {'yes' if kept else 'no'})"
+            )
+        out.append(
+            Claim(
+                "desirable_states",
+                "CRL maintains desirable patient states (fewer Neg and confused rounds)" + label,
+                "CRL agents outperform standard model-free baselines in maintaining desirable patient states.",
+                _verdict(checks),
+                ev,
+                [_fig(track, "occupancy_neg_rl_only"), _fig(track, "occupancy_confused_rl_only")],
+                track,
+                NEW,
+            )
+        )
+    return out
+
+
+def generalization_claim(analysis: Analysis, transfer: dict[str, dict[str, Any]] | None) -> Claim | None:
+    """The trained policies valued exactly on other personas: CRL-Dynamic's against RL's.
+
+    ``transfer[persona][method]``: per-seed exact return of the final RL-only policy on that persona.
+    """
+    if not transfer:
+        return None
+    s = analysis.config.statistics
+    checks, ev = [], []
+    for persona, per in transfer.items():
+        if "crl_dynamic" not in per or "rl" not in per:
+            continue
+        p, lo, hi = stats.probability_of_improvement(
+            per["crl_dynamic"],
+            per["rl"],
+            reps=s.bootstrap_reps,
+            confidence=s.confidence,
+            seed=analysis.config.seed,
+            paired=True,
+        )
+        not_worse = hi >= 0.5  # RL not shown better
+        checks.append(not_worse)
+        means = ", ".join(f"{NAMES[m]} {float(np.mean(v)):.1f}" for m, v in per.items())
+        ev.append(
+            f"{persona}: mean exact return {means}; P(CRL-Dynamic > RL) = {p:.2f} [{lo:.2f}, {hi:.2f}] "
+            f"({'CRL-Dynamic not worse' if not_worse else 'RL better'})"
+        )
+    if not checks:
+        return None
+    ev.insert(0, "criterion: on each persona, RL's final policy is not shown better than CRL-Dynamic's (paired)")
+    return Claim(
+        "generalization",
+        "The trained policies generalize to other personas",
+        "Our causality-informed RL agent achieves improved sample efficiency and generalization.",
+        _verdict(checks),
+        ev,
+        ["figures/ablation_transfer.png"],
+        "transfer",
+        NEW,
+    )
 
 
 #: The paper's CATE examples: (state, action, paper's effect).
@@ -392,14 +621,31 @@ def robustness_claim(analysis: Analysis) -> Claim | None:
     )
 
 
-def assess_claims(analysis: Analysis, causal: dict[str, Any], causal_dir: Path | None = None) -> list[Claim]:
-    """Every claim, tabular track first, then the causal ones, the robustness sweep and the DQN track."""
-    claims = track_claims(analysis, "tabular")
+def assess_claims(
+    analysis: Analysis,
+    causal: dict[str, Any],
+    causal_dir: Path | None = None,
+    transfer: dict[str, dict[str, Any]] | None = None,
+) -> list[Claim]:
+    """Every claim: the tabular track (every seed, then each verdict seed count) under the new
+    criteria, the missing claims, the causal ones, the sweep, generalization, the DQN track, and
+    the old criteria's verdicts (at each seed count) for comparison."""
+    tabular = [t for t in analysis.tracks if t.startswith("tabular")]
+    exact = {t for t, track in analysis.tracks.items() if track.exact}  # the new criteria read the exact series
+    claims: list[Claim] = []
+    for t in tabular:
+        if t in exact:
+            claims += track_claims(analysis, t, NEW) + missing_claims(analysis, t)
     if causal_dir is not None:
         claims += causal_claims(causal_dir, causal, analysis.config.causal.figure_graph)
     rob = robustness_claim(analysis)
     if rob is not None:
         claims.append(rob)
-    if "dqn" in analysis.tracks:
-        claims += track_claims(analysis, "dqn")
+    gen = generalization_claim(analysis, transfer)
+    if gen is not None:
+        claims.append(gen)
+    if "dqn" in exact:
+        claims += track_claims(analysis, "dqn", NEW) + missing_claims(analysis, "dqn")
+    for t in [*tabular, *(["dqn"] if "dqn" in analysis.tracks else [])]:
+        claims += track_claims(analysis, t, OLD)
     return claims

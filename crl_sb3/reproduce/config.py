@@ -174,11 +174,20 @@ class DQNSection(_Section):
 
 
 class EvaluationSection(_Section):
-    """Per-epoch evaluation of the epoch's final policy, and a final evaluation."""
+    """Per-epoch evaluation of the epoch's final policy, and a final evaluation.
+
+    ``episodes_per_epoch`` and ``final_episodes`` are the paper's Monte-Carlo evaluation; with
+    ``exact`` every epoch's policy is also valued exactly from the session model
+    ([`crl_sb3.engine.exact`][]), and the verdicts use those values. The exact return shares of
+    a final policy cost about a second each: ``exact_share_seeds`` limits them to the leading
+    seeds of each method (``null``: all).
+    """
 
     modes: list[Literal["rl_only", "strategy"]] = ["rl_only", "strategy"]
     episodes_per_epoch: PositiveInt
     final_episodes: PositiveInt
+    exact: bool = True
+    exact_share_seeds: NonNegativeInt | None = None
 
     @field_validator("modes")
     @classmethod
@@ -198,6 +207,9 @@ class StatisticsSection(_Section):
     jumpstart_epochs: PositiveInt = 10
     threshold_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.9
     final_epochs: PositiveInt = 100
+    #: seed counts that also get verdicts, from the leading seeds of the tabular runs (the
+    #: paper's 10 beside our 100): the runs share their seeds, so 10 is a subset of 100
+    verdict_seeds: list[PositiveInt] = []
 
 
 class SweepSection(_Section):
@@ -250,6 +262,40 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+AblationPrior = Literal["reported", "random", "adversarial", "permuted_dag"]
+
+
+class AblationSection(_Section):
+    """The ablations the paper never ran (``crl_sb3.reproduce.ablations``).
+
+    ``priors``: the prior misspecified -- restricted to the actions the paper's CATE table
+    reports, uniformly random, adversarial (the worst immediate action), or learned on a DAG
+    with permuted labels; ``rule_off``: the GiveChoice rule off in training and evaluation;
+    ``transfer``: personas (and ``ensemble`` for every ensemble fit) the trained policies are
+    valued on exactly; the occupancy of Neg and confused states comes with every variant.
+    """
+
+    enabled: bool = True
+    seeds: PositiveInt = 20
+    priors: list[AblationPrior] = ["reported", "random", "adversarial", "permuted_dag"]
+    rule_off: bool = True
+    transfer: list[str] = ["mild", "moderate", "severe", "ensemble"]
+
+
+class EnsembleSection(_Section):
+    """The simulator ensemble (``crl_sb3.envs.ensemble``): every claim re-judged on each admissible fit.
+
+    Each fit gets its own random-policy data and its own prior (the per-state difference in
+    means of the causal stage's data, which the random policy makes an unbiased CATE
+    estimate), then the tabular protocol at ``seeds`` seeds.
+    """
+
+    enabled: bool = True
+    seeds: PositiveInt = 20
+    #: the fits to use (default: every shipped one)
+    personas: list[str] | None = None
+
+
 class ExecutorSection(_Section):
     """Where the sweep's tasks run: local processes, or a Ray cluster (``address``; null starts a local one)."""
 
@@ -272,6 +318,8 @@ class ReproduceConfig(_Section):
     statistics: StatisticsSection = Field(default_factory=StatisticsSection)
     dqn: DQNSection | None = None
     sweep: SweepSection | None = None
+    ablations: AblationSection | None = None
+    ensemble: EnsembleSection | None = None
     executor: ExecutorSection = Field(default_factory=ExecutorSection)
     tensorboard: bool = True
     #: draw the figures (off: statistics and report only, for quick checks)
@@ -307,6 +355,11 @@ class ReproduceConfig(_Section):
             "smoothing_window": s.smoothing_window,
         }
         problems = [f"statistics.{k} ({v}) exceeds tabular.epochs ({epochs})" for k, v in windows.items() if v > epochs]
+        problems += [
+            f"statistics.verdict_seeds: {n} exceeds tabular.seeds ({self.tabular.seeds})"
+            for n in s.verdict_seeds
+            if n > self.tabular.seeds
+        ]
         if problems:
             raise ValueError("; ".join(problems))
         return self
@@ -320,6 +373,8 @@ class ReproduceConfig(_Section):
             "tabular": base + self.fingerprint("tabular", "evaluation", "tensorboard"),
             "dqn": base + self.fingerprint("dqn", "tensorboard"),
             "sweep": base + self.fingerprint("tabular", "evaluation", "sweep"),
+            "ablations": base + self.fingerprint("tabular", "evaluation", "ablations"),
+            "ensemble": self.fingerprint("seed", "causal", "tabular", "evaluation", "ensemble"),
         }
 
     def fingerprint(self, *sections: str) -> str:

@@ -48,6 +48,9 @@ class DQNProtocolResult:
     :param final: ``(2 modes, 7 metrics)`` of the final evaluation (``final_episodes`` per mode).
     :param branch_shares: ``(epochs, 2 modes, 5)`` executed-step share per router branch
         ([`BRANCHES`][crl_sb3.common.routing.BRANCHES] order) in the per-epoch evaluations.
+    :param greedy: ``(epochs, 18)`` the learner's greedy action per state at each evaluation.
+    :param weights: ``(epochs, 2)`` the routing weights (w_RL, w_DAG) of each evaluation.
+    :param final_greedy: ``(18,)`` the greedy actions of the final evaluation.
     :param episodes: training episodes (``epochs x episodes_per_epoch``).
     :param steps: training steps (env steps of those episodes, all stored in the replay buffer).
     :param seconds: wall time of the whole run (model set-up, training and evaluations).
@@ -61,6 +64,9 @@ class DQNProtocolResult:
     episodes: int
     steps: int
     seconds: float
+    greedy: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    final_greedy: np.ndarray | None = None
 
     def metric(self, name: str, mode: str = "rl_only") -> np.ndarray:
         """``(epochs,)`` curve of one metric in one mode."""
@@ -92,6 +98,11 @@ class _GreedyTable:
         self.crl_rule = model.crl_rule
         self.crl_rl_epsilon = model.crl_rl_epsilon
         self._table = np.asarray(model.learner_actions(np.arange(N_STATES)), dtype=np.int64)
+
+    @property
+    def table(self) -> np.ndarray:
+        """The greedy action per state (the policy the exact evaluation values)."""
+        return self._table
 
     def learner_actions(self, observation: np.ndarray) -> np.ndarray:
         return self._table[state_indices(observation)]
@@ -167,6 +178,8 @@ class EpochEvaluation(BaseCallback):
         self.total = epochs * episodes_per_epoch
         self.evaluation = np.full((epochs, len(MODES), len(METRICS)), np.nan)
         self.branch_shares = np.full((epochs, len(MODES), len(BRANCHES)), np.nan)
+        self.greedy = np.zeros((epochs, N_STATES), dtype=np.int8)
+        self.weights = np.zeros((epochs, 2))
         self.episodes = 0
         self.steps = 0
         self.epochs_done = 0
@@ -202,6 +215,8 @@ class EpochEvaluation(BaseCallback):
             self.evaluation[epoch, m] = _metrics_row(result)
             self.branch_shares[epoch, m] = _shares_row(result)
         w_rl, w_dag = model.crl_schedule.weights(p)
+        self.greedy[epoch] = greedy.table
+        self.weights[epoch] = (w_rl, w_dag)
         _dump_alone(self.logger, {"crl/w_rl": w_rl, "crl/w_dag": w_dag, **_log_values("crl/eval", results)}, epoch)
         self.epochs_done += 1
         if self.progress is not None:
@@ -307,4 +322,7 @@ def run_dqn_protocol(
         episodes=callback.episodes,
         steps=callback.steps,
         seconds=time.perf_counter() - started,
+        greedy=callback.greedy,
+        weights=callback.weights,
+        final_greedy=greedy.table.astype(np.int8),
     )

@@ -22,6 +22,8 @@ METRIC_FIGURES = {
     "share_return_lt_50": ("share_lt50", "share of episodes with return < 50"),
     "mean_length": ("length", "average episode length (steps)"),
     "share_length_ge_40": ("share_ge40", "share of episodes >= 40 steps"),
+    "occupancy_neg": ("occupancy_neg", "share of rounds in a Neg state"),
+    "occupancy_confused": ("occupancy_confused", "share of rounds in a confused state"),
 }
 
 
@@ -58,12 +60,21 @@ def curve_figure(
     stem, ylabel = METRIC_FIGURES[metric]
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     t = analysis.tracks[track]
+    mine = df[(df.track == track) & (df["mode"] == mode) & (df.metric == metric) & df.smoothed]
+    exact = bool((mine.series == "exact").any())
     for m in t.methods:
-        rows = df[(df.track == track) & (df.method == m) & (df["mode"] == mode) & (df.metric == metric) & df.smoothed]
-        if first is not None:
-            rows = rows[rows.epoch <= first]
-        ax.plot(rows.epoch, rows.iqm, color=COLOURS[m], label=NAMES[m], linewidth=1.6)
-        ax.fill_between(rows.epoch, rows.lo, rows.hi, color=COLOURS[m], alpha=0.18, linewidth=0)
+        for series in ("exact", "mc") if exact else ("mc",):
+            rows = mine[(mine.method == m) & (mine.series == series)]
+            if first is not None:
+                rows = rows[rows.epoch <= first]
+            if series == "exact" or not exact:  # the verdict series: a line with its band
+                label = NAMES[m] + (" (exact)" if exact else "")
+                ax.plot(rows.epoch, rows.iqm, color=COLOURS[m], label=label, linewidth=1.6)
+                ax.fill_between(rows.epoch, rows.lo, rows.hi, color=COLOURS[m], alpha=0.18, linewidth=0)
+            else:  # the paper's Monte-Carlo evaluation, a second labelled series
+                ax.plot(rows.epoch, rows.iqm, color=COLOURS[m], linewidth=0.8, linestyle=":", alpha=0.9)
+    if exact:
+        ax.plot([], [], color="grey", linestyle=":", linewidth=0.8, label="Monte Carlo (the paper's evaluation)")
     if metric == "mean_return":
         ax.axhline(
             analysis.optimal_value,
@@ -83,7 +94,7 @@ def curve_figure(
     )
     ax.set_xlabel("epoch (30 training episodes each)" if track == "tabular" else "epoch")
     ax.set_ylabel(ylabel)
-    if metric.startswith("share"):
+    if metric.startswith(("share", "occupancy")):
         ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
@@ -103,6 +114,15 @@ def sample_efficiency_figure(analysis: Analysis, track: str, folder: Path) -> li
         ("final_eval", "final evaluation"),
         ("episodes_to_threshold", f"episodes to {analysis.threshold:.0f}"),
     ]
+    if t.exact:  # the exact series' statistics, which the verdicts use
+        panels = [
+            ("early_window", f"exact, first {t.early_epochs} epochs"),
+            ("late_window", "exact, last epochs"),
+            ("final_exact", "exact final policy"),
+            ("episodes_to_threshold_exact", f"exact: episodes to {analysis.threshold:.0f}"),
+            ("auc_early", f"Monte Carlo AUC, first {t.early_epochs}"),
+            ("final_eval", "Monte Carlo final evaluation"),
+        ]
     fig, axes = plt.subplots(1, len(panels), figsize=(14, 3.6))
     for ax, (stat, title) in zip(axes, panels):
         for i, m in enumerate(t.methods):
@@ -127,6 +147,8 @@ def improvement_figure(analysis: Analysis, track: str, folder: Path) -> list[Pat
     plt = _plt()
     table = analysis.improvement_table()
     table = table[(table.track == track) & (table.versus == "rl") & (table.metric == "mean_return")]
+    shown = ("jumpstart", "auc_early", "auc_all", "final_eval", "early_window", "late_window")
+    table = table[table.statistic.isin(shown)]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for ax, mode in zip(axes, ("rl_only", "strategy")):
         rows = table[table["mode"] == mode].reset_index(drop=True)
@@ -228,7 +250,11 @@ def draw_figures(analysis: Analysis, ws: Any, causal: dict[str, Any]) -> list[Pa
     folder.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
     for track, t in analysis.tracks.items():
+        if "@" in track:  # a leading-seeds view of a track: its verdicts, not figures
+            continue
         for metric in METRIC_FIGURES:
+            if metric.startswith("occupancy") and not t.occupancy:
+                continue
             for mode in ("rl_only", "strategy"):
                 paths += curve_figure(analysis, track, metric, mode, folder)
                 if metric == "mean_return":

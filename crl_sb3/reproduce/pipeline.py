@@ -1,8 +1,9 @@
 """``crl-sb3 reproduce``: the paper's experiments from data to report, resumable.
 
 Stages: causal (data, DAG, CATE, prior) -> tabular runs -> DQN runs -> robustness sweep ->
-statistics -> figures -> report. Every unit of work (the causal stage, one method's tabular
-runs, one DQN run, one sweep variant) is saved atomically with a fingerprint of the config
+ablations -> simulator ensemble -> statistics -> figures -> report. Every unit of work (the
+causal stage, one method's tabular runs, one DQN run, one sweep variant, one ablation, one
+ensemble fit) is saved atomically with a fingerprint of the config
 sections it depends on; a restarted run skips the units whose file exists with the same
 fingerprint, so an interrupted run resumes where it stopped and a changed config recomputes
 only what it changes.
@@ -27,9 +28,11 @@ from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3.causal.pipeline import run_discovery
 from crl_sb3.common.prior import prior_actions
 from crl_sb3.harness import resolve_prior
-from crl_sb3.reproduce.analysis import analyse
+from crl_sb3.reproduce.ablations import ablation_figures, ablation_tables, run_ablations
+from crl_sb3.reproduce.analysis import analyse, transfer_returns
 from crl_sb3.reproduce.claims import assess_claims
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
+from crl_sb3.reproduce.ensemble import holds_table, judge_ensemble, run_ensemble
 from crl_sb3.reproduce.executors import make_executor
 from crl_sb3.reproduce.figures import draw_figures
 from crl_sb3.reproduce.report import write_report
@@ -135,20 +138,41 @@ def _reproduce(
         sweep = run_sweep(ws, prior, pool, n_workers, progress, log)
         timings["sweep"] = time.perf_counter() - t
 
+    ablations: dict[str, Any] = {}
+    if cfg.ablations is not None and cfg.ablations.enabled:
+        t = time.perf_counter()
+        ablations = run_ablations(ws, prior, tabular, pool, n_workers, progress, log)
+        timings["ablations"] = time.perf_counter() - t
+
+    ensemble_holds: list[dict[str, Any]] = []
+    if cfg.ensemble is not None and cfg.ensemble.enabled:
+        t = time.perf_counter()
+        ensemble = run_ensemble(ws, pool, n_workers, progress, log)
+        log("ensemble: judging every claim on each fit ...")
+        ensemble_holds = holds_table(judge_ensemble(cfg, ensemble))
+        timings["ensemble"] = time.perf_counter() - t
+
     t = time.perf_counter()
     log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
     analysis = analyse(cfg, tabular, dqn, sweep)
     analysis.save(ws.path("stats"))
+    transfer = transfer_returns(tabular, transfer_personas(cfg)) if cfg.evaluation.exact else {}
     timings["statistics"] = time.perf_counter() - t
 
     t = time.perf_counter()
     figures: list[Path] = []
+    ablation_info: dict[str, Any] = {}
+    if ablations:
+        ablation_info["tables"] = ablation_tables(cfg, ablations, analysis.optimal_value)
     if cfg.figures:
         log("figures ...")
         figures = draw_figures(analysis, ws, causal)
+        if ablations:
+            ablation_info["figures"] = ablation_figures(ablation_info["tables"], ws.path("figures"))
+            figures += ablation_info["figures"]
     timings["figures"] = time.perf_counter() - t
 
-    claims = assess_claims(analysis, causal, ws.path("causal"))
+    claims = assess_claims(analysis, causal, ws.path("causal"), transfer)
     timings["total"] = time.perf_counter() - started
     summary = {
         "config": cfg.name,
@@ -157,11 +181,15 @@ def _reproduce(
         "claims": [c.as_dict() for c in claims],
         "figures": [str(p.relative_to(ws.root)) for p in figures],
         "timings_s": {k: round(v, 2) for k, v in timings.items()},
-        "causal": {k: causal[k] for k in ("scores", "suggestions", "masked_cells") if k in causal},
+        "causal": {k: causal[k] for k in ("scores", "suggestions", "masked_cells", "cate_comparison") if k in causal},
+        "ensemble": ensemble_holds,
     }
     # the config, report and summary of one run, written together once it succeeded
     atomic_write_text(ws.path("config.yaml"), yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False))
-    atomic_write_text(ws.path("report.md"), write_report(cfg, analysis, claims, causal, figures, ws.root, timings))
+    report = write_report(
+        cfg, analysis, claims, causal, figures, ws.root, timings, ensemble_holds, ablation_info or None, transfer
+    )
+    atomic_write_text(ws.path("report.md"), report)
     atomic_write_json(ws.path("summary.json"), summary)
     return summary
 
@@ -189,6 +217,7 @@ def _causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
         identify_with=cfg.causal.identify_with,
         n_jobs=cpu_count(),
         progress=progress,
+        linear_cate=True,
     )
     atomic_write_json(marker, {"fingerprint": fp})
     return summary
@@ -270,7 +299,22 @@ def _dqn_stage(
     out: dict[str, dict[str, np.ndarray]] = {}
     for m in cfg.methods:
         runs = [done[(m, s)] for s in seeds]
-        out[m] = {k: np.stack([r[k] for r in runs]) for k in ("evaluation", "final", "steps", "seconds")}
+        keys = [k for k in runs[0] if k not in ("branch_shares",)]
+        out[m] = {k: np.stack([r[k] for r in runs]) for k in keys}
+    return out
+
+
+def transfer_personas(cfg: ReproduceConfig) -> list[str]:
+    """The personas the trained policies are valued on (``ensemble`` expands to every fit)."""
+    names = cfg.ablations.transfer if cfg.ablations is not None else ["mild", "moderate", "severe"]
+    out: list[str] = []
+    for name in names:
+        if name == "ensemble":
+            from crl_sb3.envs.patient import ENSEMBLE_PERSONAS
+
+            out += list(ENSEMBLE_PERSONAS)
+        elif name != cfg.persona:
+            out.append(name)
     return out
 
 

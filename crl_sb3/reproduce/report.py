@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.claims import NAMES, Claim
+from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim
 from crl_sb3.reproduce.config import ReproduceConfig
 
 BADGE = {
@@ -29,6 +29,14 @@ def _table(analysis: Analysis, track: str, mode: str) -> list[str]:
         ("final_eval", "mean_length", "final length"),
         ("final_eval", "share_length_ge_40", "final >= 40"),
         ("episodes_to_threshold", "mean_return", f"episodes to {analysis.threshold:.0f}"),
+        ("early_window", "mean_return", "exact, first epochs"),
+        ("late_window", "mean_return", "exact, last epochs"),
+        ("final_exact", "mean_return", "exact final return"),
+        ("final_exact", "share_return_gt_150", "exact final > 150"),
+        ("final_exact", "share_return_lt_50", "exact final < 50"),
+        ("final_exact", "occupancy_neg", "exact final Neg rounds"),
+        ("final_exact", "occupancy_confused", "exact final confused rounds"),
+        ("episodes_to_threshold_exact", "mean_return", f"exact: episodes to {analysis.threshold:.0f}"),
     ]
     lines = ["| method | " + " | ".join(s[2] for s in stats) + " |", "|---" * (len(stats) + 1) + "|"]
     for m in t.methods:
@@ -39,13 +47,132 @@ def _table(analysis: Analysis, track: str, mode: str) -> list[str]:
             except KeyError:
                 cells.append("")
                 continue
-            if metric.startswith("share"):
+            if metric.startswith(("share", "occupancy")):
                 cells.append(f"{point:.0%} [{lo:.0%}, {hi:.0%}]")
             elif point == float("inf"):
                 cells.append("not reached")
             else:
                 cells.append(f"{point:.1f} [{lo:.1f}, {hi:.1f}]")
         lines.append(f"| {NAMES[m]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _base(title: str) -> str:
+    for suffix in (" (DQN track)",):
+        title = title.removesuffix(suffix)
+    return title.split(" (")[0] if title.endswith(" seeds)") else title
+
+
+def scorecard(claims: list[Claim], seeds: int, ensemble: list[dict[str, Any]] | None) -> list[str]:
+    """One row per claim: its verdict per criteria, seed count and track, and across the ensemble."""
+    columns: list[tuple[str, str, str]] = []  # (header, criteria, track)
+    tracks = list(dict.fromkeys(c.track for c in claims if c.track.startswith(("tabular", "dqn"))))
+    for crit in (NEW, OLD):
+        for t in tracks:
+            if t.startswith("tabular"):
+                n = t.split("@")[1] if "@" in t else str(seeds)
+                columns.append((f"{crit}, {n} seeds", crit, t))
+    for crit in (NEW, OLD):
+        if "dqn" in tracks:
+            columns.append((f"DQN, {crit}", crit, "dqn"))
+    rows: dict[str, dict[str, str]] = {}
+    titles: dict[str, str] = {}
+    for c in claims:
+        titles.setdefault(c.key, _base(c.title))
+        row = rows.setdefault(c.key, {})
+        if c.track in ("causal", "sweep", "transfer"):
+            row["other"] = f"{c.verdict} ({c.track})"
+        else:
+            row[f"{c.criteria}|{c.track}"] = c.verdict
+    holds = {r["key"]: r for r in ensemble or []}
+    header = ["claim", *(h for h, _, _ in columns)]
+    if holds:
+        k = max(r["fits"] for r in holds.values())
+        header.append(f"ensemble ({k} fits): reproduced / partly / not")
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    for key, row in rows.items():
+        if "other" in row:
+            cells = [row["other"]] + [""] * (len(columns) - 1)
+        else:
+            cells = [row.get(f"{crit}|{t}", "") for _, crit, t in columns]
+        if holds:
+            h = holds.get(key)
+            cells.append(f"{h['reproduced']} / {h['partly']} / {h['not']}" if h else "")
+        lines.append(f"| {titles[key]} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _cate_section(causal: dict[str, Any]) -> list[str]:
+    comp = causal.get("cate_comparison")
+    if not comp:
+        return []
+    lines = [
+        "## CATE in the paper's specification",
+        "",
+        "The paper's CATE table is a linear model in (RP, E, C) per action; ours is one-hot per state. Both "
+        "estimators, against the paper's 54 cells (Repeat, Explain, Comfort x 18 states; masked cells left out):",
+        "",
+        "| estimator | cells | correlation | slope (through 0) | slope | paper's value inside our 95% CI | same sign |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def row(name: str, f: dict[str, Any]) -> str:
+        if not f.get("cells"):
+            return f"| {name} | 0 | {f.get('unavailable', '')} | | | | |"
+        inside = "" if f.get("share_inside") is None else f"{f['share_inside']:.0%}"
+        return (
+            f"| {name} | {f['cells']} | {f['correlation']:.2f} | {f['slope_through_origin']:.2f} | {f['slope']:.2f} "
+            f"| {inside} | {f['share_same_sign']:.0%} |"
+        )
+
+    for name, entry in comp.get("estimators", {}).items():
+        lines.append(row(name.replace("_", "-"), entry["vs_paper"]))
+    if "truth_vs_paper" in comp:
+        lines.append(row("the simulator's true effects", comp["truth_vs_paper"]))
+    lines += [
+        "",
+        "The simulator's true effects are smaller than the paper's (see the slopes): the paper's sizes are not a "
+        "target this simulator can hit with any estimator; signs and ordering are. Tables: `causal/cate.csv`, "
+        "`causal/cate_linear.csv`, `causal/cate_comparison.json`.",
+        "",
+    ]
+    return lines
+
+
+def _ensemble_section(ensemble: list[dict[str, Any]]) -> list[str]:
+    if not ensemble:
+        return []
+    fits = list(ensemble[0]["per_fit"])
+    short = {"reproduced": "R", "partly reproduced": "P", "not reproduced": "N"}
+    lines = [
+        "## The simulator ensemble",
+        "",
+        f"Every learning-curve claim re-judged (new criteria) on each of {len(fits)} admissible fits of the "
+        "simulator (`docs/env.md`), each with its own data, its own learned prior and its own runs. "
+        "R = reproduced, P = partly, N = not.",
+        "",
+        "| claim | " + " | ".join(fits) + " | holds (R) on |",
+        "|---" * (len(fits) + 2) + "|",
+    ]
+    for r in ensemble:
+        cells = [short.get(r["per_fit"].get(f, ""), "") for f in fits]
+        lines.append(f"| {_base(r['title'])} | " + " | ".join(cells) + f" | {r['reproduced']} of {r['fits']} |")
+    lines.append("")
+    return lines
+
+
+def _claim_section(c: Claim, others: list[Claim], figures: list[Path]) -> list[str]:
+    lines = [f"## {c.title}", "", f"> {c.paper}", "", f"Verdict: {BADGE[c.verdict]} ({c.criteria} criteria).", ""]
+    lines += [f"- {e}" for e in c.evidence]
+    lines.append("")
+    for o in others:
+        where = f"{o.criteria} criteria" + (f", {o.track.split('@')[1]} seeds" if "@" in o.track else "")
+        lines += [f"<details><summary>{where}: {o.verdict}</summary>", ""]
+        lines += [f"- {e}" for e in o.evidence]
+        lines += ["", "</details>", ""]
+    if figures:
+        lines += [f"![{Path(f).stem}]({f})" for f in c.figures]
+    lines.append("")
     return lines
 
 
@@ -57,10 +184,14 @@ def write_report(
     figures: list[Path],
     root: str | os.PathLike[str],
     timings: dict[str, float],
+    ensemble: list[dict[str, Any]] | None = None,
+    ablations: dict[str, Any] | None = None,
+    transfer: dict[str, Any] | None = None,
 ) -> str:
     """The report's Markdown (figure links relative to the output folder)."""
     tab = cfg.tabular
-    counts = {v: sum(c.verdict == v for c in claims) for v in BADGE}
+    main = [c for c in claims if c.criteria == NEW and c.track in ("tabular", "causal", "sweep", "transfer")]
+    counts = {v: sum(c.verdict == v for c in main) for v in BADGE}
     lines = [
         f"# Reproduction report: `{cfg.name}` config",
         "",
@@ -68,8 +199,15 @@ def write_report(
         f"Tabular track: {len(cfg.methods)} methods x {tab.seeds} seeds x {tab.epochs} epochs x "
         f"{tab.episodes_per_epoch} episodes (lr {tab.learning_rate}, gamma {tab.gamma}, exploration "
         f"{tab.exploration}); each epoch's final policy evaluated for {cfg.evaluation.episodes_per_epoch} episodes "
-        f"per mode, the trained policy for {cfg.evaluation.final_episodes}. Prior: {cfg.prior}.",
+        f"per mode (the paper's Monte-Carlo series), the trained policy for {cfg.evaluation.final_episodes}. "
+        f"Prior: {cfg.prior}.",
     ]
+    if cfg.evaluation.exact:
+        lines.append(
+            "Every epoch's policy is also valued **exactly** from the session model in both modes (expected return, "
+            "length, stop rate, share >= 40 rounds, override rate, occupancy of Neg and confused states), and each "
+            "final policy's return shares from its exact return distribution; the verdicts use these."
+        )
     if cfg.dqn is not None and cfg.dqn.enabled:
         d = cfg.dqn
         lines.append(f"DQN track: {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes with CRLDQN.")
@@ -79,21 +217,41 @@ def write_report(
         "P(a > b) is the probability of improvement with its 95% interval, and a comparison counts as shown "
         "when that interval lies above 1/2.",
         "",
-        f"**Verdicts:** {counts['reproduced']} reproduced, {counts['partly reproduced']} partly reproduced, "
+        f"**Verdicts** (new criteria, {tab.seeds} seeds, with the causal, sweep and generalization claims): "
+        f"{counts['reproduced']} reproduced, {counts['partly reproduced']} partly reproduced, "
         f"{counts['not reproduced']} not reproduced.",
         "",
-        "| claim | track | verdict |",
-        "|---|---|---|",
+        *scorecard(claims, tab.seeds, ensemble),
+        "",
+        "### The criteria",
+        "",
     ]
-    lines += [f"| {c.title} | {c.track} | {c.verdict} |" for c in claims]
+    for crit in (NEW, OLD):
+        lines += [f"- **{crit}**: " + c for c in CRITERIA[crit].reasons]
     lines.append("")
+    by_key: dict[str, list[Claim]] = {}
     for c in claims:
-        lines += [f"## {c.title}", "", f"> {c.paper}", "", f"Verdict: {BADGE[c.verdict]}.", ""]
-        lines += [f"- {e}" for e in c.evidence]
-        lines.append("")
-        if figures:
-            lines += [f"![{Path(f).stem}]({f})" for f in c.figures]
-        lines.append("")
+        by_key.setdefault(c.key + ("|dqn" if c.track == "dqn" else ""), []).append(c)
+    for group in by_key.values():
+        lead = next((c for c in group if c.criteria == NEW and "@" not in c.track), group[0])
+        lines += _claim_section(lead, [c for c in group if c is not lead], figures)
+    lines += _ensemble_section(ensemble or [])
+    lines += _cate_section(causal)
+    if transfer:
+        lines += [
+            "## Transfer to other personas",
+            "",
+            "| persona | " + " | ".join(NAMES[m] for m in cfg.methods) + " |",
+        ]
+        lines.append("|---" * (len(cfg.methods) + 1) + "|")
+        for persona, per in transfer.items():
+            cells = [f"{float(sum(per[m]) / len(per[m])):.1f}" if m in per else "" for m in cfg.methods]
+            lines.append(f"| {persona} | " + " | ".join(cells) + " |")
+        lines += ["", "Mean exact return of the final RL-only policies (trained on the default persona).", ""]
+    if ablations:
+        from crl_sb3.reproduce.ablations import ablation_section
+
+        lines += ablation_section(ablations["tables"], ablations.get("figures", []), Path(root))
     for track in analysis.tracks:
         for mode in ("rl_only", "strategy"):
             lines += [f"## Summary table: {track}, {mode.replace('_', '-')} execution", ""]

@@ -18,6 +18,7 @@ import numpy as np
 from crl_sb3.common.methods import PAPER_HYPERPARAMETERS, get_method
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.engine import RunSpec, run
+from crl_sb3.engine.exact import ExactEvaluator, exact_curves, exact_final, occupancy, policy_series
 from crl_sb3.engine.tensorboard import write_curves
 from crl_sb3.envs.reward import RewardConfig
 
@@ -90,6 +91,8 @@ def tabular_payload(
         "persona": cfg.persona,
         "threads": threads,
         "tensorboard": tensorboard,
+        "exact": cfg.evaluation.exact,
+        "exact_shares": cfg.evaluation.exact_share_seeds,
     }
 
 
@@ -99,9 +102,16 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     ``payload``: ``methods`` (list), ``seeds`` (list), ``prior`` (18 ints), ``epochs``,
     ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``learning_rate``, ``gamma``,
     ``exploration``, ``persona``, optional ``reward`` (overrides), ``dynamic_start`` /
-    ``dynamic_end``, ``threads`` (``None``: all cores) and ``tensorboard`` (a folder or ``None``).
-    Returns ``evaluation`` ``(methods, seeds, epochs, 2, 7)``, ``final`` ``(methods, seeds, 2, 7)``,
-    ``q_tables`` ``(methods, seeds, 18, 7)``, ``steps`` and ``seconds``.
+    ``dynamic_end``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or ``None``),
+    optional ``rule`` (``False``: the GiveChoice rule off), ``exact_shares`` (the number of leading
+    seeds whose final policies get the exact return shares; default all) and ``exact`` (default
+    true: the exact evaluation, [`crl_sb3.engine.exact`][]).
+    Returns ``evaluation`` ``(methods, seeds, epochs, 2, 7)`` (Monte Carlo, the paper's),
+    ``final`` ``(methods, seeds, 2, 7)``, ``q_tables`` ``(methods, seeds, 18, 7)``, ``greedy``
+    ``(methods, seeds, epochs, 18)``, ``steps`` and ``seconds``; with the exact evaluation also
+    ``exact`` (the layout of ``evaluation``, return shares NaN), ``occupancy`` ``(methods, seeds,
+    epochs, 2, 2)``, ``final_exact`` ``(methods, seeds, 2, 7)``, ``final_occupancy`` and
+    ``share_error`` ``(methods, seeds, 2)``.
     """
     methods, seeds = list(payload["methods"]), [int(s) for s in payload["seeds"]]
     reward = RewardConfig.from_any(payload.get("reward")) if payload.get("reward") else None
@@ -125,18 +135,43 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
             persona=str(payload.get("persona", "default")),
             reward=reward,
             schedule=schedule,
+            **({"rule": None} if payload.get("rule") is False else {}),
         )
         specs.extend(replace(base, seed=s) for s in seeds)
     result = run(specs, n_threads=payload.get("threads"))
     shape = (len(methods), len(seeds))
     if payload.get("tensorboard"):
         _tensorboard(result, methods, seeds, Path(payload["tensorboard"]))
-    return {
+    out = {
         "evaluation": result.evaluation.reshape(shape + result.evaluation.shape[1:]),
         "final": result.final.reshape(shape + result.final.shape[1:]),
         "q_tables": result.q_tables.reshape(shape + result.q_tables.shape[1:]),
+        "greedy": result.greedy.reshape(shape + result.greedy.shape[1:]),
         "steps": result.steps.reshape(shape),
         "seconds": np.array(result.seconds),
+    }
+    if payload.get("exact", True):
+        out.update(exact_arrays(result, shape, payload.get("exact_shares")))
+    return out
+
+
+def exact_arrays(result: Any, shape: tuple[int, int], share_seeds: int | None = None) -> dict[str, np.ndarray]:
+    """The exact evaluation of a batch of ``shape`` (methods, seeds), as [`tabular_task`][] returns it.
+
+    :param share_seeds: the leading seeds of each method whose final policies get the exact return
+        shares (about a second per policy; ``None``: all).
+    """
+    curves = exact_curves(result)
+    seeds = shape[1]
+    k = seeds if share_seeds is None else min(int(share_seeds), seeds)
+    want = np.tile(np.arange(seeds) < k, shape[0])
+    final = exact_final(result, shares=want)
+    return {
+        "exact": curves.metrics.reshape(shape + curves.metrics.shape[1:]),
+        "occupancy": curves.occupancy.reshape(shape + curves.occupancy.shape[1:]),
+        "final_exact": final.metrics.reshape(shape + final.metrics.shape[1:]),
+        "final_occupancy": final.occupancy.reshape(shape + final.occupancy.shape[1:]),
+        "share_error": final.share_error.reshape(shape + final.share_error.shape[1:]),
     }
 
 
@@ -176,11 +211,36 @@ def dqn_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
         tensorboard_log=tb,
         tb_log_name=name,
     )
-    return {
+    out = {
         "evaluation": np.asarray(result.evaluation),
         "final": np.asarray(result.final),
         "steps": np.array(result.steps),
         "seconds": np.array(result.seconds),
+        "greedy": np.asarray(result.greedy),
+    }
+    if payload.get("exact", True):
+        out.update(dqn_exact_arrays(result, payload))
+    return out
+
+
+def dqn_exact_arrays(result: Any, payload: dict[str, Any]) -> dict[str, np.ndarray]:
+    """The exact evaluation of one DQN run: each epoch's greedy table (the network's argmax over the
+    18 states), both modes, and the final policy with its return shares."""
+    from crl_sb3.common.methods import get_method
+
+    evaluator = ExactEvaluator(str(payload.get("persona", "default")))
+    prior = np.asarray(payload["prior"], dtype=np.int64)
+    epochs = len(result.greedy)
+    policies = policy_series(result.greedy, prior, result.weights).reshape(-1, *result.greedy.shape[1:], 7)
+    values = evaluator.values(policies)
+    final_w = np.array([get_method(result.method).schedule.weights(1.0)])
+    final = evaluator.values(policy_series(result.final_greedy[None], prior, final_w)[0], shares=True)
+    return {
+        "exact": values.metrics.reshape(epochs, 2, -1),
+        "occupancy": occupancy(values.visits).reshape(epochs, 2, -1),
+        "final_exact": final.metrics,
+        "final_occupancy": occupancy(final.visits),
+        "share_error": final.share_error,
     }
 
 

@@ -13,7 +13,9 @@ The bootstrap is deterministic given ``seed``: every call draws its resampling i
 can run at the same time in several threads.
 
 Larger is better throughout: for a metric where smaller is better (``share_return_lt_50``), pass its negative, or
-swap the arguments of [`probability_of_improvement`][].
+swap the arguments of [`probability_of_improvement`][]. Its ``paired=True`` pairs seed ``i`` of one method with
+seed ``i`` of the other, for runs that share their random streams (not in rliable). How well the intervals cover
+at 10 and at 100 seeds: docs/statistics.md (``benchmarks/bootstrap_coverage.py``).
 """
 
 from __future__ import annotations
@@ -239,6 +241,43 @@ def _poi(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
     return (wins + 0.5 * ties) / (a.shape[-2] * b.shape[-1])
 
 
+def _wins(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``[x > y] + [x == y] / 2`` elementwise (broadcast), in {0, 1/2, 1}."""
+    return (x > y) + 0.5 * (x == y)
+
+
+def _counts(indices: np.ndarray, n: int) -> np.ndarray:
+    """``counts[r, s]``: the copies of seed ``s`` in resample ``r`` of ``(batch, n)`` seed indices."""
+    batch = indices.shape[0]
+    flat = (indices + n * np.arange(batch)[:, None]).ravel()
+    return np.bincount(flat, minlength=batch * n).reshape(batch, n).astype(float)
+
+
+def _resampled_poi(x: np.ndarray, y: np.ndarray) -> Callable[[np.ndarray, np.ndarray, int], np.ndarray]:
+    """The bootstrap statistic of the unpaired probability of improvement, from resampled seed *indices*.
+
+    With ``K[i, j] = [x_i > y_j] + [x_i == y_j] / 2`` and ``c``, ``d`` the copies of each seed of ``x`` and of
+    ``y`` in a resample, the resample's ``_poi`` is ``c K d / (n m)``: one ``(batch, n) @ (n, m)`` product for a
+    whole batch instead of its ``(batch, n, m)`` comparisons (the whole bootstrap ~3x faster at 10 vs 10 seeds,
+    ~6x at 100 vs 100, where scipy's resampling then takes most of the time). Every term is a
+    multiple of 1/2 far below 2**53, so the sums are exact, in any order: the same values, to the bit, as
+    ``_poi`` of the resampled scores (scipy draws the same indices whatever the samples hold).
+    """
+    n, m = x.size, y.size
+    kernel = _wins(x[:, None], y[None, :])
+
+    def statistic(ix: np.ndarray, iy: np.ndarray, axis: int) -> np.ndarray:
+        ix, iy = np.moveaxis(ix, axis, -1), np.moveaxis(iy, axis, -1)  # (batch, n), (batch, m)
+        total = np.einsum("bj,bj->b", _counts(ix, n) @ kernel, _counts(iy, m))
+        return total / (n * m)
+
+    return statistic
+
+
+def _mean(values: np.ndarray, axis: int) -> np.ndarray:
+    return np.mean(values, axis=axis)
+
+
 def _check_inf_range(scores: np.ndarray, name: str) -> None:
     finite = np.abs(scores[np.isfinite(scores)])
     if np.isposinf(scores).any() and finite.size and finite.max() >= _INF_LIMIT:
@@ -330,33 +369,72 @@ def scalar_intervals(
 
 
 def probability_of_improvement(
-    x: Any, y: Any, reps: int = 2000, confidence: float = 0.95, seed: int = 0
+    x: Any, y: Any, reps: int = 2000, confidence: float = 0.95, seed: int = 0, *, paired: bool = False
 ) -> tuple[float, float, float]:
-    """P(X > Y) for a random seed of X and one of Y, ties counting 1/2, with its stratified-bootstrap interval.
+    """P(X > Y), ties counting 1/2, with its percentile-bootstrap interval: unpaired (default) or paired by seed.
 
-    rliable's ``metrics.probability_of_improvement``: the Mann-Whitney U statistic over ``len(x) * len(y)``,
-    i.e. the mean over all pairs of ``[x_i > y_j] + [x_i == y_j] / 2``. The interval is a percentile bootstrap in
-    which the seeds of ``x`` and of ``y`` are resampled independently. It ranks, so +inf and -inf are fine; 2000
-    replications of 10 vs 10 seeds take about 2 ms.
+    *Unpaired* (rliable's ``metrics.probability_of_improvement``): a random seed of X against an independent
+    random seed of Y, i.e. the Mann-Whitney U statistic over ``len(x) * len(y)``, the mean over all pairs of
+    ``[x_i > y_j] + [x_i == y_j] / 2``. The interval resamples the seeds of ``x`` and of ``y`` independently
+    (rliable's stratified bootstrap); 2000 replications of 100 vs 100 seeds take about 13 times as long as of 10
+    vs 10 (~1 ms).
+
+    *Paired* (``paired=True``): seed ``i`` of ``x`` against seed ``i`` of ``y``, for runs that share their random
+    streams (the reproduction's common random numbers: [`run_seeds`][crl_sb3.reproduce.runs.run_seeds]), i.e.
+    the mean over ``i`` of ``[x_i > y_i] + [x_i == y_i] / 2``: the probability that X beats Y on the same random
+    stream. The interval resamples the seed indices, the same index for both methods (as
+    ``scipy.stats.bootstrap(..., paired=True)``). It is a different quantity from the unpaired one: the two agree
+    when a seed's scores under X and under Y are independent, and when they share noise (``y = x + shift``) the
+    paired one sees the sign of the shift through the noise, so it lies further from 1/2 and its interval is
+    narrower; with independent scores its interval is the wider one, as it uses ``n`` of the ``n**2`` pairs
+    (docs/statistics.md: the engine's shared streams leave the scores nearly independent). It is about 3 to 4
+    times faster than the unpaired one.
+
+    Both rank, so +inf and -inf are fine. Larger is better: for a metric where smaller is better, pass the
+    negatives. Samples whose resamples all give the same value (unpaired: all seeds of each equal, or every seed
+    of one beating every seed of the other; paired: every seed a win, or every one a loss, or every one a tie)
+    give ``(p, p, p)``.
 
     :param x: ``(seeds_x,)`` scores of method X.
-    :param y: ``(seeds_y,)`` scores of method Y.
+    :param y: ``(seeds_y,)`` scores of method Y; paired: ``seeds_y == seeds_x``, in the same seed order.
     :param reps: bootstrap replications.
     :param confidence: interval coverage, in (0, 1).
     :param seed: seed of the resampling.
+    :param paired: pair seed ``i`` of ``x`` with seed ``i`` of ``y`` (keyword only).
     :return: ``(point, lo, hi)``.
+    :raises ValueError: for invalid scores or bootstrap settings, or (paired) unequal numbers of seeds.
     """
     reps, confidence, seed = _check_bootstrap(reps, confidence, seed)
+    if not isinstance(paired, (bool, np.bool_)):
+        raise ValueError(f"paired must be True or False, got {paired!r}")
     a = _array(x, "x", (1,), posinf=True, neginf=True)
     b = _array(y, "y", (1,), posinf=True, neginf=True)
+    if paired:
+        if a.size != b.size:
+            raise ValueError(
+                f"paired: x and y need the same number of seeds (seed i of x is paired with seed i of y), "
+                f"got {a.size} and {b.size}"
+            )
+        wins = _wins(a, b)
+        point = float(np.mean(wins))
+        if (wins == wins[0]).all():  # every resample is the sample itself (also: a single seed)
+            return point, point, point
+        # scipy resamples the per-seed outcomes: one (batch, seeds) float array, and its mean
+        lo, hi = _percentile_bootstrap((wins,), _mean, 2 * wins.size, reps, confidence, seed)
+        return point, float(lo), float(hi)
     point = float(_poi(a, b))
-    if (a == a[0]).all() and (b == b[0]).all():  # every resample is the sample itself
+    # every resample is the sample itself; or every seed of one method beats every seed of the other, and so
+    # every resample does
+    if ((a == a[0]).all() and (b == b[0]).all()) or a.min() > b.max() or a.max() < b.min():
         return point, point, point
     # scipy wants 2 seeds a sample: one seed resamples to itself, as do two copies of it (and the pairs' mean is
     # the same)
     a, b = (np.repeat(v, 2) if v.size == 1 else v for v in (a, b))
-    # a resample's intermediates: the two boolean (seeds_x, seeds_y) comparisons
-    lo, hi = _percentile_bootstrap((a, b), _poi, (a.size * b.size) // 4 + a.size + b.size, reps, confidence, seed)
+    # scipy resamples the seed indices, _resampled_poi turns them into probabilities. A resample's
+    # intermediates: the two index arrays, the two count arrays and the (seeds_y,) product
+    size = 2 * (a.size + b.size) + b.size
+    samples = (np.arange(a.size), np.arange(b.size))
+    lo, hi = _percentile_bootstrap(samples, _resampled_poi(a, b), size, reps, confidence, seed)
     return point, float(lo), float(hi)
 
 

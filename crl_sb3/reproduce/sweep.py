@@ -39,6 +39,9 @@ def variants(cfg: Any) -> list[tuple[str, str | None, Any]]:
 def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any, threads: int | None) -> dict[str, Any]:
     seeds = run_seeds(cfg.seed, cfg.sweep.seeds)
     payload = tabular_payload(cfg, prior, list(cfg.methods), seeds, cfg.sweep.epochs, threads, None)
+    # judged on the Monte-Carlo early window (200 epochs x 30 episodes per seed): the exact
+    # evaluation of 17 variants would double the stage's time for little less noise
+    payload["exact"] = False
     if factor is None:
         return payload
     if factor in HYPER_FACTORS:

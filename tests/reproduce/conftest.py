@@ -22,7 +22,10 @@ def tiny_doc() -> dict[str, Any]:
     doc["causal"].update(steps=3000, refute_simulations=0)
     doc["tabular"].update(seeds=4, epochs=40)
     doc["evaluation"].update(episodes_per_epoch=5, final_episodes=20)
-    doc["statistics"].update(bootstrap_reps=200, early_epochs=10, final_epochs=10)
+    doc["statistics"].update(bootstrap_reps=200, early_epochs=10, final_epochs=10, verdict_seeds=[2])
+    doc["evaluation"].update(exact_share_seeds=1)
+    doc["ablations"].update(seeds=2, priors=["random"], rule_off=False, transfer=["mild"])
+    doc["ensemble"].update(enabled=False)
     doc["dqn"].update(
         seeds=1,
         epochs=2,

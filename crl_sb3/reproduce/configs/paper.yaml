@@ -15,7 +15,7 @@ causal:
   figure_graph: lingam  # the paper draws LiNGAM's DAG
 
 tabular:
-  seeds: 10
+  seeds: 100            # ours, the default for verdicts; the paper's 10 are its first 10 (statistics.verdict_seeds)
   epochs: 1500
   episodes_per_epoch: 30
   learning_rate: 0.05
@@ -26,6 +26,8 @@ evaluation:
   modes: [rl_only, strategy]
   episodes_per_epoch: 30  # evaluation episodes of each epoch's final policy, per mode
   final_episodes: 100     # the final evaluation of the trained policy, per mode
+  exact: true             # every epoch's policy valued exactly from the session model (the verdicts use it)
+  exact_share_seeds: 10   # final policies' exact return shares (~1 s each): the first 10 seeds of each method
 
 statistics:
   bootstrap_reps: 2000
@@ -35,6 +37,7 @@ statistics:
   jumpstart_epochs: 10
   threshold_fraction: 0.9 # episodes until the smoothed return first reaches 90% of the optimal value
   final_epochs: 100
+  verdict_seeds: [10]     # verdicts also at the paper's 10 seeds (the leading 10 of the 100)
 
 dqn:                      # CRLDQN at a budget for 2 cores (docs/reproduction.md)
   enabled: true
@@ -58,6 +61,18 @@ sweep:                    # one factor at a time around the settings above
     exploration: [0.05, 0.2]
     dynamic_start: [[0.1, 0.8], [0.4, 0.5]]
     dynamic_end: [[0.5, 0.4], [0.9, 0.0]]
+
+ablations:                # the prior misspecified, the rule off, transfer, occupancy (docs/ablations.md)
+  enabled: true
+  seeds: 20
+  priors: [reported, random, adversarial, permuted_dag]
+  rule_off: true
+  transfer: [mild, moderate, severe, ensemble]
+
+ensemble:                 # every claim on each admissible simulator fit (docs/env.md)
+  enabled: true
+  seeds: 10
+  personas: null          # every shipped fit
 
 executor:
   kind: local             # local processes; `ray` with --executor ray

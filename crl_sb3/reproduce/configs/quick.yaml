@@ -26,6 +26,8 @@ evaluation:
   modes: [rl_only, strategy]
   episodes_per_epoch: 20
   final_episodes: 100
+  exact: true
+  exact_share_seeds: 2
 
 statistics:
   bootstrap_reps: 1000
@@ -35,6 +37,7 @@ statistics:
   jumpstart_epochs: 10
   threshold_fraction: 0.9
   final_epochs: 50
+  verdict_seeds: [5]
 
 dqn:
   enabled: true
@@ -57,6 +60,18 @@ sweep:
     exploration: [0.2]
     dynamic_start: [[0.1, 0.8]]
     dynamic_end: [[0.9, 0.0]]
+
+ablations:
+  enabled: true
+  seeds: 3
+  priors: [reported, random, adversarial, permuted_dag]
+  rule_off: true
+  transfer: [mild, severe]
+
+ensemble:
+  enabled: true
+  seeds: 3
+  personas: [fit-01, fit-02]
 
 executor:
   kind: local
