@@ -3,8 +3,8 @@
 The default persona is one fit, to the A_3 counts only. The paper's counts pin the patient
 model down only so far: many parameter vectors match them about equally well, within the
 sampling noise of 9,292 steps. The ensemble ships ``K`` of them (personas ``fit-01``, ...,
-:data:`~crl_sb3.envs.patient.ENSEMBLE_PERSONAS`), so that a result can be checked for
-robustness to what the data do not determine.
+[`ENSEMBLE_PERSONAS`][crl_sb3.envs.patient.ENSEMBLE_PERSONAS]), so that a result can be checked
+for robustness to what the data do not determine.
 
 How the fits are made ([`build_ensemble`][], run by ``experiments/calibrate_ensemble.py``):
 
@@ -31,9 +31,14 @@ How the fits are made ([`build_ensemble`][], run by ``experiments/calibrate_ense
    limit, signs 18/18 for Repeat, Explain and Comfort, the performance scale and every cap of
    [`ADMISSION_TARGETS`][].
 6. **Picking K**: the best fit first, then repeatedly the admissible candidate farthest (in
-   parameters scaled by their bound widths) from those already picked.
+   parameters scaled by their bound widths) from those already picked, each checked just
+   before it is taken for more than half of the optimal policy's simulated returns above 150
+   ([`simulated_share`][]).
 
-Everything is exact and seeded, so [`build_ensemble`][] is deterministic.
+Everything is exact or seeded, so [`build_ensemble`][] is deterministic. The targets, caps and
+bounds are the default persona's; the procedure's knobs ([`EnsembleConfig`][]: the anchors'
+spread, the pull's weight, the iteration budgets) were chosen in trial runs, on the admission
+rate and the spread of the fits.
 """
 
 from __future__ import annotations

@@ -79,7 +79,7 @@ _RANDOM_TAG, _PERMUTATION_TAG, _CENSUS_TAG = 1, 2, 3
 #: The arrays a variant's unit keeps of [`tabular_task`][crl_sb3.reproduce.runs.tabular_task]'s result.
 UNIT_ARRAYS: tuple[str, ...] = ("exact", "occupancy", "final_exact", "final_occupancy", "final", "seconds")
 #: Figure formats written by [`ablation_figures`][].
-FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf")
+FIGURE_FORMATS: tuple[str, ...] = ("png", "svg")  # as crl_sb3.reproduce.figures
 _STATE_VARIABLES = ("RP_t", "E_t", "C_t")
 _RETURN = METRICS.index("mean_return")
 _OVERRIDE = METRICS.index("override_rate")
@@ -262,31 +262,39 @@ def ablation_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     return out
 
 
-def transfer_personas(cfg: Any, log: Log) -> list[str]:
-    """The training persona, then the personas of ``ablations.transfer`` (``ensemble``: every ensemble fit
-    that loads; none, with a log line, before ``crl_sb3.envs.patient`` has them).
+def _ensemble_personas(log: Log) -> tuple[str, ...]:
+    """``ENSEMBLE_PERSONAS`` of ``crl_sb3.envs.patient``, or none (with a log line) before it has them."""
+    try:
+        from crl_sb3.envs.patient import ENSEMBLE_PERSONAS  # added beside this stage: may be missing
+    except ImportError:
+        log("ablations: transfer: no ENSEMBLE_PERSONAS in crl_sb3.envs.patient yet; the ensemble is skipped")
+        return ()
+    return tuple(ENSEMBLE_PERSONAS)
 
-    :raises ValueError: for a name that is neither a persona nor ``ensemble`` (before any work).
+
+def transfer_personas(cfg: Any, log: Log) -> list[str]:
+    """The training persona, then the personas of ``ablations.transfer``: persona names, ensemble fits by
+    name, and ``ensemble`` for every fit (none, with a log line, before ``crl_sb3.envs.patient`` has them;
+    a fit whose data does not load is skipped with a log line).
+
+    :raises ValueError: for a name that is neither a persona, a fit nor ``ensemble`` (before any work).
     """
     names: list[str] = [cfg.persona]
+    fits: tuple[str, ...] | None = None
     for name in cfg.ablations.transfer:
-        if name == ENSEMBLE:
-            try:
-                from crl_sb3.envs.patient import ENSEMBLE_PERSONAS  # added beside this stage: may be missing
-            except ImportError:
-                log("ablations: transfer: no ENSEMBLE_PERSONAS in crl_sb3.envs.patient yet; 'ensemble' skipped")
-                continue
-            for fit in ENSEMBLE_PERSONAS:
-                try:
-                    make_patient(fit)
-                except (ValueError, OSError, KeyError) as exc:
-                    log(f"ablations: transfer: ensemble persona {fit!r} skipped ({exc})")
-                    continue
-                names.append(fit)
-        elif name in PERSONAS:
+        if name in PERSONAS:
             names.append(name)
-        else:
-            raise ValueError(f"ablations.transfer: unknown persona {name!r}; known: {[*PERSONAS, ENSEMBLE]}")
+            continue
+        fits = _ensemble_personas(log) if fits is None else fits
+        if name != ENSEMBLE and name not in fits:
+            raise ValueError(f"ablations.transfer: unknown persona {name!r}; known: {[*PERSONAS, ENSEMBLE, *fits]}")
+        for fit in fits if name == ENSEMBLE else (name,):
+            try:
+                make_patient(fit)
+            except (ValueError, OSError, KeyError) as exc:
+                log(f"ablations: transfer: ensemble persona {fit!r} skipped ({exc})")
+                continue
+            names.append(fit)
     return list(dict.fromkeys(names))
 
 
@@ -380,6 +388,7 @@ def run_ablations(
         payload.update(exact=True, exact_shares=0, eval_episodes=0, **changes)
         tasks.append((name, payload))
     if "permuted_dag" in meta and "permuted_dag" not in found:  # saved with its unit
+        meta["permuted_dag"]["permutation"] = permuted_prior(prior, cfg.seed)[1]
         meta["permuted_dag"].update(_census_arrays(ws, log, census_permutations))
     runs = sum(len(methods) for _, methods, _ in todo) * ab.seeds
     log(
@@ -393,13 +402,12 @@ def run_ablations(
         found[name] = arrays
         bar.update(1)
     bar.close()
-    census = None
-    perm = None
+    census = perm = None
     if "permuted_dag" in found:
         unit = found["permuted_dag"]
         if "census" in unit:
             census = {k: int(v) for k, v in zip(CENSUS_OUTCOMES, unit["census"])}
-        perm = state_permutation(cfg.seed)
+        perm = unit["permutation"]
     main_keys = ("exact", "occupancy", "final_exact", "final_occupancy")
     main = {m: {k: r[k] for k in main_keys if k in r} for m, r in tabular.items()}
     if any("exact" not in r for r in main.values()):
@@ -879,27 +887,33 @@ def ablation_section(tables: dict[str, pd.DataFrame], figures: list[Path], root:
     if len(t):
         from crl_sb3.reproduce.figures import NAMES
 
-        body = [
-            [
-                r.persona + (" (trained on)" if r.trained_on else ""),
-                NAMES.get(r.method, r.method),
-                r["mode"].replace("_", "-"),
-                _fmt(r["return"], r.lo, r.hi),
-                f"{r.optimum:.1f}",
-                f"{r.share_of_optimum:.0%}",
-                f"{r.stop_rate:.2f}",
-            ]
-            for _, r in t.iterrows()
-        ]
+        body = []
+        for (persona, method), g in t.groupby(["persona", "method"], sort=False):
+            rl_only, strategy = (g[g["mode"] == mode].iloc[0] for mode in ("rl_only", "strategy"))
+            body.append(
+                [
+                    persona + (" (trained on)" if rl_only.trained_on else ""),
+                    NAMES.get(method, method),
+                    _fmt(rl_only["return"], rl_only.lo, rl_only.hi),
+                    _fmt(strategy["return"], strategy.lo, strategy.hi),
+                    f"{rl_only.optimum:.1f}",
+                    f"{rl_only.share_of_optimum:.0%} / {strategy.share_of_optimum:.0%}",
+                    f"{rl_only.stop_rate:.2f} / {strategy.stop_rate:.2f}",
+                ]
+            )
         lines += [
             "",
             "### Transfer to other personas",
             "",
             "The main runs' final policies (the last epoch's greedy table; strategy-consistent: routed with the "
             "schedule's end weights), trained on the training persona, valued exactly on each persona beside "
-            "that persona's own optimum.",
+            "that persona's own optimum: the final return in both modes (IQM, 95% interval), the share of the "
+            "optimum and the early-stop rate (RL-only / strategy).",
             "",
-            *_markdown(["persona", "method", "mode", "return", "optimum", "of optimum", "stop rate"], body),
+            *_markdown(
+                ["persona", "method", "RL-only", "strategy", "optimum", "of optimum", "stop rate"],
+                body,
+            ),
             *_link(figures, "ablation_transfer", root),
             "",
             _transfer_reading(t),

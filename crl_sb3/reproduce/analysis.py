@@ -129,7 +129,7 @@ class Analysis:
     summary: pd.DataFrame
     sweep: pd.DataFrame | None = None
     _scores: dict[tuple[str, str, str, str, str], np.ndarray] = field(default_factory=dict)
-    _poi: dict[tuple[str, str, str, str, str, str], tuple[float, float, float]] = field(default_factory=dict)
+    _poi: dict[tuple[str, str, str, str, str, str, bool], tuple[float, float, float]] = field(default_factory=dict)
 
     @property
     def threshold(self) -> float:
@@ -202,26 +202,6 @@ class Analysis:
 def optimal_value(cfg: ReproduceConfig) -> float:
     """The exact optimal expected return of the configured patient (dynamic programming)."""
     return float(session_model(cfg.persona).optimal().value)
-
-
-def transfer_returns(
-    tabular: dict[str, dict[str, np.ndarray]], personas: list[str], mode: str = "rl_only"
-) -> dict[str, dict[str, np.ndarray]]:
-    """``{persona: {method: (seeds,)}}``: each run's final RL-only policy valued exactly on ``persona``.
-
-    The policies were trained on the config's persona; this asks how they fare on another patient.
-    """
-    from crl_sb3.engine.exact import ExactEvaluator, greedy_policies
-
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for persona in personas:
-        ev = ExactEvaluator(persona)
-        out[persona] = {
-            m: ev.values(greedy_policies(r["greedy"][:, -1])).metrics[:, METRICS.index("mean_return")]
-            for m, r in tabular.items()
-            if "greedy" in r
-        }
-    return out
 
 
 def make_track(name: str, cfg: ReproduceConfig, runs: dict[str, dict[str, np.ndarray]]) -> Track:

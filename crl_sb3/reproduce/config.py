@@ -30,7 +30,7 @@ from pydantic import (
 from typing_extensions import TypedDict
 
 from crl_sb3._io import read_text_file
-from crl_sb3.envs.patient import PERSONAS
+from crl_sb3.envs.patient import known_personas
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.harness import DQN_DEFAULTS
 
@@ -328,8 +328,8 @@ class ReproduceConfig(_Section):
     @field_validator("persona")
     @classmethod
     def _known_persona(cls, value: str) -> str:
-        if value not in PERSONAS:
-            raise ValueError(f"unknown persona {value!r}; known: {sorted(PERSONAS)}")
+        if value not in known_personas():
+            raise ValueError(f"unknown persona {value!r}; known: {list(known_personas())}")
         return value
 
     @field_validator("methods")

@@ -27,9 +27,17 @@ from crl_sb3._io import atomic_save_npz, atomic_write_json, atomic_write_text, c
 from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3.causal.pipeline import run_discovery
 from crl_sb3.common.prior import prior_actions
+from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.harness import resolve_prior
-from crl_sb3.reproduce.ablations import ablation_figures, ablation_tables, run_ablations
-from crl_sb3.reproduce.analysis import analyse, transfer_returns
+from crl_sb3.reproduce.ablations import (
+    ablation_figures,
+    ablation_tables,
+    run_ablations,
+    save_ablation_tables,
+    transfer_personas,
+    transfer_values,
+)
+from crl_sb3.reproduce.analysis import analyse
 from crl_sb3.reproduce.claims import assess_claims
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.ensemble import holds_table, judge_ensemble, run_ensemble
@@ -156,7 +164,7 @@ def _reproduce(
     log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
     analysis = analyse(cfg, tabular, dqn, sweep)
     analysis.save(ws.path("stats"))
-    transfer = transfer_returns(tabular, transfer_personas(cfg)) if cfg.evaluation.exact else {}
+    transfer = _transfer_returns(cfg, ablations, prior, tabular, log) if cfg.evaluation.exact else {}
     timings["statistics"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -164,6 +172,7 @@ def _reproduce(
     ablation_info: dict[str, Any] = {}
     if ablations:
         ablation_info["tables"] = ablation_tables(cfg, ablations, analysis.optimal_value)
+        save_ablation_tables(ablation_info["tables"], ws.path("stats"))
     if cfg.figures:
         log("figures ...")
         figures = draw_figures(analysis, ws, causal)
@@ -304,18 +313,20 @@ def _dqn_stage(
     return out
 
 
-def transfer_personas(cfg: ReproduceConfig) -> list[str]:
-    """The personas the trained policies are valued on (``ensemble`` expands to every fit)."""
-    names = cfg.ablations.transfer if cfg.ablations is not None else ["mild", "moderate", "severe"]
-    out: list[str] = []
-    for name in names:
-        if name == "ensemble":
-            from crl_sb3.envs.patient import ENSEMBLE_PERSONAS
-
-            out += list(ENSEMBLE_PERSONAS)
-        elif name != cfg.persona:
-            out.append(name)
-    return out
+def _transfer_returns(
+    cfg: ReproduceConfig, ablations: dict[str, Any], prior: np.ndarray, tabular: dict[str, Any], log: Log
+) -> dict[str, dict[str, np.ndarray]]:
+    """``{persona: {method: (seeds,)}}``: the final RL-only policies' exact return on each other persona
+    (the generalization claim), from the ablations stage's transfer values (or computed here without it)."""
+    t = ablations.get("transfer") if ablations else None
+    if t is None:
+        t = transfer_values(cfg, prior, tabular, transfer_personas(cfg, log))
+    k = METRICS.index("mean_return")
+    return {
+        p: {m: v[:, MODES.index("rl_only"), k] for m, v in per.items()}
+        for p, per in t["metrics"].items()
+        if p != cfg.persona
+    }
 
 
 __all__ = ["Workspace", "reproduce"]

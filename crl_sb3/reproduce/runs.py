@@ -135,8 +135,9 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
             persona=str(payload.get("persona", "default")),
             reward=reward,
             schedule=schedule,
-            **({"rule": None} if payload.get("rule") is False else {}),
         )
+        if payload.get("rule") is False:  # the ablation without the GiveChoice rule
+            base = replace(base, rule=None)
         specs.extend(replace(base, seed=s) for s in seeds)
     result = run(specs, n_threads=payload.get("threads"))
     shape = (len(methods), len(seeds))

@@ -301,7 +301,7 @@ def test_figures_and_report_section(stage: dict[str, Any], tmp_path: Path) -> No
     assert stems == {"ablation_priors", "ablation_rule_off", "ablation_transfer", "ablation_occupancy"}
     for p in figures:
         head = p.read_bytes()[:8]
-        assert head == b"\x89PNG\r\n\x1a\n" if p.suffix == ".png" else head.startswith(b"%PDF")
+        assert head == b"\x89PNG\r\n\x1a\n" if p.suffix == ".png" else "<svg" in p.read_text()[:2000]
     lines = ab.ablation_section(stage["tables"], figures, tmp_path)
     text = "\n".join(lines)
     assert lines[0] == "## Ablations"

@@ -33,8 +33,10 @@ def test_paper_config_is_the_papers_protocol():
         0.05,
         0.95,
         0.1,
-        10,
+        100,
     )
+    assert cfg.statistics.verdict_seeds == [10]  # the paper's 10 seeds: the leading 10 of our 100
+    assert cfg.evaluation.exact and cfg.ablations is not None and cfg.ensemble is not None
     assert cfg.methods == ["rl", "dag", "crl_static", "crl_dynamic"]
     assert sorted(cfg.evaluation.modes) == ["rl_only", "strategy"] and cfg.evaluation.final_episodes == 100
 
@@ -281,3 +283,17 @@ def test_yaml_merge_keys_may_still_override():
 
     doc = yaml.load("base: &b {x: 1, y: 2}\nother:\n  <<: *b\n  x: 3\n", Loader=_unique_key_loader())
     assert doc["other"] == {"x": 3, "y": 2}
+
+
+def test_verdict_seeds_beyond_the_runs_and_ensemble_personas():
+    from crl_sb3.reproduce.config import ConfigError, parse_config
+
+    from .conftest import quick_doc
+
+    doc = quick_doc()
+    doc["statistics"]["verdict_seeds"] = [50]
+    with pytest.raises(ConfigError, match=r"verdict_seeds: 50 exceeds tabular\.seeds"):
+        parse_config(doc)
+    doc = quick_doc()
+    doc["persona"] = "fit-03"  # an ensemble fit is a persona a reproduce config may use
+    assert parse_config(doc).persona == "fit-03"

@@ -34,6 +34,11 @@ CLAIM_KEYS = {
     "dag",
     "cate_examples",
     "robustness",
+    # judged first by the second reproduction (issue 15)
+    "early_strategy",
+    "sample_efficiency",
+    "desirable_states",
+    "generalization",
 }
 ROOT = Path(__file__).parents[2]
 
@@ -51,6 +56,14 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert {c["key"] for c in summary["claims"]} >= CLAIM_KEYS
     assert {c["verdict"] for c in summary["claims"]} <= {REPRODUCED, PARTLY, NOT}
+    # every curve claim under both criteria, at every seed count: nothing of the old verdicts is hidden
+    judged = {(c["key"], c["criteria"], c["track"]) for c in summary["claims"]}
+    for key in ("early_rl_only", "rl_catches_up", "low_return_share"):
+        for criteria in ("new", "old"):
+            for track in ("tabular", "tabular@5", "dqn"):
+                assert (key, criteria, track) in judged
+    assert {r["key"] for r in summary["ensemble"]} >= {"early_rl_only", "desirable_states"}
+    assert all(r["fits"] == 2 for r in summary["ensemble"])
     # the report names every claim with its verdict and links figures that exist
     report = (out / "report.md").read_text()
     for c in summary["claims"]:
@@ -62,7 +75,7 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     stems = {"dag", "cate_table", "sweep"}
     for track in ("tabular", "dqn"):
         stems |= {f"{track}_sample_efficiency", f"{track}_improvement"}
-        for stem, _ in METRIC_FIGURES.values():
+        for stem, _ in METRIC_FIGURES.values():  # the occupancy figures included
             stems |= {f"{track}_{stem}_{mode}" for mode in MODES}
         stems |= {f"{track}_return_{mode}_first" for mode in MODES}
     for stem in stems:
@@ -72,6 +85,7 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     # the statistics tables parse and hold intervals around their points
     curves = pd.read_csv(out / "stats" / "curves.csv")
     assert set(curves.track) == {"tabular", "dqn"} and set(curves["mode"]) == set(MODES)
+    assert set(curves.series) == {"mc", "exact"}
     assert (curves.lo <= curves.iqm + 1e-9).all() and (curves.iqm <= curves.hi + 1e-9).all()
     tab = curves[(curves.track == "tabular") & ~curves.smoothed]
     assert tab.epoch.max() == 200
@@ -86,13 +100,19 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     factors = load_config("quick").sweep.factors
     assert set(sweep.variant) == {"baseline"} | {variant_name(f, v) for f, vs in factors.items() for v in vs}
     # the causal review folder, the run arrays and the resolved config
-    for name in ("report.md", "prior.json", "cate.csv", "graph_lingam.json", "graph_pc.json", "dataset.parquet"):
+    causal_files = ("report.md", "prior.json", "cate.csv", "graph_lingam.json", "graph_pc.json", "dataset.parquet")
+    for name in (*causal_files, "cate_linear.csv", "cate_comparison.json"):
         assert (out / "causal" / name).is_file()
     for m in ("rl", "dag", "crl_static", "crl_dynamic"):
         with np.load(out / "runs" / "tabular" / f"{m}.npz") as data:
             assert data["evaluation"].shape == (10, 200, 2, len(METRICS))
             assert data["final"].shape == (10, 2, len(METRICS))
+            assert data["exact"].shape == data["evaluation"].shape and data["greedy"].shape == (10, 200, 18)
+            shares = data["final_exact"][..., METRICS.index("share_return_gt_150")]
+            assert np.isfinite(shares[:2]).all() and np.isnan(shares[2:]).all()  # evaluation.exact_share_seeds: 2
         assert len(list((out / "runs" / "dqn").glob(f"{m}_seed*.npz"))) == 2
+    assert sorted(p.stem for p in (out / "ensemble").glob("*.npz")) == ["fit-01", "fit-02"]
+    assert (out / "ablations").is_dir()
     assert (out / "config.yaml").is_file()
 
 
@@ -122,6 +142,7 @@ def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
     assert main(["reproduce", "--config", "quick", "--out", str(quick_run), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert "causal: done earlier" in err and "(4 methods done earlier)" in err and "(8 runs done earlier)" in err
+    assert "(2 fits done earlier)" in err and "(6 done earlier)" in err  # the ensemble and the ablations
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 
