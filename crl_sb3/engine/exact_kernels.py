@@ -180,9 +180,13 @@ def session_values(
 
 
 @njit(cache=True)
-def _add(dst, src, lo, hi, p, shift):
+def _push(nxt, nlo, nhi, y, src, lo, hi, p, shift):
+    """Add ``p * src[lo:hi+1]``, shifted by ``shift`` lattice points, to row ``y`` of ``nxt``; widen its support."""
+    dst = nxt[y]
     for j in range(lo, hi + 1):
         dst[j + shift] += p * src[j]
+    nlo[y] = min(nlo[y], lo + shift)
+    nhi[y] = max(nhi[y], hi + shift)
 
 
 @njit(cache=True)
@@ -279,9 +283,7 @@ def return_shares(
                             continue
                         y = t * n_slots + slots[next_n[n, s1], next_c[c, s1], s1]
                         shift = r - amin
-                        _add(nxt[y], row, lo[x], hi[x], p, shift)
-                        nlo[y] = min(nlo[y], lo[x] + shift)
-                        nhi[y] = max(nhi[y], hi[x] + shift)
+                        _push(nxt, nlo, nhi, y, row, lo[x], hi[x], p, shift)
             w = 1.0 if fires else policy[s, GC]
             if w <= 0.0:
                 continue
@@ -297,18 +299,14 @@ def return_shares(
                 else:
                     y = ((t + 1) if count else 0) * n_slots + start
                     shift = mid - amin
-                    _add(nxt[y], row, lo[x], hi[x], w * g3[P_NEW], shift)
-                    nlo[y] = min(nlo[y], lo[x] + shift)
-                    nhi[y] = max(nhi[y], hi[x] + shift)
+                    _push(nxt, nlo, nhi, y, row, lo[x], hi[x], w * g3[P_NEW], shift)
             if g3[P_CONTINUE] > 0:
                 if last:
                     _terminate(row, lo[x], hi[x], w * g3[P_CONTINUE], base + stay + lam_goal, high, low, acc)
                 else:
                     y = t * n_slots + slots[0, 0, s]
                     shift = stay - amin
-                    _add(nxt[y], row, lo[x], hi[x], w * g3[P_CONTINUE], shift)
-                    nlo[y] = min(nlo[y], lo[x] + shift)
-                    nhi[y] = max(nhi[y], hi[x] + shift)
+                    _push(nxt, nlo, nhi, y, row, lo[x], hi[x], w * g3[P_CONTINUE], shift)
         for x in range(size):  # the next round's mass becomes current; clear the old over its support
             if hi[x] >= lo[x]:
                 cur[x, lo[x] : hi[x] + 1] = 0.0
