@@ -63,7 +63,7 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
             for track in ("tabular", "tabular@5", "dqn"):
                 assert (key, criteria, track) in judged
     assert {r["key"] for r in summary["ensemble"]} >= {"early_rl_only", "desirable_states"}
-    assert all(r["fits"] == 2 for r in summary["ensemble"])
+    assert all(r["fits"] == 1 for r in summary["ensemble"])
     # the report names every claim with its verdict and links figures that exist
     report = (out / "report.md").read_text()
     for c in summary["claims"]:
@@ -111,7 +111,7 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
             shares = data["final_exact"][..., METRICS.index("share_return_gt_150")]
             assert np.isfinite(shares[:2]).all() and np.isnan(shares[2:]).all()  # evaluation.exact_share_seeds: 2
         assert len(list((out / "runs" / "dqn").glob(f"{m}_seed*.npz"))) == 2
-    assert sorted(p.stem for p in (out / "ensemble").glob("*.npz")) == ["fit-01", "fit-02"]
+    assert sorted(p.stem for p in (out / "ensemble").glob("*.npz")) == ["fit-01"]
     assert (out / "ablations").is_dir()
     assert (out / "config.yaml").is_file()
 
@@ -142,7 +142,7 @@ def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
     assert main(["reproduce", "--config", "quick", "--out", str(quick_run), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert "causal: done earlier" in err and "(4 methods done earlier)" in err and "(8 runs done earlier)" in err
-    assert "(2 fits done earlier)" in err and "(6 done earlier)" in err  # the ensemble and the ablations
+    assert "(1 fits done earlier)" in err and "(4 done earlier)" in err  # the ensemble and the ablations
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 

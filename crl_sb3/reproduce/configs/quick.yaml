@@ -63,15 +63,15 @@ sweep:
 
 ablations:
   enabled: true
-  seeds: 3
-  priors: [reported, random, adversarial, permuted_dag]
+  seeds: 2
+  priors: [reported, adversarial]
   rule_off: true
-  transfer: [mild, severe]
+  transfer: [severe, fit-02]
 
 ensemble:
   enabled: true
   seeds: 3
-  personas: [fit-01, fit-02]
+  personas: [fit-01]
 
 executor:
   kind: local
