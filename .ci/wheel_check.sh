@@ -37,7 +37,9 @@ for algo in ("dqn", "qrdqn", "crl_dqn", "crl_qrdqn", "qlearning"):
 print(f"installed wheel {crl_sb3.__version__} at {where.parent}: gym.make and step OK")
 PY
 "$WORK/venv/bin/crl-sb3" simulate --episodes 50
-"$WORK/venv/bin/crl-sb3" reference --persona default | head -5
+# to a file, then its head: a pipe into head closes early, and pipefail would fail on the writer
+"$WORK/venv/bin/crl-sb3" reference --persona default > "$WORK/reference.txt"
+head -5 "$WORK/reference.txt"
 # the simulator ensemble's fits ship in the wheel as personas
 "$WORK/venv/bin/python" -c "import gymnasium as gym, crl_sb3; env = gym.make('ReminiscenceTherapy-v0', persona='fit-01'); env.reset(seed=0); print('fit-01 loads')"
 echo "wheel install check passed"
