@@ -681,7 +681,8 @@ def _dots(ax: Any, df: pd.DataFrame, rows: list[str], key: str, point: str, lo: 
             continue
         x = sel[point].to_numpy(dtype=float)
         y = sel[key].map(where).to_numpy(dtype=float) + offsets[j]
-        err = np.stack([x - sel[lo].to_numpy(dtype=float), sel[hi].to_numpy(dtype=float) - x])
+        # a percentile interval need not contain its point (a paired P): such an arm is drawn as 0
+        err = np.maximum(np.stack([x - sel[lo].to_numpy(dtype=float), sel[hi].to_numpy(dtype=float) - x]), 0.0)
         ax.errorbar(  # one call per method: an errorbar call per point is slow
             x, y, xerr=err, fmt="o", color=COLOURS.get(m, "black"), capsize=2, markersize=4, label=NAMES.get(m, m)
         )

@@ -51,6 +51,12 @@ def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
     return paths
 
 
+def _arms(point: float, lo: float, hi: float) -> list[list[float]]:
+    """Error-bar arms from an interval. A percentile interval need not contain its point (a
+    paired probability of improvement, an IQM of few seeds): an arm is then drawn as 0."""
+    return [[max(point - lo, 0.0)], [max(hi - point, 0.0)]]
+
+
 def curve_figure(
     analysis: Analysis, track: str, metric: str, mode: str, folder: Path, first: int | None = None
 ) -> list[Path]:
@@ -131,7 +137,7 @@ def sample_efficiency_figure(analysis: Analysis, track: str, folder: Path) -> li
                 ax.text(i, 0, "not\nreached", ha="center", va="bottom", fontsize=7, color=COLOURS[m])
                 continue
             hi_plot = hi if np.isfinite(hi) else point
-            ax.errorbar(i, point, yerr=[[point - lo], [hi_plot - point]], fmt="o", color=COLOURS[m], capsize=4)
+            ax.errorbar(i, point, yerr=_arms(point, lo, hi_plot), fmt="o", color=COLOURS[m], capsize=4)
         ax.set_xticks(range(len(t.methods)), [NAMES[m].replace(" ", "\n") for m in t.methods], fontsize=7)
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3, axis="y")
@@ -154,7 +160,7 @@ def improvement_figure(analysis: Analysis, track: str, folder: Path) -> list[Pat
         rows = table[table["mode"] == mode].reset_index(drop=True)
         labels = []
         for i, r in rows.iterrows():
-            ax.errorbar(r.p, i, xerr=[[r.p - r.lo], [r.hi - r.p]], fmt="o", color=COLOURS[r.method], capsize=3)
+            ax.errorbar(r.p, i, xerr=_arms(r.p, r.lo, r.hi), fmt="o", color=COLOURS[r.method], capsize=3)
             labels.append(f"{NAMES[r.method]}: {r.statistic}")
         ax.axvline(0.5, color="black", linewidth=0.8, linestyle="--")
         ax.set_yticks(range(len(labels)), labels, fontsize=7)
@@ -208,7 +214,7 @@ def dag_figure(causal_dir: Path, graph: str, folder: Path) -> list[Path]:
 
 def _dot(ax: Any, x: float, lo: float, hi: float, y: float, colour: str, label: str | None) -> None:
     """A point with its horizontal interval."""
-    ax.errorbar(x, y, xerr=[[x - lo], [hi - x]], fmt="o", color=colour, capsize=2, markersize=4, label=label)
+    ax.errorbar(x, y, xerr=_arms(x, lo, hi), fmt="o", color=colour, capsize=2, markersize=4, label=label)
 
 
 def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
