@@ -79,6 +79,9 @@ _RANDOM_TAG, _PERMUTATION_TAG, _CENSUS_TAG = 1, 2, 3
 #: The arrays a variant's unit keeps of [`tabular_task`][crl_sb3.reproduce.runs.tabular_task]'s result.
 UNIT_ARRAYS: tuple[str, ...] = ("exact", "occupancy", "final_exact", "final_occupancy", "final", "seconds")
 #: Figure formats written by [`ablation_figures`][].
+#: The layout of an ablation unit's arrays; bumped when it changes (``permutation`` and the census
+#: were added to ``permuted_dag`` in layout 2).
+UNIT_LAYOUT = "layout2"
 FIGURE_FORMATS: tuple[str, ...] = ("png", "svg")  # as crl_sb3.reproduce.figures
 _STATE_VARIABLES = ("RP_t", "E_t", "C_t")
 _RETURN = METRICS.index("mean_return")
@@ -367,7 +370,8 @@ def run_ablations(
         return {}
     personas = transfer_personas(cfg, log)  # a typo fails here, before any training
     prior = np.asarray(prior, dtype=np.int64)
-    fp = cfg.unit_fingerprints()["ablations"]
+    # the units' layout is part of their fingerprint: a unit an older release wrote is recomputed
+    fp = f"{cfg.unit_fingerprints()['ablations']}:{UNIT_LAYOUT}"
     threads = threads_per_task(workers)
     seeds = run_seeds(cfg.seed, ab.seeds)
     todo = variants(cfg)

@@ -252,7 +252,9 @@ def test_resuming_skips_finished_units(stage: dict[str, Any]) -> None:
     assert again["census"] == stage["out"]["census"]
     # a lost unit, and a stale one (another fingerprint), are recomputed, and only they
     ws.path("ablations", "random.npz").unlink()
-    unit = ws.load_unit(ws.path("ablations", "rule_off.npz"), ws.config.unit_fingerprints()["ablations"] + ":rule_off")
+    unit = ws.load_unit(
+        ws.path("ablations", "rule_off.npz"), f"{ws.config.unit_fingerprints()['ablations']}:{ab.UNIT_LAYOUT}:rule_off"
+    )
     assert unit is not None
     ws.save_unit(ws.path("ablations", "rule_off.npz"), "stale", unit)
     spy = Spy()
