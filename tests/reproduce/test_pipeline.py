@@ -64,13 +64,20 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
                 assert (key, criteria, track) in judged
     assert {r["key"] for r in summary["ensemble"]} >= {"early_rl_only", "desirable_states"}
     assert all(r["fits"] == 1 for r in summary["ensemble"])
-    # the report names every claim with its verdict and links figures that exist
+    # the report gives every claim a section (new criteria, all seeds) with the other verdicts of the
+    # same claim folded under it, and links figures that exist
     report = (out / "report.md").read_text()
     for c in summary["claims"]:
-        assert f"## {c['title']}" in report and c["verdict"] in report
+        lead = c["criteria"] == "new" and "@" not in c["track"]
+        if lead:
+            assert f"## {c['title']}" in report and c["verdict"] in report
+        else:
+            seeds = f", {c['track'].split('@')[1]} seeds" if "@" in c["track"] else ""
+            assert f"<summary>{c['criteria']} criteria{seeds}: {c['verdict']}</summary>" in report
         for fig in c["figures"]:
             assert (out / fig).is_file(), fig
-            assert f"]({fig})" in report
+            if lead:
+                assert f"]({fig})" in report
     # every figure of the paper, PNG and SVG, both tracks and modes
     stems = {"dag", "cate_table", "sweep"}
     for track in ("tabular", "dqn"):
