@@ -46,7 +46,7 @@ from crl_sb3._io import atomic_write
 from crl_sb3.causal.effects import CateResult
 from crl_sb3.causal.graph import CausalGraph, Edge
 from crl_sb3.causal.paper_cate import PAPER_ACTIONS, paper_effects
-from crl_sb3.engine.exact import ExactEvaluator, greedy_policies, occupancy, strategy_policy
+from crl_sb3.engine.exact import ExactEvaluator, occupancy, policy_series
 from crl_sb3.envs.calibration import effect_vs_easy
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import PERSONAS, make_patient
@@ -305,13 +305,9 @@ def final_policies(greedy: np.ndarray, prior: np.ndarray, method: str, explorati
     """``(seeds, 2 modes, 18, 7)``: a method's final policies from the last greedy tables ``(seeds, 18)``:
     the greedy one (RL-only) and the routed one with the schedule's end weights (strategy-consistent)."""
     sc = method_schedule(method, exploration)
-    assert sc.w_rl_end is not None and sc.w_dag_end is not None
     greedy = np.asarray(greedy, dtype=np.int64)
-    out = np.empty((len(greedy), len(MODES), N_STATES, len(ACTION_NAMES)))
-    out[:, MODES.index("rl_only")] = greedy_policies(greedy)
-    for i, g in enumerate(greedy):
-        out[i, MODES.index("strategy")] = strategy_policy(g, prior, sc.w_rl_end, sc.w_dag_end)
-    return out
+    # one (greedy, routed) pair per seed: policy_series' rows, with the schedule's end weights on each
+    return policy_series(greedy, prior, np.tile(sc.weights(1.0), (len(greedy), 1)))
 
 
 def transfer_values(

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim
+from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
 
 BADGE = {
@@ -57,10 +57,9 @@ def _table(analysis: Analysis, track: str, mode: str) -> list[str]:
     return lines
 
 
-def _base(title: str) -> str:
-    for suffix in (" (DQN track)",):
-        title = title.removesuffix(suffix)
-    return title.split(" (")[0] if title.endswith(" seeds)") else title
+def _base(claim: Claim) -> str:
+    """The claim's title without its track's label (`` (DQN track)``, `` (10 seeds)``)."""
+    return claim.title.removesuffix(track_label(claim.track))
 
 
 def scorecard(claims: list[Claim], seeds: int, ensemble: list[dict[str, Any]] | None) -> list[str]:
@@ -78,7 +77,7 @@ def scorecard(claims: list[Claim], seeds: int, ensemble: list[dict[str, Any]] | 
     rows: dict[str, dict[str, str]] = {}
     titles: dict[str, str] = {}
     for c in claims:
-        titles.setdefault(c.key, _base(c.title))
+        titles.setdefault(c.key, _base(c))
         row = rows.setdefault(c.key, {})
         if c.track in ("causal", "sweep", "transfer"):
             row["other"] = f"{c.verdict} ({c.track})"
@@ -156,7 +155,7 @@ def _ensemble_section(ensemble: list[dict[str, Any]]) -> list[str]:
     ]
     for r in ensemble:
         cells = [short.get(r["per_fit"].get(f, ""), "") for f in fits]
-        lines.append(f"| {_base(r['title'])} | " + " | ".join(cells) + f" | {r['reproduced']} of {r['fits']} |")
+        lines.append(f"| {r['title']} | " + " | ".join(cells) + f" | {r['reproduced']} of {r['fits']} |")
     lines.append("")
     return lines
 

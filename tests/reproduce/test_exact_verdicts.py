@@ -174,3 +174,13 @@ def test_scorecard_has_a_column_per_criteria_and_seed_count(judged):
         line for line in lines if line.startswith("| CRL-Dynamic's superior early performance (RL-only execution) |")
     )
     assert row.count("reproduced") >= 3 and "1 / 0 / 0" in row
+
+
+def test_scorecard_titles_lose_only_the_track_label():
+    from crl_sb3.reproduce.claims import Claim
+    from crl_sb3.reproduce.report import _base
+
+    title = "CRL-Dynamic's superior early performance (strategy-consistent execution)"
+    assert _base(Claim("k", title + " (10 seeds)", "", NOT, track="tabular@10")) == title
+    assert _base(Claim("k", title + " (DQN track)", "", NOT, track="dqn")) == title
+    assert _base(Claim("k", title, "", NOT, track="tabular")) == title
