@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from crl_sb3.common.methods import PAPER_HYPERPARAMETERS, get_method
+from crl_sb3.common.methods import DQN_DEFAULTS, PAPER_HYPERPARAMETERS, get_method
 from crl_sb3.common.prior import Prior, PriorLike, require_prior
 from crl_sb3.envs.reference import oracle_prior
 
@@ -21,17 +21,6 @@ if TYPE_CHECKING:  # the causal extra (pandas): only for the annotation
 
 Backend = Literal["tabular", "dqn"]
 BACKENDS: tuple[str, ...] = ("tabular", "dqn")
-#: DQN settings for these 2-core machines (documented in docs/sb3.md).
-DQN_DEFAULTS: dict[str, Any] = {
-    "learning_rate": 1e-3,
-    "gamma": PAPER_HYPERPARAMETERS["gamma"],
-    "buffer_size": 50_000,
-    "learning_starts": 500,
-    "batch_size": 64,
-    "train_freq": 4,
-    "target_update_interval": 1_000,
-    "policy_kwargs": {"net_arch": [64, 64]},
-}
 
 
 def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from crl_sb3.common.schedules import WeightSchedule
 
@@ -42,6 +43,20 @@ PAPER_HYPERPARAMETERS = {
     "exploration": 0.1,
     "epochs": 1500,
     "episodes_per_epoch": 30,
+}
+
+
+#: DQN settings for these 2-core machines (documented in docs/sb3.md): CRLDQN's through the harness, and
+#: the batched DQN engine's ([`crl_sb3.engine.dqn`][]).
+DQN_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 1e-3,
+    "gamma": PAPER_HYPERPARAMETERS["gamma"],
+    "buffer_size": 50_000,
+    "learning_starts": 500,
+    "batch_size": 64,
+    "train_freq": 4,
+    "target_update_interval": 1_000,
+    "policy_kwargs": {"net_arch": [64, 64]},
 }
 
 

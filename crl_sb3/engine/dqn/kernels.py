@@ -1,0 +1,216 @@
+"""Numba kernels of the batched DQN engine: every run's env, rule, router and replay buffer.
+
+``collect`` advances all runs of a batch by one rollout (``train_freq`` steps) in lockstep: the
+session step is the tabular engine's (``crl_sb3.engine.kernels``: the same SplitMix64 streams,
+the same rule twin, the same sampling of the patient's answer), the action is routed as
+``Router.route`` routes it (safety first, then RL / DAG / random by one coin), and the executed
+action is the stored one. The learner's greedy action per state comes in as a table: a Q-network
+on ``Discrete(18)`` observations only has 18 inputs, so its argmax is recomputed once per
+gradient step instead of once per env step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from crl_sb3.engine.kernels import _evaluate, _next, _sample, _uniform, rule_fires, rule_next_streaks
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, START_STATE
+
+START = START_STATE
+N_ROBOT = N_ROBOT_ACTIONS
+#: columns of the per-run state ``st``
+S_STATE, S_ROUND, S_TRIGGERS, S_NEG, S_CONF, S_EPISODES, S_STEPS, S_ACTIVE, S_POS, S_FULL = range(10)
+N_STATE_COLUMNS = 10
+#: columns of the per-run integers ``ints``
+I_PER_EPOCH, I_TOTAL, I_K_NEG, I_K_CONF, I_MAX_ROUNDS, I_TRIGGERS, I_MODEL, I_BUFFER = range(8)
+N_INT_COLUMNS = 8
+
+
+@njit(cache=True)
+def collect(
+    n_steps,
+    greedy,
+    cum,
+    choice_cum,
+    reward,
+    is_neg,
+    is_conf,
+    events,
+    priors,
+    schedules,
+    ints,
+    rng,
+    st,
+    buf_obs,
+    buf_act,
+    buf_rew,
+    buf_next,
+    buf_done,
+    epoch_greedy,
+    took,
+):
+    """Up to ``n_steps`` env steps of every active run; ``took[i]``: the steps run ``i`` took.
+
+    A run stops at the end of its last episode (its episode budget), as
+    ``harness.train(episodes=...)`` stops SB3. At the end of each epoch (every
+    ``ints[i, I_PER_EPOCH]`` episodes) the greedy table that acted is copied to
+    ``epoch_greedy[i, epoch]``.
+    """
+    n = st.shape[0]
+    for i in range(n):
+        took[i] = 0
+        if st[i, S_ACTIVE] == 0:
+            continue
+        p = ints[i, I_MODEL]
+        k_neg, k_conf = ints[i, I_K_NEG], ints[i, I_K_CONF]
+        max_rounds, n_triggers = ints[i, I_MAX_ROUNDS], ints[i, I_TRIGGERS]
+        total = ints[i, I_TOTAL]
+        size = ints[i, I_BUFFER]
+        delta, lambda_stop, lambda_goal = events[p, 0], events[p, 1], events[p, 2]
+        r_state = rng[i]
+        for _ in range(n_steps):
+            s = st[i, S_STATE]
+            neg, conf = st[i, S_NEG], st[i, S_CONF]
+            # the router at the progress of the episodes done (constant within an episode)
+            progress = st[i, S_EPISODES] / total
+            w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
+            w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])
+            if rule_fires(neg, conf, k_neg, k_conf):
+                a = GIVE_CHOICE
+            else:
+                coin = _uniform(r_state)
+                rand_a = np.int64(_next(r_state) % np.uint64(N_ROBOT))
+                if coin < w_rl:
+                    a = greedy[i, s]
+                elif coin < w_rl + w_dag and priors[i, s] >= 0:
+                    a = priors[i, s]
+                elif coin < w_rl + w_dag:
+                    a = greedy[i, s]
+                else:
+                    a = rand_a
+            u = _uniform(r_state)
+            new_trigger = False
+            early_stop = False
+            all_used = False
+            if a != GIVE_CHOICE:
+                s1 = _sample(cum[p, s, a], u)
+            else:
+                outcome = _sample(choice_cum[p, s], u)
+                s1 = s
+                if outcome == 0:
+                    early_stop = True
+                elif outcome == 1:
+                    if st[i, S_TRIGGERS] < n_triggers:
+                        st[i, S_TRIGGERS] += 1
+                        s1 = START
+                        new_trigger = True
+                    else:
+                        all_used = True
+            st[i, S_ROUND] += 1
+            neg, conf = rule_next_streaks(neg, conf, a, s1, is_neg, is_conf)
+            at_cap = st[i, S_ROUND] >= max_rounds and not early_stop
+            done = early_stop or all_used or at_cap
+            r = reward[p, s1, a]
+            if new_trigger:
+                r += delta
+            if early_stop:
+                r += lambda_stop
+            if all_used or at_cap:
+                r += lambda_goal
+            pos = st[i, S_POS]
+            buf_obs[i, pos] = s
+            buf_act[i, pos] = a
+            buf_rew[i, pos] = r
+            buf_next[i, pos] = s1
+            buf_done[i, pos] = 1.0 if done else 0.0
+            pos += 1
+            if pos == size:
+                pos = 0
+                st[i, S_FULL] = 1
+            st[i, S_POS] = pos
+            st[i, S_STEPS] += 1
+            took[i] += 1
+            if done:
+                st[i, S_EPISODES] += 1
+                st[i, S_STATE] = START
+                st[i, S_ROUND] = 0
+                st[i, S_TRIGGERS] = 1
+                st[i, S_NEG] = 0
+                st[i, S_CONF] = 0
+                if st[i, S_EPISODES] % ints[i, I_PER_EPOCH] == 0:
+                    epoch = st[i, S_EPISODES] // ints[i, I_PER_EPOCH] - 1
+                    for x in range(greedy.shape[1]):
+                        epoch_greedy[i, epoch, x] = greedy[i, x]
+                if st[i, S_EPISODES] >= total:
+                    st[i, S_ACTIVE] = 0
+                    break
+            else:
+                st[i, S_STATE] = s1
+                st[i, S_NEG] = neg
+                st[i, S_CONF] = conf
+
+
+@njit(cache=True)
+def sample_indices(rng, st, ints, out):
+    """Uniform minibatch indices ``out[i]`` into each run's filled part of its replay buffer."""
+    for i in range(out.shape[0]):
+        upper = ints[i, I_BUFFER] if st[i, S_FULL] == 1 else st[i, S_POS]
+        if upper < 1:
+            upper = 1
+        r_state = rng[i]
+        for j in range(out.shape[1]):
+            out[i, j] = np.int64(_uniform(r_state) * upper)
+
+
+@njit(cache=True, parallel=True)
+def evaluate_tables(
+    greedy,
+    weights,
+    cum,
+    choice_cum,
+    reward,
+    is_neg,
+    is_conf,
+    events,
+    priors,
+    ints,
+    rng,
+    n_episodes,
+    out,
+):
+    """The paper's Monte-Carlo evaluation of greedy tables ``greedy[i, e]`` in both modes.
+
+    ``weights[i, e]``: the (w_RL, w_DAG) of the strategy mode; ``out[i, e, mode]``: the metrics
+    row (``crl_sb3.engine.kernels._evaluate``).
+    """
+    n_runs, n_epochs, n_states = greedy.shape
+    for i in prange(n_runs):
+        p = ints[i, I_MODEL]
+        q = np.zeros((n_states, GIVE_CHOICE + 1))
+        r_state = rng[i]
+        for e in range(n_epochs):
+            q[:, :] = 0.0
+            for s in range(n_states):
+                q[s, greedy[i, e, s]] = 1.0  # the table's action is the argmax
+            for mode in range(2):
+                _evaluate(
+                    q,
+                    cum[p],
+                    choice_cum[p],
+                    reward[p],
+                    is_neg,
+                    is_conf,
+                    events[p],
+                    priors[i],
+                    r_state,
+                    mode,
+                    weights[i, e, 0],
+                    weights[i, e, 1],
+                    ints[i, I_K_NEG],
+                    ints[i, I_K_CONF],
+                    ints[i, I_MAX_ROUNDS],
+                    ints[i, I_TRIGGERS],
+                    n_episodes,
+                    out[i, e, mode],
+                )
