@@ -419,15 +419,18 @@ def exact_final(
     cache: dict[tuple[Any, ...], ExactEvaluator] | None = None,
     shares: bool | np.ndarray = True,
 ) -> ExactFinal:
-    """Exact values of each run's final policy: the last epoch's greedy table, routed in the
-    strategy mode with the schedule's end weights (as the engine's final evaluation).
+    """Exact values of each run's final policy: the last epoch's greedy table (a DQN batch's
+    ``final_greedy``), routed in the strategy mode with the schedule's end weights (as the
+    engine's final evaluation).
 
-    :param result: the batch.
+    :param result: the batch (a tabular or a DQN one).
     :param cache: evaluators to reuse.
     :param shares: compute the return shares (about a second per distinct policy) for every run,
         none, or the runs where this boolean array ``(runs,)`` is true.
     """
-    greedy = np.asarray(result.greedy)
+    # the last epoch's table, or the trained network's where a DQN run took a gradient step after it
+    final_greedy = getattr(result, "final_greedy", None)
+    greedy = np.asarray(result.greedy)[:, -1:] if final_greedy is None else np.asarray(final_greedy)[:, None]
     runs = greedy.shape[0]
     want = np.broadcast_to(np.asarray(shares, dtype=bool), (runs,))
     metrics = np.full((runs, len(MODES), len(METRICS)), np.nan)
@@ -436,7 +439,7 @@ def exact_final(
     evaluators = _evaluators(result.specs, cache)
     for i, spec in enumerate(result.specs):
         sc = spec.resolved_schedule()
-        policies = run_policies(spec, greedy[i, -1:], np.array([[sc.w_rl_end, sc.w_dag_end]]))[0]
+        policies = run_policies(spec, greedy[i], np.array([[sc.w_rl_end, sc.w_dag_end]]))[0]
         values = evaluators[i].values(policies, shares=bool(want[i]))
         metrics[i] = values.metrics
         occ[i] = occupancy(values.visits)

@@ -1,0 +1,162 @@
+"""The sessions, routers and replay buffers of a batch of DQN runs, stepped together.
+
+[`LockstepEnvs`][] holds every run's compiled patient arrays, its rule, router and episode
+counters, its random streams and its preallocated replay buffer (torch tensors the kernels write
+into), and advances them all by one rollout with ``kernels.collect``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch as th
+
+from crl_sb3.common.prior import prior_actions
+from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.engine.dqn import kernels as k
+from crl_sb3.engine.dqn.spec import DQNHyperparameters, DQNRunSpec
+from crl_sb3.envs.patient import make_patient
+from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.rule import IS_CONFUSED, IS_NEG
+from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE
+
+#: The replay buffer's columns, in ``ReplayBatch`` order.
+BUFFER_FIELDS: tuple[str, ...] = ("observations", "actions", "rewards", "next_observations", "dones")
+
+
+def endpoints(schedule: WeightSchedule) -> tuple[float, float, float, float]:
+    """``(w_RL, w_DAG)`` at the start and at the end: the kernels interpolate by episode progress."""
+    assert schedule.w_rl_end is not None and schedule.w_dag_end is not None  # set by WeightSchedule
+    return schedule.w_rl_start, schedule.w_dag_start, schedule.w_rl_end, schedule.w_dag_end
+
+
+def run_streams(seed: int) -> np.ndarray:
+    """A run's four independent streams: env and router, replay sampling, evaluation, initial weights."""
+    return np.random.SeedSequence([int(seed), 0x44514E]).generate_state(4, dtype=np.uint64)
+
+
+@dataclass
+class LockstepEnvs:
+    """Every run's env, rule, router, episode budget and replay buffer (see the module docstring).
+
+    Build it with [`build`][crl_sb3.engine.dqn.lockstep.LockstepEnvs.build].
+    """
+
+    cum: np.ndarray
+    choice_cum: np.ndarray
+    reward: np.ndarray
+    events: np.ndarray
+    priors: np.ndarray
+    schedules: np.ndarray
+    ints: np.ndarray
+    env_rng: np.ndarray
+    replay_rng: np.ndarray
+    eval_rng: np.ndarray
+    weight_seeds: list[int]
+    state: np.ndarray
+    buffers: tuple[th.Tensor, ...]
+    epoch_greedy: np.ndarray
+    took: np.ndarray
+    batch_size: int
+
+    @classmethod
+    def build(cls, specs: list[DQNRunSpec], hp: DQNHyperparameters) -> LockstepEnvs:
+        """The batch of ``specs`` (validated) with ``hp``'s buffer and minibatch sizes."""
+        n = len(specs)
+        models: dict[tuple[str, RewardConfig], int] = {}
+        for s in specs:
+            models.setdefault((s.persona, s.reward or RewardConfig()), len(models))
+        cum = np.zeros((len(models), N_STATES, N_ROBOT_ACTIONS, N_STATES))
+        choice_cum = np.zeros((len(models), N_STATES, 3))
+        reward = np.zeros((len(models), N_STATES, N_ACTIONS))
+        events = np.zeros((len(models), 3))
+        for (persona, rc), i in models.items():
+            cum[i], choice_cum[i] = make_patient(persona).cumulative_tables()
+            reward[i] = rc.state_table()
+            events[i] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
+        no_prior = np.full(N_STATES, -1, dtype=np.int64)
+        priors = np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
+        schedules = np.array(
+            [
+                [sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end]
+                for sc in (s.resolved_schedule() for s in specs)
+            ]
+        )
+        ints = np.zeros((n, k.N_INT_COLUMNS), dtype=np.int64)
+        for i, s in enumerate(specs):
+            ints[i, k.I_PER_EPOCH] = s.episodes_per_epoch
+            ints[i, k.I_TOTAL] = s.epochs * s.episodes_per_epoch
+            ints[i, k.I_K_NEG] = 0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg
+            ints[i, k.I_K_CONF] = 0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf
+            ints[i, k.I_MAX_ROUNDS] = s.max_rounds
+            ints[i, k.I_TRIGGERS] = s.n_triggers
+            ints[i, k.I_MODEL] = models[(s.persona, s.reward or RewardConfig())]
+            ints[i, k.I_BUFFER] = hp.buffer_size
+        streams = np.stack([run_streams(s.seed) for s in specs])
+        env_rng, replay_rng, eval_rng = (np.ascontiguousarray(streams[:, j : j + 1]) for j in range(3))
+        state = np.zeros((n, k.N_STATE_COLUMNS), dtype=np.int64)
+        state[:, k.S_STATE] = START_STATE
+        state[:, k.S_TRIGGERS] = 1
+        state[:, k.S_ACTIVE] = 1
+        dtypes = (th.int64, th.int64, th.float32, th.int64, th.float32)  # SB3 stores float32 rewards
+        buffers = tuple(th.zeros((n, hp.buffer_size), dtype=d) for d in dtypes)
+        return cls(
+            cum, choice_cum, reward, events, priors, schedules, ints, env_rng, replay_rng, eval_rng,
+            [int(x >> np.uint64(1)) for x in streams[:, 3]], state, buffers,
+            np.zeros((n, specs[0].epochs, N_STATES), dtype=np.int64), np.zeros(n, dtype=np.int64), hp.batch_size,
+        )  # fmt: skip
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.state.shape[0])
+
+    @property
+    def active(self) -> np.ndarray:
+        """``(runs,)``: the runs with episodes left."""
+        return self.state[:, k.S_ACTIVE] == 1
+
+    @property
+    def episodes(self) -> np.ndarray:
+        """``(runs,)``: the episodes each run finished."""
+        return self.state[:, k.S_EPISODES].copy()
+
+    @property
+    def steps(self) -> np.ndarray:
+        """``(runs,)``: the env steps each run took (all in its replay buffer)."""
+        return self.state[:, k.S_STEPS].copy()
+
+    def collect(self, greedy: np.ndarray, n_steps: int) -> np.ndarray:
+        """Up to ``n_steps`` routed steps of every active run with the learners' greedy tables
+        ``greedy`` ``(runs, 18)``; returns the steps each run took (fewer where its budget ended)."""
+        table = np.ascontiguousarray(greedy, dtype=np.int64)
+        obs, actions, rewards, next_obs, dones = (b.numpy() for b in self.buffers)
+        k.collect(int(n_steps), table, self.cum, self.choice_cum, self.reward, IS_NEG, IS_CONFUSED, self.events,
+                  self.priors, self.schedules, self.ints, self.env_rng, self.state,
+                  obs, actions, rewards, next_obs, dones, self.epoch_greedy, self.took)  # fmt: skip
+        return self.took.copy()
+
+    def sample(self) -> tuple[th.Tensor, ...]:
+        """A minibatch ``(runs, batch_size)`` per buffer column, drawn uniformly from each run's
+        filled part of its own buffer with its own stream."""
+        idx = np.zeros((self.n_runs, self.batch_size), dtype=np.int64)
+        k.sample_indices(self.replay_rng, self.state, self.ints, idx)
+        idx_t = th.from_numpy(idx)
+        return tuple(th.gather(b, 1, idx_t) for b in self.buffers)
+
+    def filled(self, run: int) -> dict[str, np.ndarray]:
+        """Run ``run``'s stored transitions, oldest first, by column (tests and inspection)."""
+        size, pos, full = int(self.ints[run, k.I_BUFFER]), int(self.state[run, k.S_POS]), self.state[run, k.S_FULL]
+        order = np.r_[pos:size, 0:pos] if full else np.arange(pos)
+        return {name: b[run].numpy()[order].copy() for name, b in zip(BUFFER_FIELDS, self.buffers)}
+
+    def evaluate(self, greedy: np.ndarray, weights: np.ndarray, episodes: int) -> np.ndarray:
+        """The Monte-Carlo evaluation ``(runs, tables, 2 modes, 7 metrics)`` of greedy tables
+        ``(runs, tables, 18)`` with routing weights ``(runs, tables, 2)``, from each run's eval stream."""
+        from crl_sb3.envs.metrics import METRICS, MODES
+
+        out = np.zeros((*greedy.shape[:2], len(MODES), len(METRICS)))
+        k.evaluate_tables(np.ascontiguousarray(greedy, dtype=np.int64), np.ascontiguousarray(weights), self.cum,
+                          self.choice_cum, self.reward, IS_NEG, IS_CONFUSED, self.events, self.priors, self.ints,
+                          self.eval_rng, int(episodes), out)  # fmt: skip
+        return out
