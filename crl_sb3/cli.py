@@ -297,6 +297,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     from crl_sb3.reproduce.pipeline import reproduce
 
     cfg = load_config(args.config)  # every value checked before any work starts
+    if args.dqn_engine is not None and cfg.dqn is not None:
+        cfg = cfg.with_dqn_engine(args.dqn_engine)  # re-validated; the DQN units' fingerprint follows
     out = Path(args.out or f"results/{cfg.name}")
     summary = reproduce(
         cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet, force=args.force
@@ -503,6 +505,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="where DQN runs and the sweep run (default: the config's, local processes)",
     )
     rep.add_argument("--workers", type=int, default=None, help="worker processes / Ray CPUs (default: the config's)")
+    rep.add_argument(
+        "--dqn-engine",
+        choices=("batched", "sb3"),
+        default=None,
+        help="the DQN track on the batched engine (all runs in lockstep) or through SB3's DQN, one run per "
+        "worker (the reference path); default: the config's dqn.engine (batched)",
+    )
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     rep.add_argument("--force", action="store_true", help=FORCE_HELP)
     rep.set_defaults(func=_reproduce)

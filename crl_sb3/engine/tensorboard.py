@@ -9,13 +9,14 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Any
 
-from crl_sb3.engine.engine import BatchResult
 from crl_sb3.envs.metrics import METRICS, MODES
 
 
-def write_curves(result: BatchResult, index: int, logdir: str | os.PathLike[str], name: str) -> Path:
-    """Write run ``index`` of ``result`` as scalars indexed by epoch; returns the run's folder."""
+def write_curves(result: Any, index: int, logdir: str | os.PathLike[str], name: str) -> Path:
+    """Write run ``index`` of ``result`` (a tabular [`BatchResult`][crl_sb3.engine.BatchResult] or a
+    [`DQNBatchResult`][crl_sb3.engine.dqn.DQNBatchResult]) as scalars indexed by epoch; returns the run's folder."""
     from tensorboard.compat.proto.event_pb2 import Event
     from tensorboard.compat.proto.summary_pb2 import Summary
     from tensorboard.summary.writer.event_file_writer import EventFileWriter

@@ -130,9 +130,16 @@ _MAX_EPISODE_STEPS = 50
 
 
 class DQNSection(_Section):
-    """CRLDQN on Stable-Baselines3 at a budget these machines can afford."""
+    """The DQN track: the four methods on a Q-network, on the batched engine or through SB3.
+
+    ``engine: batched`` (the default) trains every run of the track in lockstep in one process
+    ([`crl_sb3.engine.dqn`][]: the same update as SB3's DQN, about 100x the throughput);
+    ``engine: sb3`` runs [`CRLDQN`][crl_sb3.dqn.CRLDQN] through the harness, one run per worker
+    (the reference path; ``crl-sb3 reproduce --dqn-engine sb3``).
+    """
 
     enabled: bool = True
+    engine: Literal["batched", "sb3"] = "batched"
     seeds: PositiveInt
     epochs: PositiveInt
     episodes_per_epoch: PositiveInt
@@ -163,6 +170,10 @@ class DQNSection(_Section):
     def _learns_at_all(self) -> DQNSection:
         if not self.enabled:
             return self
+        if self.engine == "batched":  # what the batched engine does not implement fails here, by name
+            from crl_sb3.engine.dqn.spec import DQNHyperparameters as EngineHyperparameters
+
+            EngineHyperparameters.from_kwargs(dict(self.hyperparameters))
         starts = self.hyperparameters.get("learning_starts", DQN_DEFAULTS["learning_starts"])
         most = self.epochs * self.episodes_per_epoch * _MAX_EPISODE_STEPS
         if starts >= most:
@@ -363,6 +374,14 @@ class ReproduceConfig(_Section):
         if problems:
             raise ValueError("; ".join(problems))
         return self
+
+    def with_dqn_engine(self, engine: str) -> ReproduceConfig:
+        """This config with ``dqn.engine`` set (validated again: the batched engine refuses what it
+        does not implement)."""
+        doc = self.model_dump(mode="json")
+        if doc.get("dqn") is not None:
+            doc["dqn"]["engine"] = engine
+        return type(self).model_validate(doc)
 
     def unit_fingerprints(self) -> dict[str, str]:
         """The fingerprint of each kind of saved unit: the sections its results depend on."""

@@ -44,7 +44,15 @@ from crl_sb3.reproduce.ensemble import holds_table, judge_ensemble, run_ensemble
 from crl_sb3.reproduce.executors import make_executor
 from crl_sb3.reproduce.figures import draw_figures
 from crl_sb3.reproduce.report import write_report
-from crl_sb3.reproduce.runs import cpu_count, dqn_task, run_seeds, tabular_payload, tabular_task
+from crl_sb3.reproduce.runs import (
+    cpu_count,
+    dqn_batch_task,
+    dqn_task,
+    run_seeds,
+    tabular_payload,
+    tabular_task,
+    threads_per_task,
+)
 from crl_sb3.reproduce.sweep import run_sweep
 
 Log = Callable[[str], None]
@@ -137,7 +145,7 @@ def _reproduce(
     dqn: dict[str, dict[str, np.ndarray]] = {}
     if cfg.dqn is not None and cfg.dqn.enabled:
         t = time.perf_counter()
-        dqn = _dqn_stage(ws, prior, pool, progress, log)
+        dqn = _dqn_stage(ws, prior, pool, n_workers, progress, log)
         timings["dqn"] = time.perf_counter() - t
 
     sweep: dict[str, Any] = {}
@@ -265,7 +273,7 @@ def _tabular_stage(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -
 
 
 def _dqn_stage(
-    ws: Workspace, prior: np.ndarray, pool: Any, progress: bool, log: Log
+    ws: Workspace, prior: np.ndarray, pool: Any, n_workers: int, progress: bool, log: Log
 ) -> dict[str, dict[str, np.ndarray]]:
     cfg = ws.config
     assert cfg.dqn is not None
@@ -273,37 +281,52 @@ def _dqn_stage(
     fp = cfg.unit_fingerprints()["dqn"]
     seeds = run_seeds(cfg.seed, d.seeds)
     done: dict[tuple[str, int], dict[str, np.ndarray]] = {}
-    tasks = []
+    todo: list[tuple[str, int]] = []
     for m in cfg.methods:
         for s in seeds:
-            path = ws.path("runs", "dqn", f"{m}_seed{s}.npz")
-            saved = ws.load_unit(path, fp)
+            saved = ws.load_unit(ws.path("runs", "dqn", f"{m}_seed{s}.npz"), fp)
             if saved is not None:
                 done[(m, s)] = saved
-                continue
-            payload = {
-                "method": m,
-                "seed": s,
-                "prior": prior.tolist(),
-                "epochs": d.epochs,
-                "episodes_per_epoch": d.episodes_per_epoch,
-                "eval_episodes": d.eval_episodes,
-                "final_episodes": d.final_episodes,
-                "persona": cfg.persona,
-                "hyperparameters": d.hyperparameters,
-                "tensorboard": str(ws.path("tensorboard", "dqn")) if cfg.tensorboard else None,
-            }
-            tasks.append((f"{m}_seed{s}", payload))
+            else:
+                todo.append((m, s))
+    common = {
+        "prior": prior.tolist(),
+        "epochs": d.epochs,
+        "episodes_per_epoch": d.episodes_per_epoch,
+        "eval_episodes": d.eval_episodes,
+        "final_episodes": d.final_episodes,
+        "persona": cfg.persona,
+        "hyperparameters": d.hyperparameters,
+        "tensorboard": str(ws.path("tensorboard", "dqn")) if cfg.tensorboard else None,
+    }
+    engine = "the batched DQN engine" if d.engine == "batched" else "CRLDQN (SB3)"
     log(
         f"dqn: {len(cfg.methods)} methods x {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes "
-        f"with CRLDQN ({len(done)} runs done earlier)"
+        f"on {engine} ({len(done)} runs done earlier)"
     )
-    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="dqn", unit="run")
-    for key, result in pool.run(dqn_task, tasks):
+    bar = tqdm(total=len(todo), disable=not progress, file=sys.stderr, desc="dqn", unit="run")
+
+    def save(key: str, result: dict[str, np.ndarray]) -> None:
         ws.save_unit(ws.path("runs", "dqn", f"{key}.npz"), fp, result)
         m, s = key.rsplit("_seed", 1)
         done[(m, int(s))] = result
         bar.update(1)
+
+    if d.engine == "batched":
+        # the runs in lockstep, one shard per worker (a shard's runs are saved when it ends)
+        shards = [todo[i::n_workers] for i in range(min(n_workers, len(todo)))]
+        threads = threads_per_task(min(n_workers, len(todo)))
+        tasks = [
+            (f"shard{i}", {**common, "runs": [list(r) for r in shard], "threads": threads})
+            for i, shard in enumerate(shards)
+        ]
+        for _, results in pool.run(dqn_batch_task, tasks):
+            for key, result in results.items():
+                save(key, result)
+    else:
+        tasks = [(f"{m}_seed{s}", {**common, "method": m, "seed": s}) for m, s in todo]
+        for key, result in pool.run(dqn_task, tasks):
+            save(key, result)
     bar.close()
     out: dict[str, dict[str, np.ndarray]] = {}
     for m in cfg.methods:

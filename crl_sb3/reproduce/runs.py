@@ -224,6 +224,59 @@ def dqn_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     return out
 
 
+def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
+    """A shard of the DQN track on the batched engine ([`crl_sb3.engine.dqn`][]): its runs in lockstep.
+
+    ``payload``: ``runs`` (a list of ``[method, seed]``), ``prior``, ``epochs``,
+    ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``persona``,
+    ``hyperparameters``, ``threads`` (``None``: all cores) and ``tensorboard`` (a folder or
+    ``None``). Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
+    """
+    from crl_sb3.engine.dqn import DQNRunSpec, run_dqn  # the sb3 extra (torch)
+
+    prior = np.asarray(payload["prior"], dtype=np.int64)
+    specs = [
+        DQNRunSpec(
+            str(m),
+            seed=int(s),
+            prior=prior,
+            epochs=int(payload["epochs"]),
+            episodes_per_epoch=int(payload["episodes_per_epoch"]),
+            eval_episodes=int(payload["eval_episodes"]),
+            final_episodes=int(payload["final_episodes"]),
+            persona=str(payload.get("persona", "default")),
+        )
+        for m, s in payload["runs"]
+    ]
+    threads = payload.get("threads") or cpu_count()
+    result = run_dqn(specs, dict(payload.get("hyperparameters") or {}), n_threads=int(threads))
+    names = [f"{spec.method}_seed{spec.seed}" for spec in specs]
+    if payload.get("tensorboard"):
+        _tensorboard(result, [], [], Path(payload["tensorboard"]))
+    curves = exact_curves(result) if payload.get("exact", True) else None
+    final = exact_final(result, shares=True) if curves is not None else None
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for i, name in enumerate(names):
+        arrays = {
+            "evaluation": result.evaluation[i],
+            "final": result.final[i],
+            "steps": np.array(result.steps[i]),
+            "seconds": np.array(result.seconds / len(specs)),  # the shard's time, shared out
+            "greedy": result.greedy[i],
+            "losses": result.losses[i],
+        }
+        if curves is not None and final is not None:
+            arrays.update(
+                exact=curves.metrics[i],
+                occupancy=curves.occupancy[i],
+                final_exact=final.metrics[i],
+                final_occupancy=final.occupancy[i],
+                share_error=final.share_error[i],
+            )
+        out[name] = arrays
+    return out
+
+
 def dqn_exact_arrays(result: Any, payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """The exact evaluation of one DQN run: each epoch's greedy table (the network's argmax over the
     18 states), both modes, and the final policy with its return shares."""

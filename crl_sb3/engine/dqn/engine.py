@@ -16,10 +16,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import torch as th
 
-from crl_sb3.engine.dqn.lockstep import LockstepEnvs, endpoints
-from crl_sb3.engine.dqn.networks import StackedQNetworks
 from crl_sb3.engine.dqn.spec import DQNBatchResult, DQNHyperparameters, DQNRunSpec, validate_specs
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
@@ -46,7 +43,8 @@ def run_dqn(
     :raises ValueError: for an empty batch, invalid runs, batches that cannot step in lockstep
         (different epochs or evaluation sizes) and unsupported hyperparameters.
     """
-    import numba
+    import numba  # the engine extra
+    import torch as th  # the sb3 extra: imported when a batch runs, so that specs and configs load without it
 
     specs = list(specs)
     validate_specs(specs)
@@ -66,6 +64,9 @@ def run_dqn(
 
 
 def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: int) -> DQNBatchResult:
+    from crl_sb3.engine.dqn.lockstep import LockstepEnvs
+    from crl_sb3.engine.dqn.networks import StackedQNetworks
+
     started = time.perf_counter()
     n, epochs = len(specs), specs[0].epochs
     envs = LockstepEnvs.build(specs, hp)
@@ -78,7 +79,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: 
     loss_count = np.zeros((n, epochs))
     updates = np.zeros(n, dtype=np.int64)
     rows = np.arange(n)
-    table = None  # the online networks' Q of every state, with its graph: the next update's forward pass
+    table = None  # the online networks on every state, with the graph: the next update's forward pass
     greedy = net.greedy(N_ROBOT_ACTIONS)
     step = 0  # the lockstep counter: every active run has taken this many steps
     while envs.active.any():
@@ -103,7 +104,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: 
                 loss_sum[rows, epoch_now] += np.where(learners, losses, 0.0)
                 loss_count[rows, epoch_now] += learners
             updates += learners * hp.gradient_steps
-            table = net.q_table()
+            table = net.forward()
             greedy = net.greedy(N_ROBOT_ACTIONS, table)
         done_now = ended & ~cut
         final_greedy[done_now] = greedy[done_now]
@@ -137,5 +138,7 @@ def epoch_weights(specs: Sequence[DQNRunSpec]) -> np.ndarray:
     """``(runs, epochs, 2)``: the (w_RL, w_DAG) at the progress after each epoch (the evaluation's)."""
     epochs = specs[0].epochs
     progress = np.arange(1, epochs + 1) / epochs
+    from crl_sb3.engine.dqn.lockstep import endpoints
+
     ends = np.array([endpoints(s.resolved_schedule()) for s in specs])[:, None, :]
     return ends[:, :, 0:2] + progress[None, :, None] * (ends[:, :, 2:4] - ends[:, :, 0:2])

@@ -23,6 +23,10 @@ from torch import nn
 from torch.nn import functional as F  # noqa: N812  (torch's own spelling)
 
 
+def _pad(width: int, multiple: int = 8) -> int:
+    return -(-int(width) // multiple) * multiple
+
+
 class StackedQNetworks:
     """``n_runs`` MLP Q-networks with their target networks and one Adam over all of them.
 
@@ -56,23 +60,28 @@ class StackedQNetworks:
         self.sizes = [self.n_obs, *(int(h) for h in net_arch), self.n_actions]
         self.gamma = float(gamma)
         self.max_grad_norm = float(max_grad_norm)
-        self._shapes = list(zip(self.sizes[:-1], self.sizes[1:]))
+        self._true_shapes = list(zip(self.sizes[:-1], self.sizes[1:]))
+        # every layer's width padded to a multiple of 8 with units that stay zero: a batched
+        # product of odd widths (the 7 actions) rounds differently by the run's position in the
+        # stack, which would make a run's result depend on the batch it is in
+        padded = [self.n_obs, *(_pad(h) for h in self.sizes[1:])]
+        self._shapes = list(zip(padded[:-1], padded[1:]))
         sizes = [n for i, o in self._shapes for n in (i * o, o)]
         # every layer of every run in one tensor, layer-major so that each layer's (runs, ...)
         # block is contiguous: one Adam tensor, one zeroing, one target copy
-        self._flat = th.empty(self.n_runs * sum(sizes))
+        self._flat = th.zeros(self.n_runs * sum(sizes))
         self._flat_grad = th.zeros_like(self._flat)
-        self._target_flat = th.empty_like(self._flat)
+        self._target_flat = th.zeros_like(self._flat)
         self.params = self._views(self._flat)
         self.target_params = self._views(self._target_flat)
         grads = self._views(self._flat_grad)
         for i, seed in enumerate(seeds):
             g = th.Generator().manual_seed(int(seed))
-            for w, b in zip(self.params[0::2], self.params[1::2]):
-                bound = 1.0 / math.sqrt(w.shape[1])
+            for w, b, (fan_in, fan_out) in zip(self.params[0::2], self.params[1::2], self._true_shapes):
+                bound = 1.0 / math.sqrt(fan_in)
                 # nn.Linear draws its (out, in) weight, then its bias
-                w[i] = th.empty(w.shape[2], w.shape[1]).uniform_(-bound, bound, generator=g).T
-                b[i].uniform_(-bound, bound, generator=g)
+                w[i, :fan_in, :fan_out] = th.empty(fan_out, fan_in).uniform_(-bound, bound, generator=g).T
+                b[i, :fan_out].uniform_(-bound, bound, generator=g)
         self._target_flat.copy_(self._flat)
         for param, grad in zip(self.params, grads):
             param.requires_grad_(True)
@@ -102,13 +111,17 @@ class StackedQNetworks:
             h = th.baddbmm(b[:, None, :], F.relu(h), w)
         return h
 
-    def q_table(self, target: bool = False) -> th.Tensor:
-        """``(runs, n_obs, n_actions)``: Q of every observation (the online networks' with their
-        autograd graph; the targets' without)."""
-        if target:
-            with th.no_grad():
-                return self._all_states(*self._layers(self.target_params))
+    def forward(self) -> th.Tensor:
+        """The online networks on every observation, with the autograd graph: ``(runs, n_obs,
+        padded width)`` (the pad columns are zero). [`train_step`][] and [`greedy`][] take it, so
+        that one forward pass serves both."""
         return self._all_states(*self._layers(self.params))
+
+    def q_table(self, target: bool = False) -> th.Tensor:
+        """``(runs, n_obs, n_actions)``: Q of every observation, without a graph."""
+        with th.no_grad():
+            full = self._all_states(*self._layers(self.target_params if target else self.params))
+        return full[:, :, : self.n_actions]
 
     def q_values(self, obs: th.Tensor, target: bool = False) -> th.Tensor:
         """``(runs, batch, n_actions)`` Q-values of observation indices ``obs`` ``(runs, batch)``."""
@@ -116,10 +129,11 @@ class StackedQNetworks:
 
     def greedy(self, n_free: int, table: th.Tensor | None = None) -> np.ndarray:
         """``(runs, n_obs)``: each run's best action among ``0 .. n_free - 1`` in every observation
-        (from ``table``, a [`q_table`][] of the current weights, when given)."""
-        with th.no_grad():
-            q = self.q_table() if table is None else table.detach()
-            return q[:, :, :n_free].argmax(dim=2).numpy()
+        (from ``table``, a [`forward`][] of the current weights, when given)."""
+        if not 1 <= n_free <= self.n_actions:
+            raise ValueError(f"n_free must be in 1..{self.n_actions}, got {n_free}")
+        q = self.q_table() if table is None else table.detach()
+        return q[:, :, :n_free].argmax(dim=2).numpy()
 
     def train_step(
         self,
@@ -134,13 +148,25 @@ class StackedQNetworks:
         the target ``r + (1 - done) * gamma * max_a Q_target(s', a)``, the Huber loss, the gradient
         clipped to ``max_grad_norm`` per run, then Adam. Returns the runs' losses ``(runs,)``.
 
-        :param table: the [`q_table`][] of the current weights, if already computed (with its graph).
+        :param table: the [`forward`][] of the current weights, if already computed.
         """
+        want = (self.n_runs, obs.shape[-1])
+        for name, t in (
+            ("obs", obs),
+            ("actions", actions),
+            ("rewards", rewards),
+            ("next_obs", next_obs),
+            ("dones", dones),
+        ):
+            if tuple(t.shape) != want:
+                raise ValueError(
+                    f"minibatch {name} has shape {tuple(t.shape)}; every column needs (runs, batch) = {want}"
+                )
         with th.no_grad():
             next_q = self._target_max.gather(1, next_obs)
             target = rewards + (1 - dones) * self.gamma * next_q
-        q = self.q_table() if table is None else table
-        current = q.reshape(self.n_runs, -1).gather(1, obs * self.n_actions + actions)
+        q = self.forward() if table is None else table
+        current = q.reshape(self.n_runs, -1).gather(1, obs * q.shape[2] + actions)
         losses = F.smooth_l1_loss(current, target, reduction="none").mean(dim=1)
         self._flat_grad.zero_()
         losses.sum().backward()  # type: ignore[no-untyped-call]
@@ -167,7 +193,7 @@ class StackedQNetworks:
     def _refresh_target(self) -> None:
         # the target changes only in sync_target: its best value per observation is kept, not
         # recomputed for every minibatch
-        self._target_max = self.q_table(target=True).max(dim=2).values
+        self._target_max = self.q_table(target=True).max(dim=2).values  # over the real actions only
 
     # -- interop: one run's networks as torch modules -----------------------------------------
     def load_sequential(self, run: int, q_net: nn.Module, target: nn.Module | None = None) -> None:
@@ -183,13 +209,16 @@ class StackedQNetworks:
     def _copy_layers(self, run: int, module: nn.Module, params: list[th.Tensor]) -> None:
         layers = [m for m in module.modules() if isinstance(m, nn.Linear)]
         shapes = [(layer.in_features, layer.out_features) for layer in layers]
-        if shapes != self._shapes:
-            raise ValueError(f"layers {shapes} do not match the stack's {self._shapes}")
+        if shapes != self._true_shapes:
+            raise ValueError(f"layers {shapes} do not match the stack's {self._true_shapes}")
         for w, b, layer in zip(*self._layers(params), layers):
-            w[run] = layer.weight.detach().T
-            b[run] = layer.bias.detach()
+            w[run, : layer.in_features, : layer.out_features] = layer.weight.detach().T
+            b[run, : layer.out_features] = layer.bias.detach()
 
     def run_state(self, run: int, target: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
         """Run ``run``'s layers as ``(weight (out, in), bias)`` arrays, ``nn.Linear``'s layout."""
         ws, bs = self._layers([p.detach() for p in (self.target_params if target else self.params)])
-        return [(w[run].T.numpy().copy(), b[run].numpy().copy()) for w, b in zip(ws, bs)]
+        return [
+            (w[run, :fan_in, :fan_out].T.numpy().copy(), b[run, :fan_out].numpy().copy())
+            for w, b, (fan_in, fan_out) in zip(ws, bs, self._true_shapes)
+        ]

@@ -88,7 +88,10 @@ class DQNHyperparameters:
         policy_kwargs = dict(v["policy_kwargs"] or {})
         extra = sorted(set(policy_kwargs) - {"net_arch"})
         if extra:
-            raise ValueError(f"the batched DQN engine's networks take only policy_kwargs['net_arch'], got {extra}")
+            raise ValueError(
+                f"the batched DQN engine's networks take only policy_kwargs['net_arch'], got {extra} "
+                "(use --dqn-engine sb3)"
+            )
         arch = policy_kwargs.get("net_arch", [64, 64])
         if not isinstance(arch, (list, tuple)) or not all(_is_int(h, 1) for h in arch):
             raise ValueError(f"net_arch must be a list of positive layer sizes, got {arch!r}")

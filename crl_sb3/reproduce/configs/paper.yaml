@@ -39,12 +39,13 @@ statistics:
   final_epochs: 100
   verdict_seeds: [10]     # verdicts also at the paper's 10 seeds (the leading 10 of the 100)
 
-dqn:                      # CRLDQN at a budget for 2 cores (docs/reproduction.md)
+dqn:                      # the paper's full budget on the batched DQN engine (docs/reproduction.md)
   enabled: true
-  seeds: 5
-  epochs: 40
+  engine: batched         # all 40 runs in lockstep; `--dqn-engine sb3` runs CRLDQN through SB3 instead
+  seeds: 10               # the paper's
+  epochs: 1500
   episodes_per_epoch: 30
-  eval_episodes: 10
+  eval_episodes: 30       # the paper's Monte-Carlo evaluation per epoch and mode (the verdicts use the exact values)
   final_episodes: 100
   hyperparameters: {}     # overrides of crl_sb3.harness.DQN_DEFAULTS
 
