@@ -42,6 +42,7 @@ def test_the_defaults_are_the_harness_and_sb3_defaults():
         ({"train_freq": (1, "episode")}, "train_freq"),
         ({"policy_kwargs": {"net_arch": [64], "activation_fn": th.nn.Tanh}}, "activation_fn"),
         ({"policy_kwargs": {"net_arch": [64, 0]}}, "net_arch"),
+        ({"policy_kwargs": {"optimizer_kwargs": {"momentum": 0.9}}}, "momentum"),
         ({"tau": 0.0}, "tau"),
         ({"batch_size": 0}, "batch_size"),
         ({"gradient_steps": -2}, "gradient_steps"),
@@ -55,6 +56,10 @@ def test_unsupported_or_invalid_hyperparameters_are_named(overrides, named):
 def test_accepted_spellings_of_sb3_arguments():
     hp = DQNHyperparameters.from_kwargs({"train_freq": (2, "step"), "gradient_steps": -1, "exploration_fraction": 0.3})
     assert (hp.train_freq, hp.gradient_steps) == (2, 2)  # -1: as many gradient steps as env steps
+    adam = {"betas": [0.9, 0.99], "eps": 1e-5, "weight_decay": 0.0, "amsgrad": True}
+    hp = DQNHyperparameters.from_kwargs({"policy_kwargs": {"net_arch": [32], "optimizer_kwargs": adam}})
+    net = StackedQNetworks(1, 18, 7, hp.net_arch, [0], 1e-3, 0.95, 10.0, optimizer_kwargs=hp.optimizer_kwargs)
+    assert net.optimizer.defaults["betas"] == (0.9, 0.99) and net.optimizer.defaults["amsgrad"] is True
 
 
 def test_bad_batches_fail_before_any_work(prior):

@@ -71,8 +71,9 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: 
     n, epochs = len(specs), specs[0].epochs
     envs = LockstepEnvs.build(specs, hp)
     net = StackedQNetworks(
-        n, N_STATES, N_ACTIONS, hp.net_arch, envs.weight_seeds, hp.learning_rate, hp.gamma, hp.max_grad_norm, fused
-    )
+        n, N_STATES, N_ACTIONS, hp.net_arch, envs.weight_seeds, hp.learning_rate, hp.gamma, hp.max_grad_norm, fused,
+        hp.optimizer_kwargs,
+    )  # fmt: skip
     per_epoch = np.array([s.episodes_per_epoch for s in specs])
     final_greedy = np.zeros((n, N_STATES), dtype=np.int64)
     loss_sum = np.zeros((n, epochs))

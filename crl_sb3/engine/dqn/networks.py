@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -40,6 +41,7 @@ class StackedQNetworks:
     :param gamma: the discount of the TD target.
     :param max_grad_norm: the gradient-norm clip, per run.
     :param fused: use Adam's fused kernel (faster on CPU; rounding may differ in the last bits).
+    :param optimizer_kwargs: more ``torch.optim.Adam`` arguments (``betas``, ``eps``, ...).
     """
 
     def __init__(
@@ -53,6 +55,7 @@ class StackedQNetworks:
         gamma: float,
         max_grad_norm: float,
         fused: bool = True,
+        optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if len(seeds) != n_runs:
             raise ValueError(f"need one seed per run: {n_runs} runs, {len(seeds)} seeds")
@@ -87,7 +90,7 @@ class StackedQNetworks:
             param.requires_grad_(True)
             param.grad = grad  # backward accumulates into the flat gradient
         self._flat.grad = self._flat_grad
-        self.optimizer = th.optim.Adam([self._flat], lr=float(learning_rate), fused=fused)
+        self.optimizer = th.optim.Adam([self._flat], lr=float(learning_rate), fused=fused, **(optimizer_kwargs or {}))
         self._refresh_target()
 
     def _views(self, flat: th.Tensor) -> list[th.Tensor]:

@@ -30,6 +30,10 @@ SUPPORTED: dict[str, Any] = {
     "max_grad_norm": 10.0,
     "policy_kwargs": {"net_arch": [64, 64]},
 }
+#: ``policy_kwargs`` keys the engine implements (``normalize_images`` changes nothing on ``Discrete`` observations).
+POLICY_KWARGS: tuple[str, ...] = ("net_arch", "optimizer_kwargs", "normalize_images")
+#: ``optimizer_kwargs`` keys (SB3's DQN uses Adam).
+ADAM_KWARGS: tuple[str, ...] = ("betas", "eps", "weight_decay", "amsgrad")
 #: Arguments CRLDQN accepts and ignores (the router's random branch explores), so the engine does too.
 IGNORED: tuple[str, ...] = ("exploration_fraction", "exploration_initial_eps", "exploration_final_eps")
 #: Arguments accepted only at the value that means "the default behaviour".
@@ -63,6 +67,8 @@ class DQNHyperparameters:
     target_update_interval: int
     max_grad_norm: float
     net_arch: tuple[int, ...]
+    #: keyword arguments of ``torch.optim.Adam`` (SB3's ``policy_kwargs["optimizer_kwargs"]``)
+    optimizer_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_kwargs(cls, overrides: Mapping[str, Any] | None = None) -> DQNHyperparameters:
@@ -86,11 +92,17 @@ class DQNHyperparameters:
             )
         v = {**SUPPORTED, **{k: given[k] for k in SUPPORTED if k in given}}
         policy_kwargs = dict(v["policy_kwargs"] or {})
-        extra = sorted(set(policy_kwargs) - {"net_arch"})
+        extra = sorted(set(policy_kwargs) - set(POLICY_KWARGS))
         if extra:
             raise ValueError(
-                f"the batched DQN engine's networks take only policy_kwargs['net_arch'], got {extra} "
+                f"the batched DQN engine's networks take policy_kwargs {sorted(POLICY_KWARGS)}, got {extra} "
                 "(use --dqn-engine sb3)"
+            )
+        adam = dict(policy_kwargs.get("optimizer_kwargs") or {})
+        odd_adam = sorted(set(adam) - set(ADAM_KWARGS))
+        if odd_adam:
+            raise ValueError(
+                f"the batched DQN engine's Adam takes optimizer_kwargs {sorted(ADAM_KWARGS)}, got {odd_adam}"
             )
         arch = policy_kwargs.get("net_arch", [64, 64])
         if not isinstance(arch, (list, tuple)) or not all(_is_int(h, 1) for h in arch):
@@ -132,6 +144,7 @@ class DQNHyperparameters:
             int(v["target_update_interval"]),
             float(v["max_grad_norm"]),
             tuple(int(h) for h in arch),
+            {k: tuple(x) if k == "betas" else x for k, x in adam.items()},
         )
 
 
