@@ -94,6 +94,21 @@ class BatchResult:
         return self.evaluation[:, :, MODES.index(mode), METRICS.index(name)]
 
 
+def check_counts(
+    spec: Any,
+    where: str,
+    positive: Sequence[str] = ("epochs", "episodes_per_epoch", "n_triggers", "max_rounds"),
+    non_negative: Sequence[str] = ("eval_episodes", "final_episodes"),
+) -> None:
+    """The integer fields of a run spec (the tabular engine's or the DQN engine's), or a clear error."""
+    for names, minimum in ((positive, 1), (non_negative, 0)):
+        for name in names:
+            v = getattr(spec, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+                bound = "a positive integer" if minimum == 1 else "an integer >= 0"
+                raise ValueError(f"{where}: {name} must be {bound}, got {v!r}")
+
+
 def _validate(specs: Sequence[RunSpec]) -> None:
     if len(specs) == 0:
         raise ValueError("no runs given")
@@ -102,14 +117,7 @@ def _validate(specs: Sequence[RunSpec]) -> None:
         if not isinstance(spec, RunSpec):
             raise TypeError(f"run {i}: expected a RunSpec, got {type(spec).__name__}")
         schedule = spec.resolved_schedule()  # raises on an unknown method
-        for name in ("epochs", "episodes_per_epoch", "n_triggers", "max_rounds"):
-            v = getattr(spec, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"{where}: {name} must be a positive integer, got {v!r}")
-        for name in ("eval_episodes", "final_episodes"):
-            v = getattr(spec, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise ValueError(f"{where}: {name} must be an integer >= 0, got {v!r}")
+        check_counts(spec, where)
         if not (0 < spec.learning_rate <= 1) or not math.isfinite(spec.learning_rate):
             raise ValueError(f"{where}: learning_rate must be in (0, 1], got {spec.learning_rate!r}")
         if not (0 <= spec.gamma <= 1):

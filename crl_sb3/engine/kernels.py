@@ -112,6 +112,65 @@ def _greedy(q: np.ndarray, s: int) -> int:
     return best
 
 
+@njit(cache=True, inline="always")
+def route_unforced(prior_s, w_rl, w_dag, rng):
+    """The router's action for an unforced step: -1 for the learner's own, else the action.
+
+    One coin: below ``w_rl`` the learner; below ``w_rl + w_dag`` the prior's suggestion (the
+    learner's where the prior is silent, -1); otherwise a uniform robot action. The random action
+    is drawn at every unforced step, so a seed's sequence does not depend on the branch taken.
+    """
+    coin = _uniform(rng)
+    rand_a = np.int64(_next(rng) % np.uint64(N_ROBOT))  # np.int64: int64 | uint64 would unify to float
+    if coin < w_rl:
+        return -1
+    if coin < w_rl + w_dag:
+        return prior_s if prior_s >= 0 else -1
+    return rand_a
+
+
+@njit(cache=True, inline="always")
+def session_step(
+    cum, choice_cum, reward, is_neg, is_conf, events, s, a, rnd, triggers, neg, conf, max_rounds, n_triggers, rng
+):
+    """One step of ``ReminiscenceTherapyEnv.step`` from ``s`` with action ``a``.
+
+    Returns ``(s1, r, done, early_stop, rnd, triggers, neg, conf)``: the reached state, the reward
+    (eq. 1-4 with the trigger, stop and goal terms), whether the session ended and by a stop, and
+    the round, trigger and streak counters after the step.
+    """
+    u = _uniform(rng)
+    new_trigger = False
+    early_stop = False
+    all_used = False
+    if a != GIVE_CHOICE:
+        s1 = _sample(cum[s, a], u)
+    else:
+        outcome = _sample(choice_cum[s], u)
+        s1 = s
+        if outcome == 0:
+            early_stop = True
+        elif outcome == 1:
+            if triggers < n_triggers:
+                triggers += 1
+                s1 = START
+                new_trigger = True
+            else:
+                all_used = True
+    rnd += 1
+    neg, conf = rule_next_streaks(neg, conf, a, s1, is_neg, is_conf)
+    at_cap = rnd >= max_rounds and not early_stop
+    goal = all_used or at_cap
+    r = reward[s1, a]
+    if new_trigger:
+        r += events[0]
+    if early_stop:
+        r += events[1]
+    if goal:
+        r += events[2]
+    return s1, r, early_stop or goal, early_stop, rnd, triggers, neg, conf
+
+
 @njit(cache=True)
 def _run_episode(
     q,
@@ -138,7 +197,6 @@ def _run_episode(
 ):
     """One session. ``mode``: 0 rl-only (greedy + rule), 1 routed. Writes return, length,
     overrides, stopped into ``out[0:4]``."""
-    delta, lambda_stop, lambda_goal = events[0], events[1], events[2]
     s = START
     rnd = 0
     triggers = 1
@@ -155,46 +213,26 @@ def _run_episode(
         elif mode == 0:
             a = _greedy(q, s)
         else:
-            coin = _uniform(rng)
-            rand_a = np.int64(_next(rng) % np.uint64(N_ROBOT))  # np.int64: int64 | uint64 would unify to float
-            if coin < w_rl:
+            a = route_unforced(prior[s], w_rl, w_dag, rng)
+            if a < 0:
                 a = _greedy(q, s)
-            elif coin < w_rl + w_dag and prior[s] >= 0:
-                a = prior[s]
-            elif coin < w_rl + w_dag:
-                a = _greedy(q, s)
-            else:
-                a = rand_a
-        u = _uniform(rng)
-        new_trigger = False
-        early_stop = False
-        all_used = False
-        if a != GIVE_CHOICE:
-            s1 = _sample(cum[s, a], u)
-        else:
-            outcome = _sample(choice_cum[s], u)
-            s1 = s
-            if outcome == 0:
-                early_stop = True
-            elif outcome == 1:
-                if triggers < n_triggers:
-                    triggers += 1
-                    s1 = START
-                    new_trigger = True
-                else:
-                    all_used = True
-        rnd += 1
-        neg, conf = rule_next_streaks(neg, conf, a, s1, is_neg, is_conf)
-        at_cap = rnd >= max_rounds and not early_stop
-        goal = all_used or at_cap
-        r = reward[s1, a]
-        if new_trigger:
-            r += delta
-        if early_stop:
-            r += lambda_stop
-        if goal:
-            r += lambda_goal
-        done = early_stop or goal
+        s1, r, done, early_stop, rnd, triggers, neg, conf = session_step(
+            cum,
+            choice_cum,
+            reward,
+            is_neg,
+            is_conf,
+            events,
+            s,
+            a,
+            rnd,
+            triggers,
+            neg,
+            conf,
+            max_rounds,
+            n_triggers,
+            rng,
+        )
         if learn:
             fires_next = rule_fires(neg, conf, k_neg, k_conf)
             td_update(q, s, a, r, s1, done, fires_next, alpha, gamma, forced_bootstrap)

@@ -297,3 +297,21 @@ def test_verdict_seeds_beyond_the_runs_and_ensemble_personas():
     doc = quick_doc()
     doc["persona"] = "fit-03"  # an ensemble fit is a persona a reproduce config may use
     assert parse_config(doc).persona == "fit-03"
+
+
+def test_the_dqn_engine_is_a_config_choice_and_the_batched_one_takes_every_config_hyperparameter():
+    doc = copy.deepcopy(quick_doc())
+    doc["dqn"]["hyperparameters"] = {
+        "learning_starts": 100,
+        "policy_kwargs": {"net_arch": [32], "normalize_images": True},
+    }
+    assert parse_config(doc).dqn.engine == "batched"  # what it implements passes
+    doc["dqn"]["hyperparameters"] = {"gradient_steps": -1, "train_freq": 3}
+    assert parse_config(doc).dqn.engine == "batched"
+    cfg = parse_config(doc)
+    other = cfg.with_dqn_engine("sb3")
+    assert other.dqn.engine == "sb3"
+    changed = {k for k, v in cfg.unit_fingerprints().items() if other.unit_fingerprints()[k] != v}
+    assert changed == {"dqn"}  # only the DQN runs depend on the engine
+    with pytest.raises(ConfigError, match="engine"):
+        parse_config({**doc, "dqn": {**doc["dqn"], "engine": "jax"}})

@@ -214,3 +214,24 @@ def test_a_damaged_or_stale_unit_is_recomputed(tmp_path, tiny_config):
     assert main(["reproduce", "--config", str(tiny_config), "--out", str(out), "--quiet"]) == 0
     with np.load(unit) as data:
         assert not np.array_equal(data["evaluation"], before)
+
+
+@pytest.mark.slow  # two pipeline runs of the tiny config (CI runs it: make test)
+def test_dqn_engine_switch_recomputes_the_dqn_runs_through_sb3(tmp_path, tiny_config):
+    import yaml
+
+    out = tmp_path / "out"
+    assert main(["reproduce", "--config", str(tiny_config), "--out", str(out), "--quiet"]) == 0
+    units = sorted((out / "runs" / "dqn").glob("*.npz"))
+    assert len(units) == 4
+    for unit in units:
+        with np.load(unit) as data:
+            assert "losses" in data.files and data["greedy"].shape == (2, 18)  # the batched engine's
+    assert yaml.safe_load((out / "config.yaml").read_text())["dqn"]["engine"] == "batched"
+    tabular = {p.name: p.stat().st_mtime_ns for p in (out / "runs" / "tabular").glob("*.npz")}
+    assert main(["reproduce", "--config", str(tiny_config), "--out", str(out), "--quiet", "--dqn-engine", "sb3"]) == 0
+    for unit in units:
+        with np.load(unit) as data:
+            assert "losses" not in data.files and data["exact"].shape == (2, 2, 7)  # CRLDQN's, recomputed
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs" / "tabular").glob("*.npz")} == tabular  # kept
+    assert yaml.safe_load((out / "config.yaml").read_text())["dqn"]["engine"] == "sb3"

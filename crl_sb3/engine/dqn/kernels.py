@@ -1,12 +1,12 @@
 """Numba kernels of the batched DQN engine: every run's env, rule, router and replay buffer.
 
-``collect`` advances all runs of a batch by one rollout (``train_freq`` steps) in lockstep: the
-session step is the tabular engine's (``crl_sb3.engine.kernels``: the same SplitMix64 streams,
-the same rule twin, the same sampling of the patient's answer), the action is routed as
-``Router.route`` routes it (safety first, then RL / DAG / random by one coin), and the executed
-action is the stored one. The learner's greedy action per state comes in as a table: a Q-network
-on ``Discrete(18)`` observations only has 18 inputs, so its argmax is recomputed once per
-gradient step instead of once per env step.
+``collect`` advances all runs of a batch by one rollout (``train_freq`` steps) in lockstep with
+the tabular engine's own kernels (``crl_sb3.engine.kernels``): ``session_step`` (the env's step,
+the rule twin's streaks, the SplitMix64 streams) and ``route_unforced`` (``Router.route``: safety
+first, then RL / DAG / random by one coin); the executed action is the stored one. The
+learner's greedy action per state comes in as a table: a Q-network on ``Discrete(18)``
+observations only has 18 inputs, so its argmax is recomputed once per gradient step instead of
+once per env step.
 """
 
 from __future__ import annotations
@@ -14,11 +14,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from crl_sb3.engine.kernels import _evaluate, _next, _sample, _uniform, rule_fires, rule_next_streaks
-from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, START_STATE
+from crl_sb3.engine.kernels import _evaluate, _uniform, route_unforced, rule_fires, session_step
+from crl_sb3.envs.spaces import GIVE_CHOICE, START_STATE
 
 START = START_STATE
-N_ROBOT = N_ROBOT_ACTIONS
 #: columns of the per-run state ``st``
 S_STATE, S_ROUND, S_TRIGGERS, S_NEG, S_CONF, S_EPISODES, S_STEPS, S_ACTIVE, S_POS, S_FULL = range(10)
 N_STATE_COLUMNS = 10
@@ -67,7 +66,6 @@ def collect(
         max_rounds, n_triggers = ints[i, I_MAX_ROUNDS], ints[i, I_TRIGGERS]
         total = ints[i, I_TOTAL]
         size = ints[i, I_BUFFER]
-        delta, lambda_stop, lambda_goal = events[p, 0], events[p, 1], events[p, 2]
         r_state = rng[i]
         for _ in range(n_steps):
             s = st[i, S_STATE]
@@ -79,45 +77,15 @@ def collect(
             if rule_fires(neg, conf, k_neg, k_conf):
                 a = GIVE_CHOICE
             else:
-                coin = _uniform(r_state)
-                rand_a = np.int64(_next(r_state) % np.uint64(N_ROBOT))
-                if coin < w_rl:
+                a = route_unforced(priors[i, s], w_rl, w_dag, r_state)
+                if a < 0:
                     a = greedy[i, s]
-                elif coin < w_rl + w_dag and priors[i, s] >= 0:
-                    a = priors[i, s]
-                elif coin < w_rl + w_dag:
-                    a = greedy[i, s]
-                else:
-                    a = rand_a
-            u = _uniform(r_state)
-            new_trigger = False
-            early_stop = False
-            all_used = False
-            if a != GIVE_CHOICE:
-                s1 = _sample(cum[p, s, a], u)
-            else:
-                outcome = _sample(choice_cum[p, s], u)
-                s1 = s
-                if outcome == 0:
-                    early_stop = True
-                elif outcome == 1:
-                    if st[i, S_TRIGGERS] < n_triggers:
-                        st[i, S_TRIGGERS] += 1
-                        s1 = START
-                        new_trigger = True
-                    else:
-                        all_used = True
-            st[i, S_ROUND] += 1
-            neg, conf = rule_next_streaks(neg, conf, a, s1, is_neg, is_conf)
-            at_cap = st[i, S_ROUND] >= max_rounds and not early_stop
-            done = early_stop or all_used or at_cap
-            r = reward[p, s1, a]
-            if new_trigger:
-                r += delta
-            if early_stop:
-                r += lambda_stop
-            if all_used or at_cap:
-                r += lambda_goal
+            s1, r, done, _, rnd, triggers, neg, conf = session_step(
+                cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], s, a,
+                st[i, S_ROUND], st[i, S_TRIGGERS], neg, conf, max_rounds, n_triggers, r_state,
+            )  # fmt: skip
+            st[i, S_ROUND] = rnd
+            st[i, S_TRIGGERS] = triggers
             pos = st[i, S_POS]
             buf_obs[i, pos] = s
             buf_act[i, pos] = a

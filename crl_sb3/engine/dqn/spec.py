@@ -12,6 +12,7 @@ import numpy as np
 from crl_sb3.common.methods import DQN_DEFAULTS, get_method
 from crl_sb3.common.prior import Prior, prior_actions, require_prior
 from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.engine.engine import check_counts
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
@@ -203,12 +204,7 @@ def validate_specs(specs: Sequence[Any]) -> None:
             raise TypeError(f"run {i}: expected a DQNRunSpec, got {type(spec).__name__}")
         where = f"run {i} ({spec.method}, seed {spec.seed})"
         schedule = spec.resolved_schedule()  # raises on an unknown method
-        for name in ("epochs", "episodes_per_epoch", "n_triggers", "max_rounds"):
-            if not _is_int(getattr(spec, name), 1):
-                raise ValueError(f"{where}: {name} must be a positive integer, got {getattr(spec, name)!r}")
-        for name in ("eval_episodes", "final_episodes", "seed"):
-            if not _is_int(getattr(spec, name), 0):
-                raise ValueError(f"{where}: {name} must be an integer >= 0, got {getattr(spec, name)!r}")
+        check_counts(spec, where, non_negative=("eval_episodes", "final_episodes", "seed"))
         require_prior(schedule, spec.prior, where)
         if spec.prior is not None:
             prior_actions(spec.prior)  # a table the kernels can read (validated)
