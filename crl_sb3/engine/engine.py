@@ -23,7 +23,7 @@ from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, N_STATES
+from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,33 @@ def check_counts(
                 raise ValueError(f"{where}: {name} must be {bound}, got {v!r}")
 
 
+ModelArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def compile_models(specs: Sequence[Any]) -> tuple[dict[tuple[str, RewardConfig], int], ModelArrays]:
+    """One compiled session model per distinct (persona, reward) of ``specs``: the index of each and
+    the kernels' arrays ``cum (models, 18, 6, 18)``, ``choice_cum (models, 18, 3)``, ``reward
+    (models, 18, 7)`` and ``events (models, 3)`` (delta, lambda_stop, lambda_goal)."""
+    models: dict[tuple[str, RewardConfig], int] = {}
+    for s in specs:
+        models.setdefault((s.persona, s.reward or RewardConfig()), len(models))
+    cum = np.zeros((len(models), N_STATES, N_ROBOT_ACTIONS, N_STATES))
+    choice_cum = np.zeros((len(models), N_STATES, 3))
+    reward = np.zeros((len(models), N_STATES, N_ACTIONS))
+    events = np.zeros((len(models), 3))
+    for (persona, rc), k in models.items():
+        cum[k], choice_cum[k] = make_patient(persona).cumulative_tables()
+        reward[k] = rc.state_table()
+        events[k] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
+    return models, (cum, choice_cum, reward, events)
+
+
+def prior_tables(specs: Sequence[Any]) -> np.ndarray:
+    """``(runs, 18)``: each run's prior action per state (-1: no suggestion, in every state without a prior)."""
+    no_prior = np.full(N_STATES, -1, dtype=np.int64)
+    return np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
+
+
 def _validate(specs: Sequence[RunSpec]) -> None:
     if len(specs) == 0:
         raise ValueError("no runs given")
@@ -144,21 +171,9 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     if len(epochs) != 1:
         raise ValueError(f"all runs of a batch need the same number of epochs, got {sorted(epochs)}")
     n_epochs = epochs.pop()
-    # one compiled model per distinct (persona, reward)
-    models: dict[tuple[str, RewardConfig], int] = {}
-    for s in specs:
-        models.setdefault((s.persona, s.reward or RewardConfig()), len(models))
-    cum = np.zeros((len(models), N_STATES, 6, N_STATES))
-    choice_cum = np.zeros((len(models), N_STATES, 3))
-    reward = np.zeros((len(models), N_STATES, N_ACTIONS))
-    events = np.zeros((len(models), 3))
-    for (persona, rc), k in models.items():
-        cum[k], choice_cum[k] = make_patient(persona).cumulative_tables()
-        reward[k] = rc.state_table()
-        events[k] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
+    models, (cum, choice_cum, reward, events) = compile_models(specs)
     n = len(specs)
-    no_prior = np.full(N_STATES, -1, dtype=np.int64)  # -1: no suggestion in any state
-    priors = np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
+    priors = prior_tables(specs)
     schedules = np.array(
         [[sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end] for sc in (s.resolved_schedule() for s in specs)],
         dtype=float,

@@ -12,14 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch as th
 
-from crl_sb3.common.prior import prior_actions
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.engine.dqn import kernels as k
 from crl_sb3.engine.dqn.spec import DQNHyperparameters, DQNRunSpec
-from crl_sb3.envs.patient import make_patient
+from crl_sb3.engine.engine import compile_models, prior_tables
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import IS_CONFUSED, IS_NEG
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE
+from crl_sb3.envs.spaces import N_STATES, START_STATE
 
 #: The replay buffer's columns, in ``ReplayBatch`` order.
 BUFFER_FIELDS: tuple[str, ...] = ("observations", "actions", "rewards", "next_observations", "dones")
@@ -64,19 +63,8 @@ class LockstepEnvs:
     def build(cls, specs: list[DQNRunSpec], hp: DQNHyperparameters) -> LockstepEnvs:
         """The batch of ``specs`` (validated) with ``hp``'s buffer and minibatch sizes."""
         n = len(specs)
-        models: dict[tuple[str, RewardConfig], int] = {}
-        for s in specs:
-            models.setdefault((s.persona, s.reward or RewardConfig()), len(models))
-        cum = np.zeros((len(models), N_STATES, N_ROBOT_ACTIONS, N_STATES))
-        choice_cum = np.zeros((len(models), N_STATES, 3))
-        reward = np.zeros((len(models), N_STATES, N_ACTIONS))
-        events = np.zeros((len(models), 3))
-        for (persona, rc), i in models.items():
-            cum[i], choice_cum[i] = make_patient(persona).cumulative_tables()
-            reward[i] = rc.state_table()
-            events[i] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
-        no_prior = np.full(N_STATES, -1, dtype=np.int64)
-        priors = np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
+        models, (cum, choice_cum, reward, events) = compile_models(specs)
+        priors = prior_tables(specs)
         schedules = np.array(
             [
                 [sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end]
