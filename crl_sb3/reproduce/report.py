@@ -209,7 +209,15 @@ def write_report(
         )
     if cfg.dqn is not None and cfg.dqn.enabled:
         d = cfg.dqn
-        lines.append(f"DQN track: {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes with CRLDQN.")
+        how = (
+            "on the batched DQN engine (all runs in lockstep; SB3's DQN update and schedule)"
+            if d.engine == "batched"
+            else "with CRLDQN through SB3"
+        )
+        lines.append(
+            f"DQN track: {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes {how}, "
+            f"each epoch's greedy network valued exactly."
+        )
     lines += [
         f"Optimal expected return of the patient (exact dynamic programming): **{analysis.optimal_value:.1f}**.",
         "Aggregates are interquartile means over seeds with 95% stratified-bootstrap intervals; "
