@@ -26,8 +26,9 @@ from crl_sb3.engine.dqn import DQNRunSpec, run_dqn
 from crl_sb3.harness import oracle_prior
 
 METHODS = ("rl", "dag", "crl_static", "crl_dynamic")
-#: env steps of one run of the paper's protocol (1,500 epochs x 30 episodes; measured in the paper run)
-PAPER_STEPS_PER_RUN = 1_700_000
+#: env steps of one run of the paper's protocol (1,500 epochs x 30 episodes): the mean of the
+#: paper run's 40 DQN runs (1.81-2.02 million, docs/reproduction.md)
+PAPER_STEPS_PER_RUN = 1_904_000
 
 
 def sb3_rate(epochs: int, prior: np.ndarray) -> float:

@@ -54,7 +54,7 @@ NEUTRAL: dict[str, Any] = {
 class DQNHyperparameters:
     """The batch's DQN settings (shared: the runs step and update in lockstep).
 
-    Built from SB3 ``DQN`` keyword arguments by [`from_kwargs`][crl_sb3.engine.dqn.DQNHyperparameters.from_kwargs].
+    Built from SB3 ``DQN`` keyword arguments by [`from_kwargs`][crl_sb3.engine.dqn.spec.DQNHyperparameters.from_kwargs].
     """
 
     learning_rate: float
