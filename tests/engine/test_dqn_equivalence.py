@@ -7,6 +7,7 @@ is compared with Welch's t-test, 20 tests at a family-wise 1% (Bonferroni). A le
 1e-4 instead of 1e-3 must be detected by the same tests.
 """
 
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -61,7 +62,8 @@ def _p_values(a, b):
 @pytest.mark.slow
 def test_batched_and_sb3_dqn_agree_and_a_perturbed_learning_rate_is_detected():
     prior = prior_actions(oracle_prior("default"))
-    with ProcessPoolExecutor(2) as pool:
+    # spawn: a forked child of a process that already runs torch's OpenMP threads aborts
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         reference = np.stack(list(pool.map(_sb3_run, [(m, 1000 + s, prior) for m in METHODS for s in range(SEEDS)])))
     same = _p_values(reference, _batched(prior, 1e-3))
     assert min(same.values()) >= ALPHA, same
