@@ -142,7 +142,7 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     result = run(specs, n_threads=payload.get("threads"))
     shape = (len(methods), len(seeds))
     if payload.get("tensorboard"):
-        _tensorboard(result, methods, seeds, Path(payload["tensorboard"]))
+        _tensorboard(result, Path(payload["tensorboard"]))
     out = {
         "evaluation": result.evaluation.reshape(shape + result.evaluation.shape[1:]),
         "final": result.final.reshape(shape + result.final.shape[1:]),
@@ -176,7 +176,8 @@ def exact_arrays(result: Any, shape: tuple[int, int], share_seeds: int | None = 
     }
 
 
-def _tensorboard(result: Any, methods: list[str], seeds: list[int], root: Path) -> None:
+def _tensorboard(result: Any, root: Path) -> None:
+    """Each run of a tabular or a batched DQN result as ``<method>_seed<seed>`` under ``root``."""
     for i, spec in enumerate(result.specs):
         name = f"{spec.method}_seed{spec.seed}"
         shutil.rmtree(root / name, ignore_errors=True)  # a resumed unit rewrites its curves, not appends
@@ -252,7 +253,7 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
     result = run_dqn(specs, dict(payload.get("hyperparameters") or {}), n_threads=int(threads))
     names = [f"{spec.method}_seed{spec.seed}" for spec in specs]
     if payload.get("tensorboard"):
-        _tensorboard(result, [], [], Path(payload["tensorboard"]))
+        _tensorboard(result, Path(payload["tensorboard"]))
     curves = exact_curves(result) if payload.get("exact", True) else None
     final = exact_final(result, shares=True) if curves is not None else None
     out: dict[str, dict[str, np.ndarray]] = {}
