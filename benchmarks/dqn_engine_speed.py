@@ -16,6 +16,7 @@ episodes) at the measured rate.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -63,10 +64,15 @@ def _shard(args: tuple[int, int, int, np.ndarray]) -> tuple[int, float]:
     return int(result.steps.sum()), time.perf_counter() - start
 
 
+def _warm(prior: np.ndarray) -> None:
+    run_dqn(specs(1, 1, prior))  # each worker loads the compiled kernels before the clock starts
+
+
 def two_process_rate(n: int, epochs: int, prior: np.ndarray) -> float:
-    with ProcessPoolExecutor(2) as pool:
-        pool.submit(_shard, (1, 1, 0, prior)).result()  # warm both workers' compiled kernels
-        pool.submit(_shard, (1, 1, 0, prior)).result()
+    # spawned: a forked child of a process whose numba kernels started OpenMP threads aborts
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(2, mp_context=context, initializer=_warm, initargs=(prior,)) as pool:
+        list(pool.map(_shard, [(1, 1, 0, prior)] * 2))  # both workers started and warm
         start = time.perf_counter()
         shards = list(pool.map(_shard, [(n // 2, epochs, 0, prior), (n - n // 2, epochs, n // 2, prior)]))
         wall = time.perf_counter() - start
@@ -91,6 +97,10 @@ def main() -> None:
                 )
             )
     rows.append(("40 runs, 2 processes x 1 thread", 40, two_process_rate(40, args.epochs, prior)))
+    torch_adam = run_dqn(specs(20, args.epochs, prior), n_threads=1, adam="fused")
+    rows.append(
+        ("20 runs, 1 thread, torch's fused Adam", 20, float(torch_adam.steps.sum()) / torch_adam.info["train_seconds"])
+    )
     after = sb3_rate(args.epochs, prior)
     sb3 = (before + after) / 2
     print(f"SB3 CRLDQN, one run: {sb3:,.0f} env steps/s (before {before:,.0f}, after {after:,.0f})")

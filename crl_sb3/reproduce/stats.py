@@ -170,33 +170,20 @@ def _resampled_iqm(scores: np.ndarray) -> Callable[[np.ndarray, int], np.ndarray
     """
     n, tasks = scores.shape
     cut = int(_IQM_CUT * n)  # as scipy's trim_mean
-    kept = n - 2 * cut
     order = np.argsort(scores, axis=0, kind="stable")  # order[j]: each task's seed with the j-th smallest score
     has_inf = bool(np.isposinf(scores).any())
     ranked = np.take_along_axis(scores, order, axis=0)
     # (seeds, tasks, 1), the stand-in for +inf: a weight of 0 times it is 0, and the sums stay finite
     ranked = np.where(np.isposinf(ranked), _INF_STANDIN, ranked)[:, :, None]
-    count_type = np.int8 if n < 2**7 else np.int16 if n < 2**15 else np.int32
+    order_rows = np.ascontiguousarray(order.T)  # (tasks, seeds): each task's walk is contiguous
+    ranked_rows = np.ascontiguousarray(ranked[:, :, 0].T)
 
     def statistic(indices: np.ndarray, axis: int) -> np.ndarray:
-        indices = np.moveaxis(indices, axis, -1)  # (batch, n): the seeds of each resample
-        batch = indices.shape[0]
-        # counts[s, r]: copies of seed s in resample r
-        flat = (indices * batch + np.arange(batch)[:, None]).ravel()
-        counts = np.bincount(flat, minlength=n * batch).reshape(n, batch).astype(count_type)
-        below = np.zeros((tasks, batch), count_type)  # copies of the j smallest seeds, per task and resample
-        lower = np.full((tasks, batch), cut, count_type)  # the same, clipped to [cut, n - cut]
-        upper = np.empty_like(lower)
-        total = np.zeros((tasks, batch))
-        term = np.empty_like(total)
-        for j in range(n):
-            below += counts[order[j]]
-            np.clip(below, cut, n - cut, out=upper)
-            np.subtract(upper, lower, out=lower)  # kept copies of the j-th smallest value
-            np.multiply(lower, ranked[j], out=term)
-            total += term
-            lower, upper = upper, lower
-        total /= kept
+        from crl_sb3.reproduce.iqm_kernels import resampled_iqm  # numba (the engine extra)
+
+        indices = np.ascontiguousarray(np.moveaxis(indices, axis, -1), dtype=np.int64)  # (batch, n)
+        total = np.empty((tasks, indices.shape[0]))
+        resampled_iqm(indices, order_rows, ranked_rows, cut, total)
         if has_inf:  # the finite IQMs stay below _INF_LIMIT (see _check_inf_range), any with a stand-in above
             total[total > _INF_LIMIT] = _INF_STANDIN
         return total

@@ -12,7 +12,7 @@ from crl_sb3.common.methods import DQN_DEFAULTS
 from crl_sb3.common.prior import prior_actions
 from crl_sb3.engine.dqn import DQNHyperparameters, DQNRunSpec, run_dqn
 from crl_sb3.engine.dqn.lockstep import LockstepEnvs
-from crl_sb3.engine.dqn.networks import StackedQNetworks
+from crl_sb3.engine.dqn.networks import ADAM_IMPLEMENTATIONS, StackedQNetworks
 from crl_sb3.engine.exact import ExactEvaluator, exact_curves, exact_final, policy_series
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
@@ -59,7 +59,7 @@ def test_accepted_spellings_of_sb3_arguments():
     adam = {"betas": [0.9, 0.99], "eps": 1e-5, "weight_decay": 0.0, "amsgrad": True}
     hp = DQNHyperparameters.from_kwargs({"policy_kwargs": {"net_arch": [32], "optimizer_kwargs": adam}})
     net = StackedQNetworks(1, 18, 7, hp.net_arch, [0], 1e-3, 0.95, 10.0, optimizer_kwargs=hp.optimizer_kwargs)
-    assert net.optimizer.defaults["betas"] == (0.9, 0.99) and net.optimizer.defaults["amsgrad"] is True
+    assert net.adam_kwargs["betas"] == (0.9, 0.99) and net.adam_kwargs["amsgrad"] is True
 
 
 def test_bad_batches_fail_before_any_work(prior):
@@ -105,15 +105,15 @@ def _sb3_with_buffer(n):
     return model, data
 
 
-@pytest.mark.parametrize("fused", [False, True])
-def test_a_run_takes_sb3s_gradient_steps_exactly(fused):
+@pytest.mark.parametrize("adam", ADAM_IMPLEMENTATIONS)
+def test_a_run_takes_sb3s_gradient_steps_exactly(adam):
     """Fed SB3's minibatch indices and initial weights, the engine's update is SB3's DQN.train."""
     from stable_baselines3.common.utils import polyak_update
 
     th.set_num_threads(1)
     n = 3000
     model, d = _sb3_with_buffer(n)
-    net = StackedQNetworks(1, 18, 7, [64, 64], [0], 1e-3, DQN_DEFAULTS["gamma"], 10.0, fused=fused)
+    net = StackedQNetworks(1, 18, 7, [64, 64], [0], 1e-3, DQN_DEFAULTS["gamma"], 10.0, adam=adam)
     net.load_sequential(0, model.q_net.q_net, model.q_net_target.q_net)
     start = [w.copy() for w, _ in net.run_state(0)]
     np.random.seed(5)  # noqa: NPY002  (SB3's ReplayBuffer samples from the legacy global generator)
@@ -136,6 +136,70 @@ def test_a_run_takes_sb3s_gradient_steps_exactly(fused):
     targets = [m for m in model.q_net_target.q_net if isinstance(m, th.nn.Linear)]
     for (w, _), layer in zip(net.run_state(0, target=True), targets):
         np.testing.assert_allclose(w, layer.weight.detach().numpy(), atol=1e-5)
+
+
+@pytest.mark.parametrize(("net_arch", "max_grad_norm"), [([16, 20, 8], 1e3), ([16, 20, 8], 0.05), ([5], 0.05)])
+def test_the_written_out_gradient_is_autograds(net_arch, max_grad_norm):
+    """The kernels' backward pass, per run, against torch autograd on the same networks: SB3's
+    loss (smooth L1 on the TD target), then clip_grad_norm_ -- odd widths, deeper nets, clip on and off."""
+    from torch.nn import functional as F  # noqa: N812
+
+    runs, batch = 3, 37
+    net = StackedQNetworks(runs, 18, 7, net_arch, [11, 12, 13], 1e-3, 0.9, max_grad_norm)
+    g = np.random.default_rng(0)
+    obs, act, nxt = (th.from_numpy(g.integers(0, hi, (runs, batch))) for hi in (18, 7, 18))
+    rew = th.from_numpy(g.normal(0, 3, (runs, batch)).astype(np.float32))
+    done = th.from_numpy((g.random((runs, batch)) < 0.2).astype(np.float32))
+    sequentials = []
+    for run in range(runs):
+        layers: list[th.nn.Module] = []
+        for w, b in net.run_state(run):
+            linear = th.nn.Linear(w.shape[1], w.shape[0])
+            linear.weight.data, linear.bias.data = th.from_numpy(w), th.from_numpy(b)
+            layers += [linear, th.nn.ReLU()]
+        sequentials.append(th.nn.Sequential(*layers[:-1]))
+    target_max = net.q_table(target=True).max(dim=2).values
+    losses = net.train_step(obs, act, rew, nxt, done)
+    grads = net._views(net._flat_grad)
+    for run, q_net in enumerate(sequentials):
+        q = q_net(F.one_hot(obs[run], 18).float()).gather(1, act[run][:, None])[:, 0]
+        target = rew[run] + (1 - done[run]) * 0.9 * target_max[run, nxt[run]]
+        loss = F.smooth_l1_loss(q, target)
+        loss.backward()
+        norm = th.nn.utils.clip_grad_norm_(q_net.parameters(), max_grad_norm)
+        assert (norm > max_grad_norm) == (max_grad_norm < 1.0)  # the clip is exercised where meant
+        assert float(losses[run]) == pytest.approx(float(loss.detach()), rel=1e-5)
+        linears = [m for m in q_net if isinstance(m, th.nn.Linear)]
+        for layer, gw, gb in zip(linears, grads[0::2], grads[1::2]):
+            fan_out, fan_in = layer.weight.shape
+            np.testing.assert_allclose(gw[run, :fan_in, :fan_out].numpy(), layer.weight.grad.T.numpy(), atol=2e-6)
+            np.testing.assert_allclose(gb[run, :fan_out].numpy(), layer.bias.grad.numpy(), atol=2e-6)
+            assert not gw[run, fan_in:].any() and not gw[run, :, fan_out:].any()  # the padding stays zero
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"betas": (0.8, 0.99), "eps": 1e-5, "weight_decay": 0.01, "amsgrad": True}, {"weight_decay": 0.1}],
+)
+def test_the_numba_adam_is_torchs_adam(kwargs):
+    """The engine's Adam kernel against torch.optim.Adam on the same gradients, every option the
+    engine accepts: 200 steps with gradients of varying scale (the bias corrections, amsgrad's max)."""
+    from crl_sb3.engine.dqn import mlp_kernels
+
+    g = np.random.default_rng(3)
+    param = g.normal(0, 1, 5000).astype(np.float32)
+    theirs = th.tensor(param.copy(), requires_grad=True)
+    optimizer = th.optim.Adam([theirs], lr=1e-2, foreach=True, **kwargs)
+    full = {"betas": (0.9, 0.999), "eps": 1e-8, "weight_decay": 0.0, "amsgrad": False, **kwargs}
+    state = [np.zeros_like(param) for _ in range(3)]
+    for step in range(1, 201):
+        grad = (g.normal(0, 1, 5000) * 10.0 ** g.uniform(-3, 1)).astype(np.float32)
+        theirs.grad = th.from_numpy(grad.copy())
+        optimizer.step()
+        mlp_kernels.adam(param, grad, *state, float(step), 1e-2, *full["betas"], full["eps"], full["weight_decay"],
+                         full["amsgrad"])  # fmt: skip
+    moved = np.abs(param - theirs.detach().numpy())
+    assert moved.max() < 2e-6 and np.median(moved) < 1e-7  # measured: 5e-7 and 0 (most elements bit-equal)
 
 
 def test_initial_networks_are_pytorchs_linear_initialisation():

@@ -26,7 +26,7 @@ def run_dqn(
     specs: Sequence[DQNRunSpec],
     hyperparameters: DQNHyperparameters | Mapping[str, Any] | None = None,
     n_threads: int | None = None,
-    fused: bool = True,
+    adam: str = "numba",
 ) -> DQNBatchResult:
     """Train every run of ``specs`` in lockstep (validated before any work starts).
 
@@ -39,7 +39,8 @@ def run_dqn(
         [`DQNHyperparameters`][crl_sb3.engine.dqn.DQNHyperparameters]); anything the engine does
         not implement is an error naming it.
     :param n_threads: torch and numba threads during the call (default 1; the previous counts are restored).
-    :param fused: Adam's fused CPU kernel (faster; ``False``: the ``foreach`` one SB3 uses).
+    :param adam: Adam's implementation: ``"numba"`` (the engine's kernel, fastest), or torch's
+        ``"fused"`` or ``"foreach"`` (SB3's) ``torch.optim.Adam``; they agree to rounding.
     :raises ValueError: for an empty batch, invalid runs, batches that cannot step in lockstep
         (different epochs or evaluation sizes) and unsupported hyperparameters.
     """
@@ -57,13 +58,13 @@ def run_dqn(
     th.set_num_threads(threads)
     numba.set_num_threads(min(threads, int(getattr(numba.config, "NUMBA_NUM_THREADS"))))  # noqa: B009
     try:
-        return _run(specs, hp, fused, threads)
+        return _run(specs, hp, adam, threads)
     finally:
         th.set_num_threads(previous[0])
         numba.set_num_threads(previous[1])
 
 
-def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: int) -> DQNBatchResult:
+def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, adam: str, threads: int) -> DQNBatchResult:
     from crl_sb3.engine.dqn.lockstep import LockstepEnvs
     from crl_sb3.engine.dqn.networks import StackedQNetworks
 
@@ -71,7 +72,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: 
     n, epochs = len(specs), specs[0].epochs
     envs = LockstepEnvs.build(specs, hp)
     net = StackedQNetworks(
-        n, N_STATES, N_ACTIONS, hp.net_arch, envs.weight_seeds, hp.learning_rate, hp.gamma, hp.max_grad_norm, fused,
+        n, N_STATES, N_ACTIONS, hp.net_arch, envs.weight_seeds, hp.learning_rate, hp.gamma, hp.max_grad_norm, adam,
         hp.optimizer_kwargs,
     )  # fmt: skip
     per_epoch = np.array([s.episodes_per_epoch for s in specs])
@@ -131,7 +132,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, fused: bool, threads: 
         losses=losses_per_epoch,
         seconds=time.perf_counter() - started,
         hyperparameters=hp,
-        info={"threads": threads, "runs": n, "train_seconds": train_seconds, "fused": fused},
+        info={"threads": threads, "runs": n, "train_seconds": train_seconds, "adam": adam},
     )
 
 

@@ -131,6 +131,21 @@ def sample_indices(rng, st, ints, out):
             out[i, j] = np.int64(_uniform(r_state) * upper)
 
 
+@njit(cache=True)
+def sample(rng, st, ints, idx, obs, actions, rewards, next_obs, dones, out_obs, out_actions, out_rewards,
+           out_next_obs, out_dones):  # fmt: skip
+    """A minibatch of every run (``sample_indices``), gathered from the buffers into the ``out_`` arrays."""
+    sample_indices(rng, st, ints, idx)
+    for i in range(idx.shape[0]):
+        for j in range(idx.shape[1]):
+            t = idx[i, j]
+            out_obs[i, j] = obs[i, t]
+            out_actions[i, j] = actions[i, t]
+            out_rewards[i, j] = rewards[i, t]
+            out_next_obs[i, j] = next_obs[i, t]
+            out_dones[i, j] = dones[i, t]
+
+
 @njit(cache=True, parallel=True)
 def evaluate_tables(
     greedy,

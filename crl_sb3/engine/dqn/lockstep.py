@@ -126,11 +126,12 @@ class LockstepEnvs:
 
     def sample(self) -> tuple[th.Tensor, ...]:
         """A minibatch ``(runs, batch_size)`` per buffer column, drawn uniformly from each run's
-        filled part of its own buffer with its own stream."""
-        idx = np.zeros((self.n_runs, self.batch_size), dtype=np.int64)
-        k.sample_indices(self.replay_rng, self.state, self.ints, idx)
-        idx_t = th.from_numpy(idx)
-        return tuple(th.gather(b, 1, idx_t) for b in self.buffers)
+        filled part of its own buffer with its own stream (new tensors each call)."""
+        shape = (self.n_runs, self.batch_size)
+        idx = np.zeros(shape, dtype=np.int64)
+        columns = [np.zeros(shape, dtype=b.numpy().dtype) for b in self.buffers]
+        k.sample(self.replay_rng, self.state, self.ints, idx, *(b.numpy() for b in self.buffers), *columns)
+        return tuple(th.from_numpy(c) for c in columns)
 
     def filled(self, run: int) -> dict[str, np.ndarray]:
         """Run ``run``'s stored transitions, oldest first, by column (tests and inspection)."""

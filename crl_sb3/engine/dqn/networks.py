@@ -3,13 +3,14 @@
 Run ``i``'s network is SB3's ``QNetwork`` on a ``Discrete(n_obs)`` observation (one-hot, then
 ``Linear -> ReLU -> ... -> Linear``), stored input-major: layer ``k``'s weight of run ``i`` is
 the transpose of the ``k``-th ``nn.Linear.weight``. A one-hot input makes the first layer a row
-lookup, so the network has only ``n_obs`` distinct inputs: one forward pass over them (batched
-matrix products) gives every Q-value a minibatch can ask for, and the minibatch gathers from it.
+lookup, so the network has only ``n_obs`` distinct inputs: one forward pass over them gives every
+Q-value a minibatch can ask for, and the minibatch gathers from it.
 
-Each layer's parameters are one tensor with a leading run axis. Adam is element-wise, so one
-Adam over the stacks gives every run its own Adam state; the gradient-norm clip is computed per
-run. The loss is the sum of the runs' mean Huber losses, so no
-run's gradient depends on another's.
+Each layer's parameters are one block with a leading run axis, all in one flat tensor. The
+forward and backward passes are numba kernels over the runs (``mlp_kernels``); the update is
+``torch.optim.Adam`` on the flat tensor -- Adam is element-wise, so one Adam gives every run its
+own Adam state. The gradient-norm clip is computed per run, and no run's gradient depends on
+another's.
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from typing import Any
 import numpy as np
 import torch as th
 from torch import nn
-from torch.nn import functional as F  # noqa: N812  (torch's own spelling)
+
+#: Adam's implementations: the engine's numba kernel, torch's fused and foreach kernels.
+ADAM_IMPLEMENTATIONS: tuple[str, ...] = ("numba", "fused", "foreach")
 
 
 def _pad(width: int, multiple: int = 8) -> int:
@@ -40,7 +43,9 @@ class StackedQNetworks:
     :param learning_rate: Adam's step size.
     :param gamma: the discount of the TD target.
     :param max_grad_norm: the gradient-norm clip, per run.
-    :param fused: use Adam's fused kernel (faster on CPU; rounding may differ in the last bits).
+    :param adam: the Adam implementation: ``"numba"`` (the engine's kernel, fastest), or
+        ``torch.optim.Adam`` with its ``"fused"`` or ``"foreach"`` (SB3's) kernel; the three agree
+        to rounding (``tests/engine/test_dqn_engine.py``).
     :param optimizer_kwargs: more ``torch.optim.Adam`` arguments (``betas``, ``eps``, ...).
     """
 
@@ -54,7 +59,7 @@ class StackedQNetworks:
         learning_rate: float,
         gamma: float,
         max_grad_norm: float,
-        fused: bool = True,
+        adam: str = "numba",
         optimizer_kwargs: dict[str, Any] | None = None,
     ) -> None:
         if len(seeds) != n_runs:
@@ -77,7 +82,6 @@ class StackedQNetworks:
         self._target_flat = th.zeros_like(self._flat)
         self.params = self._views(self._flat)
         self.target_params = self._views(self._target_flat)
-        grads = self._views(self._flat_grad)
         for i, seed in enumerate(seeds):
             g = th.Generator().manual_seed(int(seed))
             for w, b, (fan_in, fan_out) in zip(self.params[0::2], self.params[1::2], self._true_shapes):
@@ -86,11 +90,44 @@ class StackedQNetworks:
                 w[i, :fan_in, :fan_out] = th.empty(fan_out, fan_in).uniform_(-bound, bound, generator=g).T
                 b[i, :fan_out].uniform_(-bound, bound, generator=g)
         self._target_flat.copy_(self._flat)
-        for param, grad in zip(self.params, grads):
-            param.requires_grad_(True)
-            param.grad = grad  # backward accumulates into the flat gradient
-        self._flat.grad = self._flat_grad
-        self.optimizer = th.optim.Adam([self._flat], lr=float(learning_rate), fused=fused, **(optimizer_kwargs or {}))
+        if adam not in ADAM_IMPLEMENTATIONS:
+            raise ValueError(f"adam must be one of {list(ADAM_IMPLEMENTATIONS)}, got {adam!r}")
+        self.adam = adam
+        given = {"betas": (0.9, 0.999), "eps": 1e-8, "weight_decay": 0.0, "amsgrad": False, **(optimizer_kwargs or {})}
+        #: torch.optim.Adam's arguments (its defaults, then ``optimizer_kwargs``)
+        self.adam_kwargs: dict[str, Any] = {
+            "betas": tuple(float(b) for b in given["betas"]),
+            "eps": float(given["eps"]),
+            "weight_decay": float(given["weight_decay"]),
+            "amsgrad": bool(given["amsgrad"]),
+        }
+        self.learning_rate = float(learning_rate)
+        self._adam_steps = 0
+        self._adam_state = [
+            np.zeros(self._flat.numel(), dtype=np.float32) for _ in range(3 if self.adam_kwargs["amsgrad"] else 2)
+        ]
+        self.optimizer: th.optim.Adam | None = None
+        if adam != "numba":
+            self._flat.grad = self._flat_grad  # torch's Adam reads the flat gradient the backward pass writes
+            self.optimizer = th.optim.Adam(
+                [self._flat],
+                lr=self.learning_rate,
+                fused=adam == "fused",
+                foreach=adam == "foreach",
+                **(optimizer_kwargs or {}),
+            )
+        # the kernels' view of the same memory (mlp_kernels' layout)
+        self._np = {"online": self._flat.numpy(), "target": self._target_flat.numpy(), "grad": self._flat_grad.numpy()}
+        widths = np.array(self._shapes, dtype=np.int64)
+        self._fan_in, self._fan_out = widths[:, 0].copy(), widths[:, 1].copy()
+        blocks = np.array([n for i, o in self._shapes for n in (i * o, o)], dtype=np.int64) * self.n_runs
+        starts = np.concatenate([[0], np.cumsum(blocks)[:-1]])
+        self._w_off, self._b_off = starts[0::2].copy(), starts[1::2].copy()
+        acts = self.n_runs * self.n_obs * self._fan_out
+        self._a_off = np.concatenate([[0], np.cumsum(acts)[:-1]]).astype(np.int64)
+        self._acts = {name: np.zeros(int(acts.sum()), dtype=np.float32) for name in ("online", "target")}
+        self._fresh = False  # the online activations are those of the current weights
+        self._losses = np.zeros(self.n_runs, dtype=np.float64)
         self._refresh_target()
 
     def _views(self, flat: th.Tensor) -> list[th.Tensor]:
@@ -107,24 +144,30 @@ class StackedQNetworks:
     def _layers(params: list[th.Tensor]) -> tuple[list[th.Tensor], list[th.Tensor]]:
         return params[0::2], params[1::2]
 
-    @staticmethod
-    def _all_states(weights: list[th.Tensor], biases: list[th.Tensor]) -> th.Tensor:
-        h = weights[0] + biases[0][:, None, :]  # the one-hot layer on every observation: its rows
-        for w, b in zip(weights[1:], biases[1:]):
-            h = th.baddbmm(b[:, None, :], F.relu(h), w)
-        return h
+    def _forward(self, which: str) -> th.Tensor:
+        """The ``online`` or ``target`` networks on every observation, into their activations;
+        returns the Q-values ``(runs, n_obs, padded width)`` (a view of the activations)."""
+        from crl_sb3.engine.dqn import mlp_kernels
+
+        acts = self._acts[which]
+        mlp_kernels.forward(self.n_runs, self._np[which], self._fan_in, self._fan_out, self._w_off, self._b_off,
+                            acts, self._a_off, self.n_obs)  # fmt: skip
+        q = acts[self._a_off[-1] :].reshape(self.n_runs, self.n_obs, int(self._fan_out[-1]))
+        return th.from_numpy(q)
 
     def forward(self) -> th.Tensor:
-        """The online networks on every observation, with the autograd graph: ``(runs, n_obs,
-        padded width)`` (the pad columns are zero). [`train_step`][] and [`greedy`][] take it, so
-        that one forward pass serves both."""
-        return self._all_states(*self._layers(self.params))
+        """The online networks on every observation: ``(runs, n_obs, padded width)`` (the pad
+        columns are zero). [`train_step`][] and [`greedy`][] take it, so that one forward pass
+        serves both. It is a view of the activations the next update overwrites: copy it to keep it."""
+        q = self._forward("online")
+        self._fresh = True
+        return q
 
     def q_table(self, target: bool = False) -> th.Tensor:
-        """``(runs, n_obs, n_actions)``: Q of every observation, without a graph."""
-        with th.no_grad():
-            full = self._all_states(*self._layers(self.target_params if target else self.params))
-        return full[:, :, : self.n_actions]
+        """``(runs, n_obs, n_actions)``: Q of every observation (a copy)."""
+        if target:
+            return self._forward("target")[:, :, : self.n_actions].clone()
+        return self.forward()[:, :, : self.n_actions].clone()
 
     def q_values(self, obs: th.Tensor, target: bool = False) -> th.Tensor:
         """``(runs, batch, n_actions)`` Q-values of observation indices ``obs`` ``(runs, batch)``."""
@@ -151,8 +194,14 @@ class StackedQNetworks:
         the target ``r + (1 - done) * gamma * max_a Q_target(s', a)``, the Huber loss, the gradient
         clipped to ``max_grad_norm`` per run, then Adam. Returns the runs' losses ``(runs,)``.
 
+        The backward pass is written out in ``mlp_kernels`` (autograd's graph for these small
+        products cost more than the products); ``tests/engine/test_dqn_engine.py`` compares the
+        steps with SB3's ``DQN.train``.
+
         :param table: the [`forward`][] of the current weights, if already computed.
         """
+        from crl_sb3.engine.dqn import mlp_kernels
+
         want = (self.n_runs, obs.shape[-1])
         for name, t in (
             ("obs", obs),
@@ -165,26 +214,34 @@ class StackedQNetworks:
                 raise ValueError(
                     f"minibatch {name} has shape {tuple(t.shape)}; every column needs (runs, batch) = {want}"
                 )
-        with th.no_grad():
-            next_q = self._target_max.gather(1, next_obs)
-            target = rewards + (1 - dones) * self.gamma * next_q
-        q = self.forward() if table is None else table
-        current = q.reshape(self.n_runs, -1).gather(1, obs * q.shape[2] + actions)
-        losses = F.smooth_l1_loss(current, target, reduction="none").mean(dim=1)
-        self._flat_grad.zero_()
-        losses.sum().backward()  # type: ignore[no-untyped-call]
-        for param, grad in zip(self.params, self._views(self._flat_grad)):
-            # backward accumulates in place into the flat gradient; should torch ever replace it, copy it back
-            if param.grad is None or param.grad.data_ptr() != grad.data_ptr():  # pragma: no cover
-                grad.copy_(param.grad if param.grad is not None else th.zeros_like(grad))
-                param.grad = grad
-        with th.no_grad():  # torch's clip_grad_norm_ (the norm of the layers' norms), per run
-            norms = th.stack([g.flatten(1).norm(dim=1) for g in self._views(self._flat_grad)])
-            coef = (self.max_grad_norm / (norms.norm(dim=0) + 1e-6)).clamp(max=1.0)
-            for g in self._views(self._flat_grad):
-                g.mul_(coef.view(-1, *([1] * (g.dim() - 1))))
-        self.optimizer.step()
-        return losses.detach()
+        if table is None or not self._fresh:
+            self.forward()
+        o, a, r, o2, d = (np.ascontiguousarray(t.numpy(), dtype=dt) for t, dt in zip(
+            (obs, actions, rewards, next_obs, dones), (np.int64, np.int64, np.float32, np.int64, np.float32)
+        ))  # fmt: skip
+        mlp_kernels.backward(
+            self._np["online"], self._np["grad"], self._fan_in, self._fan_out, self._w_off, self._b_off,
+            self._acts["online"], self._a_off, self.n_obs, o, a, r, o2, d, self._target_max,
+            np.float32(self.gamma), self.max_grad_norm, self._losses,
+        )  # fmt: skip
+        self._fresh = False
+        self._adam_step()
+        return th.from_numpy(self._losses.astype(np.float32))
+
+    def _adam_step(self) -> None:
+        if self.optimizer is not None:
+            self.optimizer.step()
+            return
+        from crl_sb3.engine.dqn import mlp_kernels
+
+        self._adam_steps += 1
+        beta1, beta2 = self.adam_kwargs["betas"]
+        m, v, *vmax = self._adam_state
+        kw = self.adam_kwargs
+        mlp_kernels.adam(
+            self._np["online"], self._np["grad"], m, v, vmax[0] if vmax else m, float(self._adam_steps),
+            self.learning_rate, beta1, beta2, kw["eps"], kw["weight_decay"], kw["amsgrad"],
+        )  # fmt: skip
 
     def sync_target(self, tau: float = 1.0) -> None:
         """The target networks move to the online ones (SB3's ``polyak_update``; 1: a copy)."""
@@ -196,7 +253,7 @@ class StackedQNetworks:
     def _refresh_target(self) -> None:
         # the target changes only in sync_target: its best value per observation is kept, not
         # recomputed for every minibatch
-        self._target_max = self.q_table(target=True).max(dim=2).values  # over the real actions only
+        self._target_max = np.ascontiguousarray(self.q_table(target=True).max(dim=2).values.numpy())  # real actions
 
     # -- interop: one run's networks as torch modules -----------------------------------------
     def load_sequential(self, run: int, q_net: nn.Module, target: nn.Module | None = None) -> None:
@@ -207,6 +264,7 @@ class StackedQNetworks:
         with th.no_grad():
             self._copy_layers(run, q_net, self.params)
             self._copy_layers(run, target if target is not None else q_net, self.target_params)
+        self._fresh = False
         self._refresh_target()
 
     def _copy_layers(self, run: int, module: nn.Module, params: list[th.Tensor]) -> None:
