@@ -1,0 +1,509 @@
+"""The causal world model: the patient's dynamics fitted from logged transitions along a causal graph.
+
+The paper calls its DAG a causal world model but reads only a one-step prior off it.
+[`CausalWorldModel`][] turns a graph into a transition model that can be planned with:
+
+* one conditional distribution per t+1 variable (``C_t1``, ``RP_t1``, ``E_t1``) given its
+  parents in the graph, estimated by counting with a Dirichlet(``alpha``) prior. A parent
+  configuration seen fewer than ``min_count`` times backs off to fewer parents, dropping the
+  least important first (the action is kept longest, then the variable's own past value). Every
+  backed-off cell is listed in ``backoffs_``, never silently;
+* the GiveChoice outcomes (stop / new trigger / continue) per state, from the forced steps,
+  with the same smoothing and backoff (to all states pooled);
+* the reward is the paper's eq. 1-4 (``RewardConfig``): known, not fitted.
+
+The product of the conditionals, taken in the graph's order within the round, gives the arrays
+every simulator path reads (``P[s, a, s']`` and ``give_choice[s]``): [`to_patient_model`][]
+makes the fitted model a persona, ``gym.make("ReminiscenceTherapy-v0", persona=model)``, and
+``SessionModel`` plans on it exactly. ``graph="unfactored"`` fits ``P(s' | s, a)`` directly from
+the counts per (s, a): the model-based baseline without causal structure. See
+``docs/world-model.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from crl_sb3._io import atomic_write_text, read_json_file
+from crl_sb3.causal.dataset import state_index, validate_dataset
+from crl_sb3.causal.graph import TIERS, CausalGraph
+from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel
+from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.spaces import (
+    GIVE_CHOICE,
+    N_ROBOT_ACTIONS,
+    N_STATES,
+    START_STATE,
+    STATE_C,
+    STATE_E,
+    STATE_RP,
+)
+
+#: The t+1 variables the model fits, in the within-round order the simulator draws them
+#: (``C_t1 -> RP_t1 -> E_t1``); undirected edges among them are oriented this way.
+CHILDREN: tuple[str, ...] = ("C_t1", "RP_t1", "E_t1")
+#: The variables a t+1 variable may depend on, with their values.
+VALUES: dict[str, tuple[int, ...]] = {
+    "RP_t": (0, 1, 2),
+    "E_t": (-1, 0, 1),
+    "C_t": (0, 1),
+    "A_t": tuple(range(N_ROBOT_ACTIONS)),
+    "RP_t1": (0, 1, 2),
+    "E_t1": (-1, 0, 1),
+    "C_t1": (0, 1),
+}
+#: The unfactored model's one "child": the whole next state, given the state and the action.
+UNFACTORED = "unfactored"
+MODEL_FORMAT = "crl_sb3.causal_world_model"
+MODEL_VERSION = 1
+_REWARD_TOLERANCE = 1e-6
+
+Parents = dict[str, tuple[str, ...]]
+
+
+class WorldModelError(ValueError):
+    """A graph or a dataset the world model cannot be fitted on (named in the message)."""
+
+
+@dataclass(frozen=True)
+class Backoff:
+    """A parent configuration with too few rows, and what it was estimated from instead.
+
+    :param child: the t+1 variable (or ``"give_choice"``, ``"s_t1"`` for the unfactored model).
+    :param config: the parent values of the cell, by name.
+    :param count: rows in the cell.
+    :param used: the parents the cell's estimate conditions on (a prefix of the full set).
+    :param used_count: rows behind that estimate.
+    """
+
+    child: str
+    config: dict[str, int]
+    count: int
+    used: tuple[str, ...]
+    used_count: int
+
+
+def _priority(child: str, parents: Sequence[str]) -> tuple[str, ...]:
+    """The parents in keep order: the action first, then the child's own past value, then the
+    rest in record order. Backoff drops from the end."""
+    own = child.replace("_t1", "_t")
+    order = list(VALUES)
+
+    def key(p: str) -> tuple[int, int]:
+        return (0 if p == "A_t" else 1 if p == own else 2, order.index(p))
+
+    return tuple(sorted(parents, key=key))
+
+
+def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
+    """The parents of each t+1 variable in ``graph``, validated, in keep order.
+
+    :param graph: a [`CausalGraph`][crl_sb3.causal.graph.CausalGraph] over the RT record (PC's,
+        LiNGAM's, the truth's or an edited one: edges into ``Reward`` and into the t tier are not
+        part of the dynamics and are ignored; undirected edges among the t+1 variables are oriented
+        in the simulator's order [`CHILDREN`][]), or a mapping ``child -> parents``.
+    :raises WorldModelError: a graph over other variables, an edge back in time, a parent that is
+        not a record variable, or a cycle among the t+1 variables.
+    """
+    if isinstance(graph, CausalGraph):
+        unknown = sorted(set(graph.nodes) - set(TIERS))
+        if unknown or set(TIERS) - set(graph.nodes):
+            raise WorldModelError(
+                f"the graph is over {list(graph.nodes)}, not the RT record's variables {list(TIERS)}; "
+                "fit a factored env's model from its own FactorSpec"
+            )
+        raw: dict[str, list[str]] = {c: [] for c in CHILDREN}
+        for e in graph.edges:
+            if e.target in CHILDREN and e.source != "Reward":
+                source, target = e.source, e.target
+                if e.kind == "undirected" and source in CHILDREN:
+                    source, target = sorted((source, target), key=CHILDREN.index)
+                raw[target].append(source)
+        mapping: Mapping[str, Sequence[str]] = raw
+    elif isinstance(graph, Mapping):
+        mapping = graph
+    else:
+        raise TypeError(f"graph must be a CausalGraph, a mapping child -> parents or {UNFACTORED!r}, got {graph!r}")
+    back = sorted(set(mapping) & {n for n, tier in TIERS.items() if tier < 2})
+    if back:
+        raise WorldModelError(
+            f"edges into {back} point back in time: the model fits the t+1 variables {list(CHILDREN)} "
+            "given earlier ones"
+        )
+    extra = sorted(set(mapping) - set(CHILDREN))
+    if extra:
+        raise WorldModelError(f"the dynamics' variables are {list(CHILDREN)}; {extra} are not t+1 variables")
+    parents: Parents = {}
+    for child in CHILDREN:
+        given = list(dict.fromkeys(mapping.get(child, ())))
+        for p in given:
+            if p not in VALUES:
+                raise WorldModelError(f"{p!r} -> {child}: {p!r} is not a variable of the record {list(VALUES)}")
+            if p == child:
+                raise WorldModelError(f"{child} cannot be its own parent")
+        parents[child] = _priority(child, given)
+    _check_acyclic(parents)
+    return parents
+
+
+def _check_acyclic(parents: Parents) -> None:
+    done: set[str] = set()
+    path: list[str] = []
+
+    def visit(node: str) -> None:
+        if node in path:
+            cycle = [*path[path.index(node) :], node]
+            raise WorldModelError(f"the graph has a cycle among the t+1 variables: {' -> '.join(reversed(cycle))}")
+        if node in done:
+            return
+        path.append(node)
+        for p in parents.get(node, ()):
+            if p in CHILDREN:
+                visit(p)
+        path.pop()
+        done.add(node)
+
+    for child in CHILDREN:
+        visit(child)
+
+
+def topological(parents: Parents) -> tuple[str, ...]:
+    """The t+1 variables in an order where each comes after its t+1 parents."""
+    out: list[str] = []
+    while len(out) < len(CHILDREN):
+        for child in CHILDREN:
+            if child not in out and all(p in out for p in parents[child] if p in CHILDREN):
+                out.append(child)
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------------------ estimation
+def _codes(df: pd.DataFrame, name: str) -> np.ndarray:
+    """0-based value codes of column ``name``."""
+    return df[name].to_numpy(dtype=np.int64) - VALUES[name][0]
+
+
+def _config_index(codes: Sequence[np.ndarray], sizes: Sequence[int], n: int) -> np.ndarray:
+    """The mixed-radix index of ``n`` rows' parent codes (0 for every row when there are no parents)."""
+    index: np.ndarray = np.zeros(n, dtype=np.int64)
+    for c, k in zip(codes, sizes):
+        index = index * k + np.asarray(c, dtype=np.int64)
+    return index
+
+
+def _smoothed_table(
+    child: str,
+    parents: tuple[str, ...],
+    sizes: tuple[int, ...],
+    parent_codes: list[np.ndarray],
+    child_codes: np.ndarray,
+    n_values: int,
+    alpha: float,
+    min_count: int,
+) -> tuple[np.ndarray, np.ndarray, list[Backoff]]:
+    """``P(child | parents)`` over every parent configuration ``(configs, n_values)``, its
+    counts, and the cells that backed off (to the longest parent prefix with ``min_count`` rows)."""
+    n_configs = int(np.prod(sizes))
+    n_rows = len(child_codes)
+    # the counts under every prefix of the parents: what a cell backs off to
+    counts_by_prefix = [
+        np.bincount(
+            _config_index(parent_codes[:k], sizes[:k], n_rows) * n_values + child_codes,
+            minlength=int(np.prod(sizes[:k])) * n_values,
+        )
+        .reshape(-1, n_values)
+        .astype(float)
+        for k in range(len(parents) + 1)
+    ]
+    full = counts_by_prefix[-1]
+    table = np.empty((n_configs, n_values))
+    backoffs: list[Backoff] = []
+    configs = np.array(np.unravel_index(np.arange(n_configs), sizes), dtype=np.int64).reshape(len(sizes), n_configs).T
+    for u in range(n_configs):
+        k, cell = len(parents), full[u]
+        while k > 0 and cell.sum() < min_count:
+            k -= 1
+            cell = counts_by_prefix[k][int(_config_index(list(configs[u, :k, None]), sizes[:k], 1)[0])]
+        table[u] = (cell + alpha) / (cell.sum() + alpha * n_values)
+        if k < len(parents):
+            values = {p: int(configs[u, i] + (VALUES[p][0] if p in VALUES else 0)) for i, p in enumerate(parents)}
+            backoffs.append(Backoff(child, values, int(full[u].sum()), parents[:k], int(cell.sum())))
+    return table, full, backoffs
+
+
+def _give_choice_outcomes(df: pd.DataFrame, reward: RewardConfig) -> tuple[np.ndarray, np.ndarray, int]:
+    """The outcome code (stop / new trigger / continue) of every GiveChoice row that shows it.
+
+    Stop adds ``lambda_stop`` to the reward, a new trigger ``delta`` (and resets the state to the
+    start), continue nothing. A session that ends with the goal bonus on a GiveChoice step (the
+    round cap, or a new trigger after the last one) does not show which: those rows are left out
+    and counted.
+
+    :return: ``(states, outcomes, ambiguous rows)``.
+    """
+    table = reward.state_table()
+    s = state_index(df, "t")
+    sp = state_index(df, "t1")
+    residual = df["Reward"].to_numpy(dtype=float) - table[sp, GIVE_CHOICE]
+
+    def near(x: float) -> np.ndarray:
+        return np.abs(residual - x) < _REWARD_TOLERANCE
+
+    stop = near(reward.lambda_stop) & (sp == s)
+    new = (near(reward.delta) | near(reward.delta + reward.lambda_goal)) & (sp == START_STATE)
+    cont = near(0.0) & (sp == s)
+    ambiguous = near(reward.lambda_goal) & (sp == s)
+    if abs(reward.delta) < _REWARD_TOLERANCE:  # a new trigger from the start state looks like continue
+        ambiguous |= (s == START_STATE) & (new | cont)
+        new &= ~ambiguous
+        cont &= ~ambiguous
+    unexplained = ~(stop | new | cont | ambiguous)
+    if unexplained.any():
+        row = int(np.flatnonzero(unexplained)[0])
+        raise WorldModelError(
+            f"{int(unexplained.sum())} GiveChoice row(s) have a reward the reward config does not explain "
+            f"(first: row {int(df.index[row])}, reward {float(df['Reward'].iloc[row])!r}); pass the reward= the data "
+            "was logged with"
+        )
+    keep = stop | new | cont
+    outcome = np.where(stop, STOP, np.where(new, NEW_TRIGGER, CONTINUE))
+    return s[keep], outcome[keep], int(ambiguous.sum())
+
+
+class CausalWorldModel:
+    """The patient's dynamics fitted along a causal graph (see the module docstring).
+
+    scikit-learn style: the constructor stores the settings, [`fit`][] learns the fitted
+    attributes (trailing underscore) and returns the model.
+
+    :param graph: a [`CausalGraph`][crl_sb3.causal.graph.CausalGraph] (PC's, LiNGAM's, the
+        simulator's true graph, one a user edited), a mapping ``t+1 variable -> parents``, or
+        ``"unfactored"`` (``P(s' | s, a)`` from the counts per state and action).
+    :param alpha: the Dirichlet smoothing: ``alpha`` pseudo-counts per value of every cell
+        (1: Laplace's rule).
+    :param min_count: a parent configuration with fewer rows backs off to fewer parents.
+    :param reward: the reward the data was logged with (it tells the GiveChoice outcomes apart).
+    :param give_choice_fallback: ``(18, 3)`` GiveChoice outcome probabilities to use when the data
+        has no forced steps (default: such data is an error).
+
+    Fitted attributes: ``parents_`` (t+1 variable -> parents used, in keep order), ``order_``
+    (the t+1 variables in drawing order), ``tables_`` (variable -> ``(configs, values)``
+    probabilities), ``counts_`` (the same shapes, rows per cell), ``backoffs_``
+    ([`Backoff`][] records), ``transitions_`` ``(18, 6, 18)``, ``give_choice_`` ``(18, 3)``,
+    ``give_choice_counts_`` ``(18, 3)``, ``ambiguous_give_choice_`` (GiveChoice rows whose outcome
+    the data does not show), ``n_rows_``.
+    """
+
+    def __init__(
+        self,
+        graph: CausalGraph | Mapping[str, Sequence[str]] | str,
+        alpha: float = 1.0,
+        min_count: int = 5,
+        reward: RewardConfig | Mapping[str, float] | None = None,
+        give_choice_fallback: np.ndarray | None = None,
+    ) -> None:
+        self.graph = graph
+        self.alpha = alpha
+        self.min_count = min_count
+        self.reward = reward
+        self.give_choice_fallback = give_choice_fallback
+
+    # -- fitting ------------------------------------------------------------------------------
+    def _check_settings(self) -> None:
+        if isinstance(self.alpha, bool) or not isinstance(self.alpha, (int, float)) or not self.alpha > 0:
+            raise ValueError(f"alpha must be a positive number of pseudo-counts, got {self.alpha!r}")
+        if isinstance(self.min_count, bool) or not isinstance(self.min_count, (int, np.integer)) or self.min_count < 0:
+            raise ValueError(f"min_count must be a whole number >= 0, got {self.min_count!r}")
+
+    def fit(self, df: pd.DataFrame) -> CausalWorldModel:
+        """Fit the conditionals and the GiveChoice outcomes on transitions ``df`` (the causal
+        stage's record, ``crl_sb3.causal.dataset.SCHEMA``).
+
+        :raises WorldModelError: an invalid graph, no robot steps, or (without
+            ``give_choice_fallback``) no GiveChoice steps whose outcome the data shows.
+        :raises crl_sb3.causal.dataset.DatasetError: a frame that is not a transition record.
+        """
+        self._check_settings()
+        df = validate_dataset(df)
+        reward = RewardConfig.from_any(self.reward)
+        unfactored = isinstance(self.graph, str)
+        if unfactored and self.graph != UNFACTORED:
+            raise WorldModelError(f"graph must be a CausalGraph, a mapping or {UNFACTORED!r}, got {self.graph!r}")
+        parents: Parents = {} if unfactored else graph_parents(self.graph)  # type: ignore[arg-type]
+        robot = df[df["A_t"] < N_ROBOT_ACTIONS]
+        if len(robot) == 0:
+            raise WorldModelError("the data has no robot steps (A_t in 0-5): nothing to fit the dynamics on")
+        self.n_rows_ = len(df)
+        self.backoffs_: list[Backoff] = []
+        self.tables_: dict[str, np.ndarray] = {}
+        self.counts_: dict[str, np.ndarray] = {}
+        if unfactored:
+            names = ("A_t", "s_t")
+            codes = [_codes(robot, "A_t"), state_index(robot, "t")]
+            table, counts, backoffs = _smoothed_table(
+                "s_t1", names, (N_ROBOT_ACTIONS, N_STATES), codes, state_index(robot, "t1"), N_STATES,
+                float(self.alpha), int(self.min_count),
+            )  # fmt: skip
+            self.parents_: Parents = {"s_t1": names}
+            self.order_: tuple[str, ...] = ("s_t1",)
+            self.tables_["s_t1"], self.counts_["s_t1"] = table, counts
+            self.backoffs_ += backoffs
+            # table[a * 18 + s, s'] -> P[s, a, s']
+            self.transitions_ = table.reshape(N_ROBOT_ACTIONS, N_STATES, N_STATES).transpose(1, 0, 2).copy()
+        else:
+            self.parents_ = parents
+            self.order_ = topological(parents)
+            for child in CHILDREN:
+                ps = parents[child]
+                table, counts, backoffs = _smoothed_table(
+                    child, ps, tuple(len(VALUES[p]) for p in ps), [_codes(robot, p) for p in ps], _codes(robot, child),
+                    len(VALUES[child]), float(self.alpha), int(self.min_count),
+                )  # fmt: skip
+                self.tables_[child], self.counts_[child] = table, counts
+                self.backoffs_ += backoffs
+            self.transitions_ = self._compile()
+        self._fit_give_choice(df[df["A_t"] == GIVE_CHOICE], reward)
+        if self.backoffs_:
+            children = sorted({b.child for b in self.backoffs_})
+            warnings.warn(
+                f"{len(self.backoffs_)} parent configuration(s) of {children} have fewer than {self.min_count} rows "
+                "and backed off to fewer parents (listed in backoffs_)",
+                UserWarning,
+                stacklevel=2,
+            )
+        return self
+
+    def _fit_give_choice(self, rows: pd.DataFrame, reward: RewardConfig) -> None:
+        states, outcomes, ambiguous = _give_choice_outcomes(rows, reward) if len(rows) else (
+            np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 0)  # fmt: skip
+        self.ambiguous_give_choice_ = ambiguous
+        counts = np.bincount(states * 3 + outcomes, minlength=N_STATES * 3).reshape(N_STATES, 3).astype(float)
+        self.give_choice_counts_: np.ndarray = counts
+        if counts.sum() == 0:
+            if self.give_choice_fallback is None:
+                raise WorldModelError(
+                    "the data has no GiveChoice steps whose outcome it shows (forced steps with the safety rule on): "
+                    "log data with the rule on, or pass give_choice_fallback= (18 x 3 outcome probabilities)"
+                )
+            self.give_choice_ = PatientModel(self.transitions_, self.give_choice_fallback).give_choice
+            return
+        table, _, backoffs = _smoothed_table(
+            "give_choice", ("s_t",), (N_STATES,), [states], outcomes, 3, float(self.alpha), int(self.min_count)
+        )
+        self.backoffs_ += backoffs
+        self.give_choice_ = table
+
+    def _compile(self) -> np.ndarray:
+        """``P[s, a, s']`` as the product of the conditionals over every (s, a, s')."""
+        s, a, sp = (
+            x.ravel()
+            for x in np.meshgrid(np.arange(N_STATES), np.arange(N_ROBOT_ACTIONS), np.arange(N_STATES), indexing="ij")
+        )
+        codes = {
+            "RP_t": STATE_RP[s], "E_t": STATE_E[s] + 1, "C_t": STATE_C[s], "A_t": a,
+            "RP_t1": STATE_RP[sp], "E_t1": STATE_E[sp] + 1, "C_t1": STATE_C[sp],
+        }  # fmt: skip
+        prob = np.ones(len(s))
+        for child in CHILDREN:
+            ps = self.parents_[child]
+            config = _config_index([codes[p] for p in ps], [len(VALUES[p]) for p in ps], len(s))
+            prob *= self.tables_[child][config, codes[child]]
+        return prob.reshape(N_STATES, N_ROBOT_ACTIONS, N_STATES)
+
+    def recompile(self) -> CausalWorldModel:
+        """Recompute ``transitions_`` from ``tables_`` after they were edited (a clinician's
+        override of a conditional distribution); the edited rows are checked to be distributions.
+
+        :raises ValueError: an edited table that is not one probability distribution per row.
+        """
+        self._check_fitted()
+        for child, table in self.tables_.items():
+            if table.ndim != 2 or not np.all(np.isfinite(table)) or (table < 0).any():
+                raise ValueError(f"tables_[{child!r}] must hold finite, non-negative probabilities")
+            if np.abs(table.sum(axis=1) - 1.0).max() > 1e-9:
+                raise ValueError(f"every row of tables_[{child!r}] must sum to 1")
+        if self.order_ == ("s_t1",):
+            table = self.tables_["s_t1"]
+            self.transitions_ = table.reshape(N_ROBOT_ACTIONS, N_STATES, N_STATES).transpose(1, 0, 2).copy()
+        else:
+            self.transitions_ = self._compile()
+        return self
+
+    # -- use ----------------------------------------------------------------------------------
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "transitions_"):
+            raise RuntimeError("this CausalWorldModel is not fitted yet: call fit(df) first")
+
+    def to_patient_model(self, name: str = "world-model") -> PatientModel:
+        """The fitted model as the arrays every simulator path reads: a persona
+        (``gym.make("ReminiscenceTherapy-v0", persona=model.to_patient_model())``)."""
+        self._check_fitted()
+        return PatientModel(self.transitions_, self.give_choice_, name=name)
+
+    # -- files --------------------------------------------------------------------------------
+    def to_json_dict(self) -> dict[str, Any]:
+        """The fitted model as JSON: settings, parents, counts and probabilities."""
+        self._check_fitted()
+        return {
+            "format": MODEL_FORMAT,
+            "version": MODEL_VERSION,
+            "graph": UNFACTORED if isinstance(self.graph, str) else {k: list(v) for k, v in self.parents_.items()},
+            "alpha": float(self.alpha),
+            "min_count": int(self.min_count),
+            "reward": RewardConfig.from_any(self.reward).__dict__,
+            "n_rows": int(self.n_rows_),
+            "parents": {k: list(v) for k, v in self.parents_.items()},
+            "tables": {k: v.tolist() for k, v in self.tables_.items()},
+            "counts": {k: v.tolist() for k, v in self.counts_.items()},
+            "transitions": self.transitions_.tolist(),
+            "give_choice": self.give_choice_.tolist(),
+            "give_choice_counts": self.give_choice_counts_.tolist(),
+            "ambiguous_give_choice": int(self.ambiguous_give_choice_),
+            "backoffs": [b.__dict__ | {"used": list(b.used)} for b in self.backoffs_],
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the fitted model as JSON, atomically."""
+        path = Path(path)
+        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> CausalWorldModel:
+        """Read a model [`save`][] wrote (validated: the format, the shapes, the distributions).
+
+        :raises ValueError: a file that is not a saved world model, or a damaged one.
+        """
+        doc = read_json_file(Path(path), "a causal world model (.json)")
+        if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT or doc.get("version") != MODEL_VERSION:
+            raise ValueError(f"{path}: not a {MODEL_FORMAT!r} version {MODEL_VERSION} file")
+        try:
+            graph = doc["graph"]
+            model = cls(graph if graph == UNFACTORED else {k: tuple(v) for k, v in graph.items()},
+                        alpha=doc["alpha"], min_count=doc["min_count"], reward=doc["reward"])  # fmt: skip
+            model.parents_ = {k: tuple(v) for k, v in doc["parents"].items()}
+            model.order_ = ("s_t1",) if graph == UNFACTORED else topological(model.parents_)
+            model.tables_ = {k: np.asarray(v, dtype=float) for k, v in doc["tables"].items()}
+            model.counts_ = {k: np.asarray(v, dtype=float) for k, v in doc["counts"].items()}
+            patient = PatientModel(doc["transitions"], doc["give_choice"])  # validates the distributions
+            model.transitions_, model.give_choice_ = patient.transitions, patient.give_choice
+            model.give_choice_counts_ = np.asarray(doc["give_choice_counts"], dtype=float)
+            model.ambiguous_give_choice_ = int(doc["ambiguous_give_choice"])
+            model.n_rows_ = int(doc["n_rows"])
+            model.backoffs_ = [
+                Backoff(b["child"], b["config"], b["count"], tuple(b["used"]), b["used_count"]) for b in doc["backoffs"]
+            ]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: a damaged world-model file ({exc})") from None
+        if not isinstance(model.graph, str):
+            graph_parents(model.graph)  # the stored graph is still a valid one
+        return model

@@ -1,0 +1,228 @@
+"""The causal world model: convergence to the simulator, exact planning, personas, files, bad input."""
+
+import itertools
+import json
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from crl_sb3.causal.dataset import DatasetError, collect_transitions, state_index
+from crl_sb3.causal.graph import CausalGraph, Edge
+from crl_sb3.causal.world_model import CHILDREN, VALUES, CausalWorldModel, WorldModelError, graph_parents
+from crl_sb3.envs.patient import default_params, factor_tables, make_patient
+from crl_sb3.envs.session import SessionModel
+from crl_sb3.envs.spaces import N_ROBOT_ACTIONS
+
+
+def _fit(graph, df, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the backoff summary; backoffs_ holds it
+        return CausalWorldModel(graph, **kwargs).fit(df)
+
+
+def _true_conditional(child, config):
+    """The simulator's P(child = . | parents = config) from the factored model's own tables."""
+    f = factor_tables(default_params())
+    v = {k: val - VALUES[k][0] for k, val in config.items()}  # 0-based codes
+    if child == "C_t1":
+        return f.confusion[v["C_t"], v["A_t"]]
+    if child == "RP_t1":
+        return f.relevance[v["RP_t"], v["E_t"], v["C_t1"], v["A_t"]]
+    return f.emotion[v["E_t"], v["C_t1"], v["RP_t1"], v["A_t"]]
+
+
+@pytest.fixture(scope="module")
+def large():
+    return collect_transitions(200_000, seed=11)
+
+
+def test_the_true_graphs_model_converges_to_the_simulator_within_sampling_error(truth, large):
+    """Every well-populated cell of every conditional, against the simulator's: z-scores within a
+    Bonferroni bound at 1% over all the cells tested (and a model of the right graph: no backoff)."""
+    model = _fit(truth, large, alpha=1.0, min_count=5)
+    assert model.parents_ == graph_parents(truth)
+    tests, worst = 0, 0.0
+    for child in CHILDREN:
+        parents = model.parents_[child]
+        sizes = [len(VALUES[p]) for p in parents]
+        for u, codes in enumerate(itertools.product(*(range(k) for k in sizes))):
+            n = model.counts_[child][u].sum()
+            if n < 200:
+                continue
+            config = {p: VALUES[p][0] + c for p, c in zip(parents, codes)}
+            p_true = _true_conditional(child, config)
+            se = np.sqrt(np.maximum(p_true * (1 - p_true), 1e-12) / n)
+            z = (model.tables_[child][u] - p_true) / se
+            worst, tests = max(worst, float(np.abs(z).max())), tests + len(p_true)
+    assert tests > 300
+    bound = float(np.sqrt(2) * __import__("scipy").special.erfinv(1 - 0.01 / tests))  # two-sided, Bonferroni
+    assert worst < bound, f"largest |z| {worst:.2f} over {tests} cells (bound {bound:.2f})"
+    # the compiled arrays: each (s, a) row within the sampling error of its own visits' frequencies
+    # (a conservative bound: the factored estimate pools more rows than one (s, a) has)
+    true = make_patient("default")
+    visits = np.bincount(
+        (state_index(large, "t") * N_ROBOT_ACTIONS + large["A_t"].to_numpy())[large["A_t"].to_numpy() < 6],
+        minlength=18 * N_ROBOT_ACTIONS,
+    ).reshape(18, N_ROBOT_ACTIONS, 1)
+    se = np.sqrt(np.maximum(true.transitions * (1 - true.transitions), 1e-6) / np.maximum(visits, 1))
+    assert (visits > 300).mean() > 0.75  # most (s, a) pairs: some states are rare under the random policy
+    assert np.abs((model.transitions_ - true.transitions) / se)[visits[..., 0] > 300].max() < 5.0
+    gc_n = model.give_choice_counts_.sum(axis=1, keepdims=True)
+    gc_se = np.sqrt(true.give_choice * (1 - true.give_choice) / np.maximum(gc_n, 1))
+    assert np.abs((model.give_choice_ - true.give_choice) / gc_se)[gc_n[:, 0] > 100].max() < 5.0
+
+
+def test_compiling_the_true_conditionals_gives_the_simulators_arrays_and_planning_recovers_j_star(truth, data):
+    model = _fit(truth, data)
+    for child in CHILDREN:
+        parents = model.parents_[child]
+        sizes = [len(VALUES[p]) for p in parents]
+        for u, codes in enumerate(itertools.product(*(range(k) for k in sizes))):
+            model.tables_[child][u] = _true_conditional(child, {p: VALUES[p][0] + c for p, c in zip(parents, codes)})
+    true = make_patient("default")
+    model.give_choice_ = true.give_choice.copy()
+    model.recompile()
+    np.testing.assert_allclose(model.transitions_, true.transitions, atol=1e-12)
+    planned = SessionModel(model.to_patient_model())
+    solution = planned.optimal()
+    j_star = SessionModel(true).optimal().value
+    assert solution.value == pytest.approx(j_star, abs=1e-9)
+    assert SessionModel(true).evaluate(planned.policy_array(solution)).expected_return == pytest.approx(
+        j_star, abs=1e-9
+    )
+
+
+def test_the_factored_model_needs_less_data_than_the_unfactored_one(truth, data):
+    """The point of the graph, on one fixed dataset prefix: at 1,000 rows the plan of the true
+    graph's model is near-optimal in the true simulator, the unfactored model's far from it."""
+    true = SessionModel(make_patient("default"))
+    j_star = true.optimal().value
+
+    def value(graph):
+        planned = SessionModel(_fit(graph, data.iloc[:1000]).to_patient_model())
+        return true.evaluate(planned.policy_array(planned.optimal())).expected_return / j_star
+
+    assert value(truth) > 0.95
+    assert value("unfactored") < 0.8
+
+
+def test_a_fitted_model_is_a_persona(truth, data):
+    model = _fit(truth, data)
+    env = gym.make("ReminiscenceTherapy-v0", persona=model.to_patient_model())
+    obs, _ = env.reset(seed=0)
+    total = 0.0
+    for _ in range(20):
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        total += reward
+        if terminated or truncated:
+            break
+    assert np.isfinite(total)
+    assert model.to_patient_model().transitions.shape == (18, N_ROBOT_ACTIONS, 18)
+
+
+def test_the_unfactored_model_is_the_smoothed_counts_per_state_and_action(data):
+    model = _fit("unfactored", data, alpha=0.5, min_count=0)
+    counts = model.counts_["s_t1"].reshape(N_ROBOT_ACTIONS, 18, 18).transpose(1, 0, 2)
+    expected = (counts + 0.5) / (counts.sum(axis=2, keepdims=True) + 0.5 * 18)
+    np.testing.assert_allclose(model.transitions_, expected)
+    assert not model.backoffs_
+
+
+def test_thin_cells_back_off_to_fewer_parents_and_say_so(truth, data):
+    thin = data.iloc[:300]
+    with pytest.warns(UserWarning, match="backed off"):
+        model = CausalWorldModel(truth, min_count=20).fit(thin)
+    assert model.backoffs_
+    for b in model.backoffs_:
+        assert b.count < 20 and len(b.used) < len(model.parents_.get(b.child, ("s_t",) * 9))
+        assert b.used_count >= 20 or b.used == ()  # backed off to the first prefix with enough rows
+    first = model.backoffs_[0]
+    if first.child in CHILDREN:  # the action is the last parent to go
+        assert first.used[:1] in (("A_t",), ())
+
+
+def test_the_give_choice_outcomes_come_from_the_forced_steps(truth, large):
+    model = _fit(truth, large)
+    forced = large[large["A_t"] == 6]
+    assert model.give_choice_counts_.sum() + model.ambiguous_give_choice_ == len(forced)
+    assert model.give_choice_counts_[:, 0].sum() == (forced["Reward"] < -150).sum()  # the stops: -200 penalty
+
+
+def test_save_and_load_round_trip(truth, data, tmp_path):
+    model = _fit(truth, data)
+    path = model.save(tmp_path / "model.json")
+    back = CausalWorldModel.load(path)
+    np.testing.assert_allclose(back.transitions_, model.transitions_, atol=1e-15)  # rows renormalized on load
+    np.testing.assert_allclose(back.give_choice_, model.give_choice_, atol=1e-15)
+    for child, table in model.tables_.items():
+        np.testing.assert_array_equal(back.tables_[child], table)
+    assert back.parents_ == model.parents_ and back.backoffs_ == model.backoffs_
+    unfactored = CausalWorldModel.load(_fit("unfactored", data).save(tmp_path / "u.json"))
+    assert unfactored.order_ == ("s_t1",)
+    doc = json.loads(path.read_text())
+    doc["transitions"][0][0][0] = 5.0  # no longer a distribution
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="damaged"):
+        CausalWorldModel.load(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text(json.dumps({"format": "something else"}))
+    with pytest.raises(ValueError, match="not a"):
+        CausalWorldModel.load(tmp_path / "other.json")
+
+
+@pytest.mark.parametrize(
+    ("graph", "match"),
+    [
+        ({"C_t1": ["E_t1"], "E_t1": ["RP_t1"], "RP_t1": ["C_t1"]}, "cycle"),
+        ({"C_t": ["C_t1"]}, "back in time"),
+        ({"C_t1": ["Reward"]}, "not a variable"),
+        ({"C_t1": ["C_t1"]}, "own parent"),
+        ({"Mood_t1": ["C_t"]}, "not t\\+1 variables"),
+        ("tabular", "unfactored"),
+    ],
+)
+def test_bad_graphs_are_refused_by_name(graph, match, data):
+    with pytest.raises(WorldModelError, match=match):
+        CausalWorldModel(graph).fit(data)
+
+
+def test_a_graph_over_other_variables_is_refused(data):
+    taxi = CausalGraph([Edge("row_t", "row_t1")], "user", nodes=("row_t", "row_t1"), tiers={"row_t": 0, "row_t1": 2})
+    with pytest.raises(WorldModelError, match="not the RT record"):
+        CausalWorldModel(taxi).fit(data)
+
+
+def test_undirected_edges_among_the_t1_variables_follow_the_simulators_order():
+    graph = CausalGraph([Edge("E_t1", "C_t1", "undirected"), Edge("A_t", "E_t1")], "pc")
+    parents = graph_parents(graph)
+    assert parents["E_t1"] == ("A_t", "C_t1") and parents["C_t1"] == ()
+
+
+def test_data_without_forced_steps_needs_a_fallback(truth):
+    unforced = collect_transitions(2000, seed=3, rule=None)
+    with pytest.raises(WorldModelError, match="no GiveChoice steps"):
+        _fit(truth, unforced)
+    fallback = make_patient("default").give_choice
+    model = _fit(truth, unforced, give_choice_fallback=fallback)
+    np.testing.assert_array_equal(model.give_choice_, fallback)
+
+
+def test_bad_data_and_settings_are_refused(truth, data):
+    with pytest.raises(DatasetError):
+        CausalWorldModel(truth).fit(data.drop(columns=["Reward"]))
+    with pytest.raises(WorldModelError, match="no robot steps"):
+        CausalWorldModel(truth).fit(data[data["A_t"] == 6])
+    wrong_reward = data.copy()
+    wrong_reward.loc[wrong_reward["A_t"] == 6, "Reward"] += 7.0
+    with pytest.raises(WorldModelError, match="reward"):
+        CausalWorldModel(truth).fit(wrong_reward)
+    for bad in ({"alpha": 0.0}, {"alpha": -1}, {"min_count": -1}, {"min_count": 2.5}):
+        with pytest.raises(ValueError):
+            CausalWorldModel(truth, **bad).fit(data)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        CausalWorldModel(truth).to_patient_model()
+    model = _fit(truth, data)
+    model.tables_["C_t1"][0] = [0.9, 0.9]
+    with pytest.raises(ValueError, match="sum to 1"):
+        model.recompile()
