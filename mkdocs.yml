@@ -94,6 +94,7 @@ nav:
   - User guide:
       - The environment card: env.md
       - The causal pipeline: causal.md
+      - The causal world model: world-model.md
       - "SB3 and the CRL agents": sb3.md
       - CRL on your own environment: your-env.md
       - "On-policy algorithms: MaskablePPO": maskable-ppo.md

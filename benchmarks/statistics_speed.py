@@ -76,5 +76,49 @@ def main() -> None:
                 print(f"{name:<45} {t_ours:>12.4f} {'':>12} {'':>9}")
 
 
+def numpy_resampled_iqm(scores: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """The numpy loop the numba kernel (``crl_sb3/reproduce/iqm_kernels.py``) replaced: the
+    reference of the side-by-side timing and of the bit-identity check (finite scores)."""
+    n, tasks = scores.shape
+    cut = int(0.25 * n)
+    order = np.argsort(scores, axis=0, kind="stable")
+    ranked = np.take_along_axis(scores, order, axis=0)[:, :, None]
+
+    def statistic(indices: np.ndarray) -> np.ndarray:
+        batch = indices.shape[0]
+        flat = (indices * batch + np.arange(batch)[:, None]).ravel()
+        counts = np.bincount(flat, minlength=n * batch).reshape(n, batch).astype(np.int16)
+        below = np.zeros((tasks, batch), np.int16)
+        lower = np.full((tasks, batch), cut, np.int16)
+        upper = np.empty_like(lower)
+        total = np.zeros((tasks, batch))
+        term = np.empty_like(total)
+        for j in range(n):
+            below += counts[order[j]]
+            np.clip(below, cut, n - cut, out=upper)
+            np.subtract(upper, lower, out=lower)
+            np.multiply(lower, ranked[j], out=term)
+            total += term
+            lower, upper = upper, lower
+        return total / (n - 2 * cut)
+
+    return statistic
+
+
+def kernel_side_by_side(reps: int) -> None:
+    """The bootstrap IQM's resample walk: the numba kernel against the numpy loop, same resamples."""
+    rng = np.random.default_rng(1)
+    print(f"{'bootstrap IQM walk, 1500 epochs':<45} {'numba (s)':>12} {'numpy (s)':>12} {'speed-up':>9}")
+    for n in (10, 100):
+        scores = np.round(rng.normal(150, 30, size=(n, 1500)))
+        indices = rng.integers(0, n, size=(reps, n))
+        ours, theirs = stats._resampled_iqm(scores), numpy_resampled_iqm(scores)
+        assert np.array_equal(ours(indices, 1), theirs(indices)), "not bit-identical"
+        t_ours = best_of(lambda ours=ours, indices=indices: ours(indices, 1))
+        t_theirs = best_of(lambda theirs=theirs, indices=indices: theirs(indices), repeat=1)
+        print(f"{f'{n} seeds (bit-identical)':<45} {t_ours:>12.4f} {t_theirs:>12.4f} {t_theirs / t_ours:>8.1f}x")
+
+
 if __name__ == "__main__":
     main()
+    kernel_side_by_side(2000)

@@ -29,6 +29,7 @@ from crl_sb3.causal.factored import (
 from crl_sb3.causal.graph import CausalGraph, Edge, GraphScore
 from crl_sb3.causal.pipeline import FactoredDiscovery, discover_prior, run_discovery
 from crl_sb3.causal.prior import CausalPrior, CausalPriorError, load_overrides
+from crl_sb3.causal.world_model import CausalWorldModel, WorldModelError
 
 __all__ = [
     "COLUMNS",
@@ -36,12 +37,14 @@ __all__ = [
     "CausalGraph",
     "CausalPrior",
     "CausalPriorError",
+    "CausalWorldModel",
     "DatasetError",
     "Edge",
     "FactorSpec",
     "FactorSpecError",
     "FactoredDiscovery",
     "GraphScore",
+    "WorldModelError",
     "collect_factored_transitions",
     "collect_transitions",
     "dataset_hash",

@@ -38,6 +38,7 @@ from crl_sb3.causal.dataset import state_index, validate_dataset
 from crl_sb3.causal.graph import TIERS, CausalGraph
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel
 from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.envs.session import OptimalSolution, SessionModel, SessionRules
 from crl_sb3.envs.spaces import (
     GIVE_CHOICE,
     N_ROBOT_ACTIONS,
@@ -227,7 +228,11 @@ def _smoothed_table(
     full = counts_by_prefix[-1]
     table = np.empty((n_configs, n_values))
     backoffs: list[Backoff] = []
-    configs = np.array(np.unravel_index(np.arange(n_configs), sizes), dtype=np.int64).reshape(len(sizes), n_configs).T
+    configs = (
+        np.array(np.unravel_index(np.arange(n_configs), sizes), dtype=np.int64).T
+        if sizes
+        else np.zeros((1, 0), dtype=np.int64)  # no parents: one cell
+    )
     for u in range(n_configs):
         k, cell = len(parents), full[u]
         while k > 0 and cell.sum() < min_count:
@@ -448,6 +453,37 @@ class CausalWorldModel:
         (``gym.make("ReminiscenceTherapy-v0", persona=model.to_patient_model())``)."""
         self._check_fitted()
         return PatientModel(self.transitions_, self.give_choice_, name=name)
+
+    def plan(
+        self, rules: SessionRules | None = None, actions: Sequence[int] = tuple(range(N_ROBOT_ACTIONS))
+    ) -> OptimalSolution:
+        """The DP-optimal session policy of the fitted model (``SessionModel.optimal``, on the
+        augmented state: round, trigger, GiveChoice streaks, state), with the model's reward.
+
+        :param rules: the session's rules (default: the env's, the GiveChoice rule on).
+        :param actions: the actions the plan may choose where the rule does not force GiveChoice
+            (default: the robot actions 0-5, the choices a CRL prior can suggest).
+        """
+        return SessionModel(self.to_patient_model(), RewardConfig.from_any(self.reward), rules).optimal(tuple(actions))
+
+    def planned_prior(self, rules: SessionRules | None = None) -> np.ndarray:
+        """A multi-step prior: the planned policy's action per observed state, ``(18,)``.
+
+        The plan is non-stationary (it depends on the round, the trigger and the streaks); a prior
+        suggests one action per state. Each state gets the action the plan takes most often in it,
+        weighted by how often the plan itself visits each situation (its occupancy in the fitted
+        model, rule-forced GiveChoice steps left out); a state the plan never reaches gets the
+        plan's action at the start of a session.
+        """
+        session = SessionModel(self.to_patient_model(), RewardConfig.from_any(self.reward), rules)
+        solution = session.optimal(tuple(range(N_ROBOT_ACTIONS)))
+        policy = session.policy_array(solution)  # (H, T, N, C, s, a)
+        occupancy = session.evaluate(policy, record=True).occupancy
+        assert occupancy is not None
+        free = occupancy * (~session.forced)[None, None, :, :, None]
+        weight = np.einsum("htncs,htncsa->sa", free, policy)[:, :N_ROBOT_ACTIONS]
+        fallback = solution.policy[0, 0, 0, 0]  # round 0, first trigger, no streaks
+        return np.where(weight.sum(axis=1) > 0, weight.argmax(axis=1), fallback).astype(np.int64)
 
     # -- files --------------------------------------------------------------------------------
     def to_json_dict(self) -> dict[str, Any]:

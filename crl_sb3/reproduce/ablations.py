@@ -12,6 +12,8 @@ Four questions, each with its variants of the tabular protocol, a table, a figur
    * ``random``: a uniformly random robot action per state, seeded from the config's seed ([`random_prior`][]);
    * ``adversarial``: the worst immediate action per state, the exact argmin over the robot actions of the
      expected immediate reward ([`adversarial_prior`][]);
+   * ``world_model``: the multi-step prior, the planned policy of the causal world model fitted on the
+     causal stage's data and graph ([`world_model_prior`][]); its unit also keeps the Monte-Carlo evaluation;
    * ``permuted_dag``: in this package the graph enters the prior only through DoWhy's adjustment set, and a
      DAG with permuted labels almost never changes it (it removes the action's path to the reward, or leaves
      an empty or pre-treatment set; [`permuted_dag_census`][] counts the cases on the run's own graph). So the
@@ -66,6 +68,9 @@ REPORTED_ACTIONS: tuple[int, ...] = (0, *PAPER_ACTIONS)
 #: The unit of ``rl``, trained once as the reference of the prior variants.
 RL_REFERENCE = "rl_reference"
 RULE_OFF = "rule_off"
+#: The multi-step prior variant: the causal world model's plan (``docs/world-model.md``); its unit also
+#: keeps the Monte-Carlo evaluation (the early share of returns < 50 is a Monte-Carlo statistic).
+WORLD_MODEL = "world_model"
 #: The variant name of the main runs in the tables (learned prior, rule on).
 MAIN = "main"
 #: The keyword of ``ablations.transfer`` that stands for every ensemble fit.
@@ -81,7 +86,7 @@ UNIT_ARRAYS: tuple[str, ...] = ("exact", "occupancy", "final_exact", "final_occu
 #: Figure formats written by [`ablation_figures`][].
 #: The layout of an ablation unit's arrays; bumped when it changes (``permutation`` and the census
 #: were added to ``permuted_dag`` in layout 2).
-UNIT_LAYOUT = "layout2"
+UNIT_LAYOUT = "layout3"  # layout 3: the world_model variant keeps ``evaluation``
 FIGURE_FORMATS: tuple[str, ...] = ("png", "svg")  # as crl_sb3.reproduce.figures
 _STATE_VARIABLES = ("RP_t", "E_t", "C_t")
 _RETURN = METRICS.index("mean_return")
@@ -214,6 +219,22 @@ def learned_effects(ws: Any) -> np.ndarray:
     return CateResult(pd.read_csv(ws.path("causal", "cate.csv"))).effects()
 
 
+def world_model_prior(ws: Any) -> np.ndarray:
+    """The multi-step prior: the planned policy of the causal world model fitted on the causal stage's
+    data along the graph DoWhy identifies on (``causal.identify_with``), per state
+    ([`planned_prior`][crl_sb3.causal.world_model.CausalWorldModel.planned_prior])."""
+    from crl_sb3.causal.dataset import load_dataset
+    from crl_sb3.causal.world_model import CausalWorldModel
+
+    cfg = ws.config
+    graph = CausalGraph.load_json(ws.path("causal", f"graph_{cfg.causal.identify_with}.json"))
+    data = load_dataset(ws.path("causal", "dataset.parquet"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # thin cells back off; the experiment reports them
+        model = CausalWorldModel(graph).fit(data)
+    return model.planned_prior()
+
+
 def paper_table_prior() -> np.ndarray:
     """The argmax of the paper's own CATE table (EasyPrompt 0, A_3 - A_5) per state: for comparison only."""
     effects = np.full((N_STATES, N_ROBOT_ACTIONS), np.nan)
@@ -235,6 +256,8 @@ def prior_variants(ws: Any, prior: np.ndarray, names: Sequence[str]) -> dict[str
             out[name] = adversarial_prior(cfg.persona)
         elif name == "permuted_dag":
             out[name] = permuted_prior(prior, cfg.seed)[0]
+        elif name == WORLD_MODEL:
+            out[name] = world_model_prior(ws)
         else:
             raise ValueError(f"unknown prior variant {name!r}")
     return out
@@ -259,9 +282,12 @@ def variants(cfg: Any) -> list[tuple[str, list[str], dict[str, Any]]]:
 def ablation_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """One variant's runs (see [`tabular_task`][crl_sb3.reproduce.runs.tabular_task]), keeping
     [`UNIT_ARRAYS`][] and the last epoch's greedy table (``final_greedy``)."""
+    keep_evaluation = bool(payload.pop("keep_evaluation", False))
     result = tabular_task(payload)
     out = {k: result[k] for k in UNIT_ARRAYS}
     out["final_greedy"] = result["greedy"][:, :, -1]
+    if keep_evaluation:
+        out["evaluation"] = result["evaluation"]
     return out
 
 
@@ -386,6 +412,8 @@ def run_ablations(
         # valued exactly every epoch: the Monte-Carlo evaluation per epoch would only cost time (two thirds of
         # the engine's episodes; it draws from its own streams, so training is the same without it)
         payload.update(exact=True, exact_shares=0, eval_episodes=0, **changes)
+        if name == WORLD_MODEL:  # the failure claim revisited reads the Monte-Carlo share of returns < 50
+            payload.update(eval_episodes=cfg.evaluation.episodes_per_epoch, keep_evaluation=True)
         tasks.append((name, payload))
     if "permuted_dag" in meta and "permuted_dag" not in found:  # saved with its unit
         meta["permuted_dag"]["permutation"] = permuted_prior(prior, cfg.seed)[1]
@@ -853,7 +881,9 @@ def ablation_section(tables: dict[str, pd.DataFrame], figures: list[Path], root:
             "in every block). `reported`: the argmax of our CATE over EasyPrompt and the paper's reported "
             "actions (Repeat, Explain, Comfort); `random`: a seeded random robot action per state; "
             "`adversarial`: the worst immediate action per state; `permuted_dag`: the learned prior read from a "
-            "permuted state (state `s` gets the suggestion of `read_from`). Suggestions per state:",
+            "permuted state (state `s` gets the suggestion of `read_from`); `world_model`: the multi-step prior, "
+            "the plan of the causal world model fitted on the causal stage's data and graph (`docs/world-model.md`). "
+            "Suggestions per state:",
             "",
         ]
         pr = tables["priors"]
@@ -1044,4 +1074,5 @@ __all__ = [
     "transfer_personas",
     "transfer_values",
     "variants",
+    "world_model_prior",
 ]

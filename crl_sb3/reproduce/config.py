@@ -37,6 +37,7 @@ from crl_sb3.harness import DQN_DEFAULTS
 PositiveInt = Annotated[int, Field(strict=True, gt=0)]
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+PositiveFloat = Annotated[float, Field(gt=0.0)]
 MethodName = Literal["rl", "dag", "crl_static", "crl_dynamic"]
 #: Configs that ship with the package (``--config quick`` works from an installed wheel).
 BUILTIN_CONFIGS = ("paper", "quick")
@@ -273,7 +274,7 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-AblationPrior = Literal["reported", "random", "adversarial", "permuted_dag"]
+AblationPrior = Literal["reported", "random", "adversarial", "permuted_dag", "world_model"]
 
 
 class AblationSection(_Section):
@@ -281,7 +282,9 @@ class AblationSection(_Section):
 
     ``priors``: the prior misspecified -- restricted to the actions the paper's CATE table
     reports, uniformly random, adversarial (the worst immediate action), or learned on a DAG
-    with permuted labels; ``rule_off``: the GiveChoice rule off in training and evaluation;
+    with permuted labels, or ``world_model``: the multi-step prior, the plan of the causal world
+    model fitted on the causal stage's data and graph (``docs/world-model.md``); ``rule_off``: the
+    GiveChoice rule off in training and evaluation;
     ``transfer``: personas (and ``ensemble`` for every ensemble fit) the trained policies are
     valued on exactly; the occupancy of Neg and confused states comes with every variant.
     """
@@ -305,6 +308,29 @@ class EnsembleSection(_Section):
     seeds: PositiveInt = 20
     #: the fits to use (default: every shipped one)
     personas: list[str] | None = None
+
+
+#: Logged transitions per fit in the world-model experiment: 250 ... 20,000 (about 10 ... 800 sessions).
+WORLD_MODEL_SIZES: tuple[int, ...] = (250, 500, 1_000, 2_000, 3_500, 5_000, 10_000, 20_000)
+
+
+class WorldModelSection(_Section):
+    """The causal world model's data-size experiment (``crl_sb3.reproduce.world_model``,
+    ``docs/world-model.md``): per seed, graph and data size, the exact value in the true simulator
+    of the plan of a model fitted on that much random-policy data."""
+
+    enabled: bool = True
+    seeds: PositiveInt = 20
+    sizes: list[PositiveInt] = list(WORLD_MODEL_SIZES)
+    alpha: PositiveFloat = 1.0
+    min_count: NonNegativeInt = 5
+
+    @field_validator("sizes")
+    @classmethod
+    def _sizes(cls, value: list[int]) -> list[int]:
+        if not value or sorted(set(value)) != value:
+            raise ValueError("sizes must be a non-empty increasing list of row counts")
+        return value
 
 
 class ExecutorSection(_Section):
@@ -331,6 +357,7 @@ class ReproduceConfig(_Section):
     sweep: SweepSection | None = None
     ablations: AblationSection | None = None
     ensemble: EnsembleSection | None = None
+    world_model: WorldModelSection | None = None
     executor: ExecutorSection = Field(default_factory=ExecutorSection)
     tensorboard: bool = True
     #: draw the figures (off: statistics and report only, for quick checks)
@@ -394,6 +421,7 @@ class ReproduceConfig(_Section):
             "sweep": base + self.fingerprint("tabular", "evaluation", "sweep"),
             "ablations": base + self.fingerprint("tabular", "evaluation", "ablations"),
             "ensemble": self.fingerprint("seed", "causal", "tabular", "evaluation", "ensemble"),
+            "world_model": causal + self.fingerprint("world_model"),
         }
 
     def fingerprint(self, *sections: str) -> str:

@@ -168,6 +168,15 @@ def _reproduce(
         ensemble_holds = holds_table(judge_ensemble(cfg, ensemble))
         timings["ensemble"] = time.perf_counter() - t
 
+    world: dict[str, Any] = {}
+    if cfg.world_model is not None and cfg.world_model.enabled:
+        from crl_sb3.reproduce import world_model
+
+        t = time.perf_counter()
+        world = world_model.run_stage(ws, pool, n_workers, progress, log)
+        world["failure"] = world_model.failure_revisited(cfg, ablations, tabular)
+        timings["world_model"] = time.perf_counter() - t
+
     t = time.perf_counter()
     log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
     analysis = analyse(cfg, tabular, dqn, sweep)
@@ -187,6 +196,11 @@ def _reproduce(
         if ablations:
             ablation_info["figures"] = ablation_figures(ablation_info["tables"], ws.path("figures"))
             figures += ablation_info["figures"]
+        if world:
+            from crl_sb3.reproduce import world_model
+
+            world["figures"] = world_model.draw(world["table"], ws.path("figures"))
+            figures += world["figures"]
     timings["figures"] = time.perf_counter() - t
 
     claims = assess_claims(analysis, causal, ws.path("causal"), transfer)
@@ -200,11 +214,28 @@ def _reproduce(
         "timings_s": {k: round(v, 2) for k, v in timings.items()},
         "causal": {k: causal[k] for k in ("scores", "suggestions", "masked_cells", "cate_comparison") if k in causal},
         "ensemble": ensemble_holds,
+        "world_model": {
+            "rows_to_target": world["rows_to_target"],
+            "verdict": world["verdict"],
+            "failure_revisited": (world.get("failure") or {}).get("verdict"),
+        }
+        if world
+        else None,
     }
     # the config, report and summary of one run, written together once it succeeded
     atomic_write_text(ws.path("config.yaml"), yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False))
     report = write_report(
-        cfg, analysis, claims, causal, figures, ws.root, timings, ensemble_holds, ablation_info or None, transfer
+        cfg,
+        analysis,
+        claims,
+        causal,
+        figures,
+        ws.root,
+        timings,
+        ensemble_holds,
+        ablation_info or None,
+        transfer,
+        world or None,
     )
     atomic_write_text(ws.path("report.md"), report)
     atomic_write_json(ws.path("summary.json"), summary)

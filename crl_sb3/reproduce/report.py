@@ -186,6 +186,7 @@ def write_report(
     ensemble: list[dict[str, Any]] | None = None,
     ablations: dict[str, Any] | None = None,
     transfer: dict[str, Any] | None = None,
+    world_model: dict[str, Any] | None = None,
 ) -> str:
     """The report's Markdown (figure links relative to the output folder)."""
     tab = cfg.tabular
@@ -259,6 +260,10 @@ def write_report(
         from crl_sb3.reproduce.ablations import ablation_section
 
         lines += ablation_section(ablations["tables"], ablations.get("figures", []), Path(root))
+    if world_model:
+        from crl_sb3.reproduce.world_model import report_section
+
+        lines += report_section(world_model, world_model.get("figures", []), Path(root), analysis)
     for track in analysis.tracks:
         for mode in ("rl_only", "strategy"):
             lines += [f"## Summary table: {track}, {mode.replace('_', '-')} execution", ""]

@@ -226,3 +226,13 @@ def test_bad_data_and_settings_are_refused(truth, data):
     model.tables_["C_t1"][0] = [0.9, 0.9]
     with pytest.raises(ValueError, match="sum to 1"):
         model.recompile()
+
+
+def test_the_empty_graph_is_every_variables_marginal(data):
+    model = _fit(CausalGraph([], "empty"), data, alpha=1.0, min_count=0)
+    robot = data[data["A_t"] < 6]
+    for child in CHILDREN:
+        counts = robot[child].value_counts().reindex(VALUES[child], fill_value=0).to_numpy()
+        np.testing.assert_allclose(model.tables_[child][0], (counts + 1.0) / (counts.sum() + len(counts)))
+    # no action matters: every (s, a) row of the compiled model is the same distribution
+    np.testing.assert_allclose(model.transitions_, np.broadcast_to(model.transitions_[0, 0], model.transitions_.shape))

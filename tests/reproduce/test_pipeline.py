@@ -121,6 +121,14 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     assert sorted(p.stem for p in (out / "ensemble").glob("*.npz")) == ["fit-01"]
     assert (out / "ablations").is_dir()
     assert (out / "config.yaml").is_file()
+    # the world model's experiment: a unit per seed, the long and summary tables, the figure, the report section
+    assert len(list((out / "world_model").glob("seed-*.npz"))) == 2
+    world = pd.read_csv(out / "stats" / "world_model.csv")
+    assert set(world.graph) == {"truth", "pc", "lingam", "wrong", "empty", "unfactored"}
+    assert set(world["size"]) == {500, 2000} and world.share.le(1.0 + 1e-9).all()
+    assert (out / "figures" / "world_model_data.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "## The causal world model: data to a good plan" in report
+    assert summary["world_model"]["verdict"] in (REPRODUCED, PARTLY, NOT)
 
 
 def test_tensorboard_curves_match_the_run_arrays(quick_run):
@@ -143,13 +151,14 @@ def test_tensorboard_curves_match_the_run_arrays(quick_run):
 
 @pytest.mark.slow  # ~20 s: redraws every figure (CI runs it: make test)
 def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
-    stamps = {p: p.stat().st_mtime_ns for p in (quick_run / "runs").rglob("*.npz")}
+    stamps = {p: p.stat().st_mtime_ns for d in ("runs", "world_model") for p in (quick_run / d).rglob("*.npz")}
     stamps[quick_run / "causal" / "dataset.parquet"] = (quick_run / "causal" / "dataset.parquet").stat().st_mtime_ns
     capsys.readouterr()
     assert main(["reproduce", "--config", "quick", "--out", str(quick_run), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert "causal: done earlier" in err and "(4 methods done earlier)" in err and "(8 runs done earlier)" in err
-    assert "(1 fits done earlier)" in err and "(4 done earlier)" in err  # the ensemble and the ablations
+    assert "(1 fits done earlier)" in err and "(5 done earlier)" in err  # the ensemble and the ablations
+    assert "(2 seeds done earlier)" in err  # the world model's experiment
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 

@@ -54,6 +54,14 @@ def forward(n_runs, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):  #
 
 
 @njit(cache=True, fastmath=True)
+def _sum_squares(x):  # pragma: no cover - numba
+    acc = np.float32(0.0)
+    for t in range(x.shape[0]):
+        acc += x[t] * x[t]
+    return np.float64(acc)
+
+
+@njit(cache=True, fastmath=True)
 def _backward_run(
     r,
     flat,
@@ -101,17 +109,14 @@ def _backward_run(
         nin, nout = fan_in[k], fan_out[k]
         gw = grad[w_off[k] + r * nin * nout : w_off[k] + (r + 1) * nin * nout].reshape((nin, nout))
         gb = grad[b_off[k] + r * nout : b_off[k] + (r + 1) * nout]
-        for j in range(nout):
-            acc = np.float32(0.0)
-            for s in range(n_obs):
-                acc += dz[s, j]
-            gb[j] = acc
-            sumsq += acc * acc
+        gb[:] = 0.0
+        for s in range(n_obs):
+            for j in range(nout):
+                gb[j] += dz[s, j]
+        sumsq += _sum_squares(gb)
         if k == 0:  # the one-hot layer: its weights' gradient is the rows' gradient
-            for s in range(n_obs):
-                for j in range(nout):
-                    gw[s, j] = dz[s, j]
-                    sumsq += dz[s, j] * dz[s, j]
+            gw[:, :] = dz
+            sumsq += _sum_squares(gw.ravel())
             break
         w = flat[w_off[k] + r * nin * nout : w_off[k] + (r + 1) * nin * nout].reshape((nin, nout))
         prev = acts[a_off[k - 1] + r * n_obs * nin : a_off[k - 1] + (r + 1) * n_obs * nin].reshape((n_obs, nin))
@@ -121,9 +126,7 @@ def _backward_run(
             for i in range(nin):
                 if prev[s, i] == 0.0:  # a ReLU unit that is off passes no gradient back
                     down[s, i] = 0.0
-        for i in range(nin):
-            for j in range(nout):
-                sumsq += gw[i, j] * gw[i, j]
+        sumsq += _sum_squares(gw.ravel())
         dz = down
     # torch's clip_grad_norm_: scale the run's gradient to norm max_grad_norm when above it
     coef = max_grad_norm / (np.sqrt(sumsq) + 1e-6)

@@ -66,7 +66,7 @@ sweep:                    # one factor at a time around the settings above
 ablations:                # the prior misspecified, the rule off, transfer, occupancy (docs/ablations.md)
   enabled: true
   seeds: 20
-  priors: [reported, random, adversarial, permuted_dag]
+  priors: [reported, random, adversarial, permuted_dag, world_model]
   rule_off: true
   transfer: [mild, moderate, severe, ensemble]
 
@@ -74,6 +74,13 @@ ensemble:                 # every claim on each admissible simulator fit (docs/e
   enabled: true
   seeds: 10
   personas: null          # every shipped fit
+
+world_model:              # the causal world model: the exact value of its plan vs the logged data (docs/world-model.md)
+  enabled: true
+  seeds: 20
+  sizes: [250, 500, 1000, 2000, 3500, 5000, 10000, 20000]
+  alpha: 1.0              # Dirichlet pseudo-counts per value of every cell
+  min_count: 5            # a parent configuration with fewer rows backs off to fewer parents
 
 executor:
   kind: local             # local processes; `ray` with --executor ray

@@ -64,7 +64,7 @@ sweep:
 ablations:
   enabled: true
   seeds: 2
-  priors: [reported, adversarial]
+  priors: [reported, adversarial, world_model]
   rule_off: true
   transfer: [severe, fit-02]
 
@@ -72,6 +72,11 @@ ensemble:
   enabled: true
   seeds: 3
   personas: [fit-01]
+
+world_model:              # the causal world model's data-size experiment (docs/world-model.md)
+  enabled: true
+  seeds: 2
+  sizes: [500, 2000]
 
 executor:
   kind: local
