@@ -13,8 +13,9 @@ The paper calls its DAG a causal world model but reads only a one-step prior off
 * the reward is the paper's eq. 1-4 (``RewardConfig``): known, not fitted.
 
 The product of the conditionals, taken in the graph's order within the round, gives the arrays
-every simulator path reads (``P[s, a, s']`` and ``give_choice[s]``): [`to_patient_model`][]
-makes the fitted model a persona, ``gym.make("ReminiscenceTherapy-v0", persona=model)``, and
+every simulator path reads (``P[s, a, s']`` and ``give_choice[s]``):
+[`to_patient_model`][crl_sb3.causal.world_model.CausalWorldModel.to_patient_model] makes the
+fitted model a persona, ``gym.make("ReminiscenceTherapy-v0", persona=model)``, and
 ``SessionModel`` plans on it exactly. ``graph="unfactored"`` fits ``P(s' | s, a)`` directly from
 the counts per (s, a): the model-based baseline without causal structure. See
 ``docs/world-model.md``.

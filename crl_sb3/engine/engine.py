@@ -39,6 +39,10 @@ class RunSpec:
     :param epochs: training epochs (paper 1500).
     :param episodes_per_epoch: episodes per epoch (paper 30).
     :param eval_episodes: evaluation episodes per epoch and mode (0: none).
+    :param eval_epochs: evaluate only the first ``eval_epochs`` epochs (``None``: every epoch); the
+        later epochs' evaluation is NaN. Training does not depend on it (the evaluation draws from
+        its own stream), nor do the evaluated epochs' values; the final evaluation, drawn from the
+        same stream after the last evaluated epoch, does (statistically the same).
     :param final_episodes: episodes per mode of a final evaluation after training (0: none).
     :param persona: the patient persona.
     :param reward: reward-term overrides.
@@ -54,6 +58,7 @@ class RunSpec:
     epochs: int = 1500
     episodes_per_epoch: int = 30
     eval_episodes: int = 30
+    eval_epochs: int | None = None
     final_episodes: int = 0
     persona: str = "default"
     reward: RewardConfig | None = None
@@ -145,6 +150,10 @@ def _validate(specs: Sequence[RunSpec]) -> None:
             raise TypeError(f"run {i}: expected a RunSpec, got {type(spec).__name__}")
         schedule = spec.resolved_schedule()  # raises on an unknown method
         check_counts(spec, where)
+        if spec.eval_epochs is not None:
+            e = spec.eval_epochs
+            if isinstance(e, bool) or not isinstance(e, (int, np.integer)) or e < 0:
+                raise ValueError(f"{where}: eval_epochs must be None or an integer >= 0, got {e!r}")
         if not (0 < spec.learning_rate <= 1) or not math.isfinite(spec.learning_rate):
             raise ValueError(f"{where}: learning_rate must be in (0, 1], got {spec.learning_rate!r}")
         if not (0 <= spec.gamma <= 1):
@@ -192,6 +201,7 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
                 1 if s.bootstrap == "forced" else 0,
                 models[(s.persona, s.reward or RewardConfig())],
                 s.final_episodes,
+                s.epochs if s.eval_epochs is None else min(s.eval_epochs, s.epochs),
             ]
             for s in specs
         ],
@@ -231,4 +241,7 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     finally:
         numba.set_num_threads(previous)
     seconds = time.perf_counter() - start
+    for i, s in enumerate(specs):
+        if s.eval_episodes > 0 and s.eval_epochs is not None and s.eval_epochs < n_epochs:
+            eval_out[i, s.eval_epochs :] = np.nan  # not evaluated
     return BatchResult(specs, q_out, eval_out, steps_out, final_out, greedy_out, seconds, {"threads": n_threads})

@@ -332,7 +332,7 @@ def run_batch(
 
     ``schedules[i] = (w_rl0, w_dag0, w_rl1, w_dag1)``; ``hyper[i] = (alpha, gamma)``;
     ``ints[i] = (epochs, episodes_per_epoch, eval_episodes, k_neg, k_conf, max_rounds,
-    n_triggers, forced_bootstrap, persona index, final_episodes)``. Writes ``q_out[i]`` (18x7),
+    n_triggers, forced_bootstrap, persona index, final_episodes, evaluated epochs)``. Writes ``q_out[i]`` (18x7),
     ``eval_out[i, epoch, mode, metric]``, ``steps_out[i]`` (training steps) and
     ``final_out[i, mode, metric]`` (the final evaluation of the trained policy) and
     ``greedy_out[i, epoch, s]`` (the greedy robot action of each epoch's final Q-table, the policy
@@ -383,7 +383,7 @@ def run_batch(
                 done_episodes += 1
             for s in range(q.shape[0]):
                 greedy_out[i, epoch, s] = _greedy(q, s)
-            if n_eval > 0:
+            if n_eval > 0 and epoch < ints[i, 10]:
                 progress = done_episodes / total_episodes
                 w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
                 w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])

@@ -104,8 +104,9 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     ``exploration``, ``persona``, optional ``reward`` (overrides), ``dynamic_start`` /
     ``dynamic_end``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or ``None``),
     optional ``rule`` (``False``: the GiveChoice rule off), ``exact_shares`` (the number of leading
-    seeds whose final policies get the exact return shares; default all) and ``exact`` (default
-    true: the exact evaluation, [`crl_sb3.engine.exact`][]).
+    seeds whose final policies get the exact return shares; default all), ``exact`` (default
+    true: the exact evaluation, [`crl_sb3.engine.exact`][]) and ``eval_epochs`` (the Monte-Carlo
+    evaluation of the first that many epochs only; default every epoch).
     Returns ``evaluation`` ``(methods, seeds, epochs, 2, 7)`` (Monte Carlo, the paper's),
     ``final`` ``(methods, seeds, 2, 7)``, ``q_tables`` ``(methods, seeds, 18, 7)``, ``greedy``
     ``(methods, seeds, epochs, 18)``, ``steps`` and ``seconds``; with the exact evaluation also
@@ -131,6 +132,7 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
             epochs=int(payload["epochs"]),
             episodes_per_epoch=int(payload["episodes_per_epoch"]),
             eval_episodes=int(payload["eval_episodes"]),
+            eval_epochs=None if payload.get("eval_epochs") is None else int(payload["eval_epochs"]),
             final_episodes=int(payload["final_episodes"]),
             persona=str(payload.get("persona", "default")),
             reward=reward,

@@ -36,12 +36,20 @@ def variants(cfg: Any) -> list[tuple[str, str | None, Any]]:
     return out
 
 
+def sweep_eval_epochs(cfg: Any) -> int:
+    """The epochs the sweep evaluates by Monte Carlo: the early window of its judgement."""
+    return int(min(cfg.statistics.early_epochs, cfg.sweep.epochs))
+
+
 def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any, threads: int | None) -> dict[str, Any]:
     seeds = run_seeds(cfg.seed, cfg.sweep.seeds)
     payload = tabular_payload(cfg, prior, list(cfg.methods), seeds, cfg.sweep.epochs, threads, None)
     # judged on the Monte-Carlo early window (200 epochs x 30 episodes per seed): the exact
     # evaluation of 17 variants would double the stage's time for little less noise
     payload["exact"] = False
+    # the sweep reads the early window and the final evaluation only: the Monte-Carlo evaluation of
+    # the later epochs would be two thirds of its episodes for nothing (training is the same without it)
+    payload["eval_epochs"] = sweep_eval_epochs(cfg)
     if factor is None:
         return payload
     if factor in HYPER_FACTORS:
@@ -55,16 +63,20 @@ def variant_payload(cfg: Any, prior: np.ndarray, factor: str | None, value: Any,
 
 
 def sweep_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
-    """A variant's runs, keeping what the sweep summary needs: the mean-return curves and the final evaluation."""
+    """A variant's runs, keeping what the sweep summary needs: the mean-return curves of the evaluated
+    (early) epochs and the final evaluation."""
     result = tabular_task(payload)
     k = METRICS.index("mean_return")
-    return {"returns": result["evaluation"][..., k], "final": result["final"], "seconds": result["seconds"]}
+    returns = result["evaluation"][..., k]
+    if payload.get("eval_epochs") is not None:  # the evaluated epochs only (the others are NaN)
+        returns = returns[:, :, : int(payload["eval_epochs"])]
+    return {"returns": returns, "final": result["final"], "seconds": result["seconds"]}
 
 
 def run_sweep(ws: Any, prior: np.ndarray, pool: Any, workers: int, progress: bool, log: Any) -> dict[str, Any]:
     """Run (or resume) every variant; returns ``{name: {"factor", "value", arrays...}}``."""
     cfg = ws.config
-    fp = cfg.unit_fingerprints()["sweep"]
+    fp = f"{cfg.unit_fingerprints()['sweep']}:eval{sweep_eval_epochs(cfg)}"  # the window is part of a unit
     threads = threads_per_task(workers)
     found: dict[str, Any] = {}
     tasks = []

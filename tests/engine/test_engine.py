@@ -68,6 +68,8 @@ def test_engine_learns_and_reports_both_modes(prior):
         (RunSpec("rl", learning_rate=0.0), "learning_rate"),
         (RunSpec("rl", gamma=1.5), "gamma"),
         (RunSpec("rl", eval_episodes=-1), "eval_episodes"),
+        (RunSpec("rl", eval_epochs=-1), "eval_epochs"),
+        (RunSpec("rl", eval_epochs=2.5), "eval_epochs"),  # type: ignore[arg-type]
     ],
 )
 def test_bad_configurations_fail_before_any_work(spec, message):
@@ -110,3 +112,14 @@ def test_final_evaluation_matches_the_exact_value_of_the_trained_greedy_policy(p
     assert result.final[0, 1, 0] != result.final[0, 0, 0]
     # without a final evaluation the array stays zero
     assert not run([RunSpec("rl", seed=0, **SMALL)]).final.any()
+
+
+def test_evaluating_the_leading_epochs_only_changes_nothing_else(prior):
+    """``eval_epochs``: the same training and the same values on the evaluated epochs, NaN after."""
+    spec = RunSpec("crl_dynamic", seed=4, prior=prior, epochs=6, episodes_per_epoch=10, eval_episodes=5)
+    full = run([spec])
+    part = run([RunSpec(**{**spec.__dict__, "eval_epochs": 2})])
+    np.testing.assert_array_equal(part.q_tables, full.q_tables)
+    np.testing.assert_array_equal(part.greedy, full.greedy)
+    np.testing.assert_array_equal(part.evaluation[:, :2], full.evaluation[:, :2])
+    assert np.isnan(part.evaluation[:, 2:]).all() and np.isfinite(full.evaluation).all()

@@ -91,7 +91,7 @@ def collect(
             buf_act[i, pos] = a
             buf_rew[i, pos] = r
             buf_next[i, pos] = s1
-            buf_done[i, pos] = 1.0 if done else 0.0
+            buf_done[i, pos] = 1 if done else 0
             pos += 1
             if pos == size:
                 pos = 0

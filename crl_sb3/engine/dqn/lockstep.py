@@ -2,7 +2,8 @@
 
 [`LockstepEnvs`][] holds every run's compiled patient arrays, its rule, router and episode
 counters, its random streams and its preallocated replay buffer (torch tensors the kernels write
-into), and advances them all by one rollout with ``kernels.collect``.
+into: the integers of a transition side by side, the rewards apart), and advances them all by
+one rollout with ``kernels.collect``.
 """
 
 from __future__ import annotations
@@ -87,8 +88,11 @@ class LockstepEnvs:
         state[:, k.S_STATE] = START_STATE
         state[:, k.S_TRIGGERS] = 1
         state[:, k.S_ACTIVE] = 1
-        dtypes = (th.int64, th.int64, th.float32, th.int64, th.float32)  # SB3 stores float32 rewards
-        buffers = tuple(th.zeros((n, hp.buffer_size), dtype=d) for d in dtypes)
+        # a transition's integers side by side (observation, action, next observation, done): a
+        # minibatch's random reads then touch two cache lines per transition, not five
+        records = th.zeros((n, hp.buffer_size, 4), dtype=th.int32)
+        rewards = th.zeros((n, hp.buffer_size), dtype=th.float32)  # SB3 stores float32 rewards
+        buffers = (records[:, :, 0], records[:, :, 1], rewards, records[:, :, 2], records[:, :, 3])
         return cls(
             cum, choice_cum, reward, events, priors, schedules, ints, env_rng, replay_rng, eval_rng,
             [int(x >> np.uint64(1)) for x in streams[:, 3]], state, buffers,
@@ -129,7 +133,8 @@ class LockstepEnvs:
         filled part of its own buffer with its own stream (new tensors each call)."""
         shape = (self.n_runs, self.batch_size)
         idx = np.zeros(shape, dtype=np.int64)
-        columns = [np.zeros(shape, dtype=b.numpy().dtype) for b in self.buffers]
+        # the dtypes of SB3's minibatch: integer indices, float32 rewards and dones
+        columns = [np.zeros(shape, dtype=d) for d in (np.int64, np.int64, np.float32, np.int64, np.float32)]
         k.sample(self.replay_rng, self.state, self.ints, idx, *(b.numpy() for b in self.buffers), *columns)
         return tuple(th.from_numpy(c) for c in columns)
 
