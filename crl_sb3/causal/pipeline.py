@@ -50,6 +50,7 @@ OUTPUTS = (
     "prior.json",
     "report.md",
     "summary.json",
+    "world_model.json",
     *(f"graph_{g}.{ext}" for g in ("pc", "lingam", "truth") for ext in ("json", "dot", "png")),
 )
 
@@ -351,4 +352,25 @@ def _write_review(
     if linear is not None:
         linear.to_csv(tmp / "cate_linear.csv")
         (tmp / "cate_comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")
-    (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary, linear, comparison))
+    world = _world_model_review(tmp, df, graphs, summary)
+    (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary, linear, comparison, world))
+
+
+def _world_model_review(tmp: Path, df: Any, graphs: dict[str, CausalGraph], summary: dict[str, Any]) -> list[str]:
+    """The causal world model on the identification graph (``world_model.json``) and its report section."""
+    import warnings
+
+    from crl_sb3.causal.world_model import CausalWorldModel, WorldModelError
+    from crl_sb3.envs.patient import known_personas, persona_params
+
+    graph = graphs[summary["identification_graph"]]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # thin cells back off: the section lists them
+            model = CausalWorldModel(graph).fit(df)
+    except WorldModelError as exc:
+        return ["## 7. What happens next: the world model", "", f"Not fitted on this data: {exc}.", ""]
+    model.save(tmp / "world_model.json")
+    persona = summary.get("persona")
+    params = persona_params(persona) if isinstance(persona, str) and persona in known_personas() else None
+    return model.review_markdown(simulator=params)

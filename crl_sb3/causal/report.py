@@ -66,6 +66,7 @@ def write_report(
     summary: dict[str, Any],
     linear: LinearCateResult | None = None,
     comparison: dict[str, Any] | None = None,
+    world_model: list[str] | None = None,
 ) -> str:
     """The text of ``report.md``.
 
@@ -73,6 +74,8 @@ def write_report(
         that sets it beside the per-state table and the paper's.
     :param comparison: with ``linear``, the figures of
         ``crl_sb3.causal.paper_cate.cate_comparison``.
+    :param world_model: the section of the causal world model
+        ([`review_markdown`][crl_sb3.causal.world_model.CausalWorldModel.review_markdown]).
     """
     used = summary["identification_graph"]
     out = [
@@ -163,6 +166,7 @@ def write_report(
     ]
     if linear is not None and comparison is not None:
         out += linear_section(cate, linear, comparison)
+    out += world_model or []
     out += [
         "## Provenance",
         "",

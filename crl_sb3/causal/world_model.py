@@ -37,7 +37,7 @@ import pandas as pd
 from crl_sb3._io import atomic_write_text, read_json_file
 from crl_sb3.causal.dataset import state_index, validate_dataset
 from crl_sb3.causal.graph import TIERS, CausalGraph
-from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel
+from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel, PatientParams, factor_tables
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.session import OptimalSolution, SessionModel, SessionRules
 from crl_sb3.envs.spaces import (
@@ -70,6 +70,25 @@ MODEL_VERSION = 1
 _REWARD_TOLERANCE = 1e-6
 
 Parents = dict[str, tuple[str, ...]]
+
+
+#: The simulator's own parents of each t+1 variable (``crl_sb3.envs.patient``'s factored model).
+_SIMULATOR_PARENTS: dict[str, tuple[str, ...]] = {
+    "C_t1": ("C_t", "A_t"),
+    "RP_t1": ("RP_t", "E_t", "C_t1", "A_t"),
+    "E_t1": ("E_t", "C_t1", "RP_t1", "A_t"),
+}
+
+
+def _simulator_conditional(child: str, config: Mapping[str, int], params: PatientParams) -> np.ndarray:
+    """The simulator's ``P(child | its parents = config)`` from its factored tables."""
+    f = factor_tables(params)
+    v = {k: val - VALUES[k][0] for k, val in config.items()}
+    if child == "C_t1":
+        return np.asarray(f.confusion[v["C_t"], v["A_t"]])
+    if child == "RP_t1":
+        return np.asarray(f.relevance[v["RP_t"], v["E_t"], v["C_t1"], v["A_t"]])
+    return np.asarray(f.emotion[v["E_t"], v["C_t1"], v["RP_t1"], v["A_t"]])
 
 
 class WorldModelError(ValueError):
@@ -486,6 +505,132 @@ class CausalWorldModel:
         fallback = solution.policy[0, 0, 0, 0]  # round 0, first trigger, no streaks
         return np.where(weight.sum(axis=1) > 0, weight.argmax(axis=1), fallback).astype(np.int64)
 
+    # -- review -------------------------------------------------------------------------------
+    def conditional_table(
+        self, child: str, confidence: float = 0.95, simulator: PatientParams | None = None
+    ) -> pd.DataFrame:
+        """``P(child | parents)`` for a clinician to read: one row per parent configuration, with
+        the rows behind the estimate (after any backoff), each value's fitted probability and its
+        Dirichlet-posterior interval, and -- given the ``simulator``'s parameters, when the
+        model's parents of ``child`` are the simulator's own -- the simulator's probability.
+
+        :raises KeyError: an unknown variable.
+        """
+        from scipy import stats
+
+        self._check_fitted()
+        if child not in self.tables_:
+            raise KeyError(f"no conditional for {child!r}; the model's variables are {list(self.tables_)}")
+        parents = self.parents_[child]
+        values = VALUES.get(child, tuple(range(self.tables_[child].shape[1])))
+        used = {(b.child, tuple(b.config.items())): b.used_count for b in self.backoffs_}
+        true_parents = _SIMULATOR_PARENTS.get(child)
+        compare = simulator is not None and true_parents is not None and set(parents) == set(true_parents)
+        rows = []
+        sizes = [len(VALUES[p]) if p in VALUES else N_STATES for p in parents]
+        for u, codes in enumerate(np.ndindex(*sizes) if sizes else [()]):
+            config = {p: int(c + (VALUES[p][0] if p in VALUES else 0)) for p, c in zip(parents, codes)}
+            n = used.get((child, tuple(config.items())), int(self.counts_[child][u].sum()))
+            total = n + float(self.alpha) * len(values)
+            row: dict[str, Any] = {**config, "rows": n}
+            truth = _simulator_conditional(child, config, simulator) if compare and simulator is not None else None
+            for j, v in enumerate(values):
+                p = float(self.tables_[child][u, j])
+                lo, hi = stats.beta.ppf([(1 - confidence) / 2, (1 + confidence) / 2], p * total, (1 - p) * total)
+                row[f"P={v}"], row[f"lo={v}"], row[f"hi={v}"] = p, float(lo), float(hi)
+                if truth is not None:
+                    row[f"simulator P={v}"] = float(truth[j])
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def apply_overrides(self, overrides: Mapping[str, Any] | str | os.PathLike[str]) -> CausalWorldModel:
+        """Replace conditional distributions by a clinician's, then recompile; recorded in ``overrides_``.
+
+        ``overrides`` (a mapping or a JSON file): ``{"C_t1": [{"when": {"C_t": 1, "A_t": "Explain"},
+        "p": [0.4, 0.6]}], ...}`` -- ``when`` names every parent of the variable (an action by its
+        name or index), ``p`` one probability per value of the variable in order (``C``: No, Yes;
+        ``RP``: NR, IR, RR; ``E``: Neg, Neu, Pos).
+
+        :raises ValueError: an override for an unknown variable, a ``when`` that does not name exactly
+            the parents or names an impossible value, or ``p`` that is not a distribution over the values.
+        """
+        from crl_sb3.envs.spaces import ACTION_NAMES
+
+        self._check_fitted()
+        doc: Any = overrides
+        if not isinstance(overrides, Mapping):
+            doc = read_json_file(Path(overrides), "world-model overrides (.json)")
+        if not isinstance(doc, Mapping):
+            raise ValueError("overrides must map a t+1 variable to a list of {'when': ..., 'p': [...]} entries")
+        applied = []
+        for child, entries in doc.items():
+            if child not in self.tables_ or child not in VALUES:
+                raise ValueError(f"override for {child!r}: the model's conditionals are {list(self.tables_)}")
+            parents = self.parents_[child]
+            for k, entry in enumerate(entries if isinstance(entries, list) else [entries]):
+                where = f"override {child}[{k}]"
+                if not isinstance(entry, Mapping) or set(entry) != {"when", "p"}:
+                    raise ValueError(f"{where}: expected {{'when': {{...}}, 'p': [...]}}, got {entry!r}")
+                when = dict(entry["when"])
+                if set(when) != set(parents):
+                    raise ValueError(f"{where}: 'when' must name the parents {list(parents)}, got {sorted(when)}")
+                codes = []
+                for p in parents:
+                    v = when[p]
+                    if p == "A_t" and isinstance(v, str):
+                        if v not in ACTION_NAMES[:N_ROBOT_ACTIONS]:
+                            raise ValueError(f"{where}: unknown action {v!r}")
+                        v = ACTION_NAMES.index(v)
+                    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v not in VALUES[p]:
+                        raise ValueError(f"{where}: {p} = {v!r} is not one of {list(VALUES[p])}")
+                    codes.append(int(v) - VALUES[p][0])
+                probs = np.asarray(entry["p"], dtype=float)
+                if probs.shape != (len(VALUES[child]),) or not np.all(np.isfinite(probs)) or (probs < 0).any():
+                    raise ValueError(f"{where}: 'p' must be {len(VALUES[child])} probabilities, got {entry['p']!r}")
+                if abs(probs.sum() - 1.0) > 1e-6:
+                    raise ValueError(f"{where}: 'p' sums to {probs.sum():g}, not 1")
+                u = int(_config_index([np.array([c]) for c in codes], [len(VALUES[p]) for p in parents], 1)[0])
+                self.tables_[child][u] = probs / probs.sum()
+                applied.append({"variable": child, "when": when, "p": probs.tolist()})
+        self.overrides_: list[dict[str, Any]] = [*getattr(self, "overrides_", []), *applied]
+        return self.recompile()
+
+    def review_markdown(self, simulator: PatientParams | None = None) -> list[str]:
+        """The review report's section: per t+1 variable its parents and its fitted conditional
+        (rows, probability and 95% interval per value, the simulator's beside it when known)."""
+        self._check_fitted()
+        lines = [
+            "## 7. What happens next: the world model",
+            "",
+            "The graph above, turned into a model of the patient: for each factor after the robot's action, "
+            "the chance of each value given its causes in the graph, counted in the data (Dirichlet "
+            f"smoothing, alpha = {float(self.alpha):g}; a situation seen fewer than {int(self.min_count)} "
+            "times borrows the estimate of a broader situation, listed below). A planner can look ahead with "
+            "it. To change a distribution, write `world_model_overrides.json` (see `docs/world-model.md`): "
+            '`{"C_t1": [{"when": {"C_t": 1, "A_t": "Explain"}, "p": [0.5, 0.5]}]}`.',
+            "",
+        ]
+        for child in self.order_:
+            if child not in VALUES:
+                continue
+            table = self.conditional_table(child, simulator=simulator)
+            parents = list(self.parents_[child])
+            values = VALUES[child]
+            lines += [f"### {child}: given {', '.join(parents) if parents else 'nothing'}", ""]
+            sim = any(c.startswith("simulator") for c in table.columns)
+            head = [*parents, "rows", *(f"P({child}={v}) [95%]" for v in values)]
+            head += [f"simulator P({child}={v})" for v in values] if sim else []
+            lines += ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+            for r in table.to_dict("records"):
+                cells = [str(r[p]) for p in parents] + [str(r["rows"])]
+                cells += [f"{r[f'P={v}']:.2f} [{r[f'lo={v}']:.2f}, {r[f'hi={v}']:.2f}]" for v in values]
+                cells += [f"{r[f'simulator P={v}']:.2f}" for v in values] if sim else []
+                lines.append("| " + " | ".join(cells) + " |")
+            lines.append("")
+        if self.backoffs_:
+            lines += [f"{len(self.backoffs_)} situation(s) had too few rows and borrowed a broader estimate.", ""]
+        return lines
+
     # -- files --------------------------------------------------------------------------------
     def to_json_dict(self) -> dict[str, Any]:
         """The fitted model as JSON: settings, parents, counts and probabilities."""
@@ -506,6 +651,7 @@ class CausalWorldModel:
             "give_choice_counts": self.give_choice_counts_.tolist(),
             "ambiguous_give_choice": int(self.ambiguous_give_choice_),
             "backoffs": [b.__dict__ | {"used": list(b.used)} for b in self.backoffs_],
+            "overrides": list(getattr(self, "overrides_", [])),
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -536,6 +682,7 @@ class CausalWorldModel:
             model.give_choice_counts_ = np.asarray(doc["give_choice_counts"], dtype=float)
             model.ambiguous_give_choice_ = int(doc["ambiguous_give_choice"])
             model.n_rows_ = int(doc["n_rows"])
+            model.overrides_ = list(doc.get("overrides", []))
             model.backoffs_ = [
                 Backoff(b["child"], b["config"], b["count"], tuple(b["used"]), b["used_count"]) for b in doc["backoffs"]
             ]

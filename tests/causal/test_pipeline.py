@@ -24,6 +24,7 @@ FILES = {
     "prior.json",
     "report.md",
     "summary.json",
+    "world_model.json",
 }
 
 
@@ -52,6 +53,7 @@ def test_review_folder_holds_everything(review):
         "## 3. What the data suggest",
         "## 4. Checks of the estimates",
         "## 5. How to change a suggestion",
+        "## 7. What happens next: the world model",
         "![causal graph](graph_pc.png)",
     )
     for heading in headings:
@@ -59,6 +61,11 @@ def test_review_folder_holds_everything(review):
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk["timings_s"]) == {"collect", "pc", "lingam", "cate+refuters", "report"}
     assert on_disk["scores"]["pc"]["recall"] == summary["scores"]["pc"]["recall"]
+    # the world model of the review: fitted on the folder's data along the identification graph
+    from crl_sb3.causal.world_model import CausalWorldModel
+
+    model = CausalWorldModel.load(out / "world_model.json")
+    assert model.n_rows_ == 5000 and "### C_t1: given" in report
 
 
 def test_a_failed_run_overwrites_nothing(review, tmp_path):

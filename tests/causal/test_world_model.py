@@ -7,13 +7,14 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from scipy import special
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions, state_index
 from crl_sb3.causal.graph import CausalGraph, Edge
 from crl_sb3.causal.world_model import CHILDREN, VALUES, CausalWorldModel, WorldModelError, graph_parents
 from crl_sb3.envs.patient import default_params, factor_tables, make_patient
 from crl_sb3.envs.session import SessionModel
-from crl_sb3.envs.spaces import N_ROBOT_ACTIONS
+from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C
 
 
 def _fit(graph, df, **kwargs):
@@ -57,7 +58,7 @@ def test_the_true_graphs_model_converges_to_the_simulator_within_sampling_error(
             z = (model.tables_[child][u] - p_true) / se
             worst, tests = max(worst, float(np.abs(z).max())), tests + len(p_true)
     assert tests > 300
-    bound = float(np.sqrt(2) * __import__("scipy").special.erfinv(1 - 0.01 / tests))  # two-sided, Bonferroni
+    bound = float(np.sqrt(2) * special.erfinv(1 - 0.01 / tests))  # two-sided, Bonferroni
     assert worst < bound, f"largest |z| {worst:.2f} over {tests} cells (bound {bound:.2f})"
     # the compiled arrays: each (s, a) row within the sampling error of its own visits' frequencies
     # (a conservative bound: the factored estimate pools more rows than one (s, a) has)
@@ -236,3 +237,50 @@ def test_the_empty_graph_is_every_variables_marginal(data):
         np.testing.assert_allclose(model.tables_[child][0], (counts + 1.0) / (counts.sum() + len(counts)))
     # no action matters: every (s, a) row of the compiled model is the same distribution
     np.testing.assert_allclose(model.transitions_, np.broadcast_to(model.transitions_[0, 0], model.transitions_.shape))
+
+
+def test_the_conditional_table_for_a_clinician(truth, large):
+    model = _fit(truth, large)
+    table = model.conditional_table("C_t1", simulator=default_params())
+    assert list(table.columns[:2]) == ["A_t", "C_t"] and len(table) == 12 and (table["rows"] > 0).all()
+    for v in (0, 1):
+        assert (table[f"lo={v}"] <= table[f"P={v}"]).all() and (table[f"P={v}"] <= table[f"hi={v}"]).all()
+    # 95% intervals from 200,000 rows: the simulator's probabilities inside nearly all of them
+    inside = np.mean([(table[f"lo={v}"] <= table[f"simulator P={v}"]) & (table[f"simulator P={v}"] <= table[f"hi={v}"])
+                      for v in (0, 1)])  # fmt: skip
+    assert inside >= 0.75
+    no_sim = _fit(CausalGraph([], "empty"), large).conditional_table("C_t1", simulator=default_params())
+    assert not any(c.startswith("simulator") for c in no_sim.columns)  # other parents than the simulator's
+    with pytest.raises(KeyError):
+        model.conditional_table("Reward")
+
+
+def test_a_clinicians_override_replaces_one_distribution_and_recompiles(truth, data, tmp_path):
+    model = _fit(truth, data)
+    before = model.transitions_.copy()
+    path = tmp_path / "overrides.json"
+    path.write_text(json.dumps({"C_t1": [{"when": {"C_t": 1, "A_t": "Explain"}, "p": [0.9, 0.1]}]}))
+    model.apply_overrides(path)
+    row = model.conditional_table("C_t1").query("C_t == 1 and A_t == 4").iloc[0]
+    assert (row["P=0"], row["P=1"]) == (0.9, 0.1)
+    confused = np.flatnonzero(STATE_C == 1)
+    changed = np.argwhere(np.abs(model.transitions_ - before).max(axis=2) > 0)
+    assert {(int(s), int(a)) for s, a in changed} == {(int(s), 4) for s in confused}  # Explain in confused states
+    assert model.overrides_ and CausalWorldModel.load(model.save(tmp_path / "m.json")).overrides_ == model.overrides_
+    for bad, match in (
+        ({"Mood": []}, "override for"),
+        ({"C_t1": [{"when": {"C_t": 1}, "p": [0.5, 0.5]}]}, "must name the parents"),
+        ({"C_t1": [{"when": {"C_t": 3, "A_t": 0}, "p": [0.5, 0.5]}]}, "is not one of"),
+        ({"C_t1": [{"when": {"C_t": 1, "A_t": "Dance"}, "p": [0.5, 0.5]}]}, "unknown action"),
+        ({"C_t1": [{"when": {"C_t": 1, "A_t": 0}, "p": [0.5, 0.6]}]}, "sums to"),
+        ({"C_t1": [{"when": {"C_t": 1, "A_t": 0}, "p": [1.0]}]}, "probabilities"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            model.apply_overrides(bad)
+
+
+def test_the_review_section_lists_every_conditional(truth, data):
+    lines = "\n".join(_fit(truth, data).review_markdown(simulator=default_params()))
+    for child in CHILDREN:
+        assert f"### {child}: given" in lines
+    assert "simulator P(C_t1=0)" in lines and "world_model_overrides.json" in lines
