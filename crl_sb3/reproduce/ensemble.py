@@ -9,12 +9,11 @@ new criteria. The report gives, per claim, "holds on k of K fits".
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
+from crl_sb3.reproduce.executors import run_units, saved_units
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
 
 ARRAYS = ("evaluation", "final", "exact", "occupancy", "final_exact", "final_occupancy", "greedy")
@@ -48,28 +47,19 @@ def run_ensemble(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> 
     fp = cfg.unit_fingerprints()["ensemble"]
     fits = ensemble_personas(cfg)
     seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
-    found: dict[str, dict[str, np.ndarray]] = {}
     tasks = []
     for fit in fits:
-        saved = ws.load_unit(ws.path("ensemble", f"{fit}.npz"), f"{fp}:{fit}")
-        if saved is not None:
-            found[fit] = saved
-            continue
         payload = tabular_payload(
             cfg, np.full(18, -1), list(cfg.methods), seeds, cfg.tabular.epochs, threads_per_task(workers), None
         )
         payload.update(persona=fit, steps=cfg.causal.steps, prior_seed=cfg.seed, exact_shares=0)
         tasks.append((fit, payload))
+    found, pending = saved_units(ws, "ensemble", fp, tasks)
     log(
         f"ensemble: {len(fits)} fits x {len(cfg.methods)} methods x {len(seeds)} seeds x {cfg.tabular.epochs} epochs, "
         f"each with its own data and prior ({len(found)} fits done earlier)"
     )
-    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="ensemble", unit="fit")
-    for fit, result in pool.run(ensemble_task, tasks):
-        ws.save_unit(ws.path("ensemble", f"{fit}.npz"), f"{fp}:{fit}", result)
-        found[fit] = result
-        bar.update(1)
-    bar.close()
+    found.update(run_units(ws, "ensemble", fp, ensemble_task, pending, pool, progress, "fit"))
     return {fit: found[fit] for fit in fits}
 
 

@@ -8,14 +8,13 @@ reward variants also test CRL against a prior that no longer matches the reward 
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from crl_sb3.envs.metrics import METRICS
 from crl_sb3.envs.reward import RewardConfig
+from crl_sb3.reproduce.executors import run_units, saved_units
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
 
 SCHEDULE_FACTORS = ("dynamic_start", "dynamic_end")
@@ -78,27 +77,14 @@ def run_sweep(ws: Any, prior: np.ndarray, pool: Any, workers: int, progress: boo
     cfg = ws.config
     fp = f"{cfg.unit_fingerprints()['sweep']}:eval{sweep_eval_epochs(cfg)}"  # the window is part of a unit
     threads = threads_per_task(workers)
-    found: dict[str, Any] = {}
-    tasks = []
-    for name, factor, value in variants(cfg):
-        payload = variant_payload(cfg, prior, factor, value, threads)
-        unit_fp = f"{fp}:{name}"  # one fingerprint per variant
-        saved = ws.load_unit(ws.path("sweep", f"{name}.npz"), unit_fp)
-        if saved is not None:
-            found[name] = {"factor": factor, "value": value, **saved}
-        else:
-            tasks.append((name, payload))
     meta = {name: (factor, value) for name, factor, value in variants(cfg)}
+    tasks = [(name, variant_payload(cfg, prior, factor, value, threads)) for name, (factor, value) in meta.items()]
+    saved, pending = saved_units(ws, "sweep", fp, tasks)  # one fingerprint per variant: <fp>:<name>
     n_runs = len(cfg.methods) * cfg.sweep.seeds
     log(
         f"sweep: {len(meta)} variants x {n_runs} runs x {cfg.sweep.epochs} epochs on {workers} worker(s) "
-        f"({len(found)} variants done earlier)"
+        f"({len(saved)} variants done earlier)"
     )
-    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="sweep", unit="variant")
-    for name, result in pool.run(sweep_task, tasks):
-        ws.save_unit(ws.path("sweep", f"{name}.npz"), f"{fp}:{name}", result)
-        factor, value = meta[name]
-        found[name] = {"factor": factor, "value": value, **result}
-        bar.update(1)
-    bar.close()
+    saved.update(run_units(ws, "sweep", fp, sweep_task, pending, pool, progress, "variant"))
+    found = {name: {"factor": meta[name][0], "value": meta[name][1], **arrays} for name, arrays in saved.items()}
     return {name: found[name] for name in meta}

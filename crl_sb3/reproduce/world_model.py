@@ -138,19 +138,20 @@ def sweep_frame(
     return pd.DataFrame(rows)
 
 
+def _stays_from(ok: np.ndarray) -> int:
+    """The first index from which on every ``ok`` (in size order) is true; ``len(ok)`` when none."""
+    misses = np.flatnonzero(~np.asarray(ok, dtype=bool))
+    return 0 if len(misses) == 0 else int(misses[-1]) + 1
+
+
 def data_to_target(frame: pd.DataFrame, target: float = TARGET) -> dict[str, float]:
     """Per graph, the smallest size whose mean share of J* over seeds reaches ``target`` from then
     on (every larger size too); ``inf`` when no size does."""
     out: dict[str, float] = {}
     for graph, rows in frame.groupby("graph", sort=False):
         means = rows.groupby("size")["share"].mean().sort_index()
-        reached = means >= target
-        first = float("inf")
-        for size in reversed(means.index):
-            if not reached[size]:
-                break
-            first = float(size)
-        out[str(graph)] = first
+        first = _stays_from((means >= target).to_numpy())
+        out[str(graph)] = float(means.index[first]) if first < len(means) else float("inf")
     return out
 
 
@@ -163,9 +164,7 @@ def episodes_to(frame: pd.DataFrame, fraction: float = 0.9) -> dict[str, np.ndar
         per_seed = []
         for _, one in rows.groupby("seed"):
             one = one.sort_values("size")
-            ok = (one["share"] >= fraction).to_numpy()
-            tail = np.flatnonzero(~ok)
-            first = 0 if len(tail) == 0 else int(tail[-1]) + 1
+            first = _stays_from((one["share"] >= fraction).to_numpy())
             per_seed.append(float(one["episodes"].iloc[first]) if first < len(one) else float("inf"))
         out[str(graph)] = np.array(per_seed)
     return out
@@ -200,9 +199,7 @@ _STEM = "world_model_data"
 def run_stage(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> dict[str, Any]:
     """The experiment of ``ws.config.world_model`` on the causal stage's PC and LiNGAM graphs (or
     resumed: one saved unit per seed); returns the long table and the figures' inputs."""
-    import sys
-
-    from tqdm import tqdm
+    from crl_sb3.reproduce.executors import run_units, saved_units
 
     cfg = ws.config
     wm = cfg.world_model
@@ -211,24 +208,13 @@ def run_stage(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> dic
     graphs = experiment_graphs(cfg.persona, learned)
     # the data seeds: never the causal stage's (cfg.seed), whose data the PC and LiNGAM graphs were learned on
     seeds = [(cfg.seed + 1) * 1000 + k for k in range(wm.seeds)]
-    results: dict[str, dict[str, np.ndarray]] = {}
-    tasks = []
-    for key, payload in sweep_payloads(graphs, seeds, wm.sizes, cfg.persona, wm.alpha, wm.min_count):
-        saved = ws.load_unit(ws.path("world_model", f"{key}.npz"), f"{fp}:{key}")
-        if saved is not None:
-            results[key] = saved
-        else:
-            tasks.append((key, payload))
+    tasks = sweep_payloads(graphs, seeds, wm.sizes, cfg.persona, wm.alpha, wm.min_count)
+    results, pending = saved_units(ws, "world_model", fp, tasks)
     log(
         f"world model: {len(graphs)} graphs x {len(wm.sizes)} data sizes x {wm.seeds} seeds, fit, plan and exact "
         f"value ({len(results)} seeds done earlier)"
     )
-    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="world model", unit="seed")
-    for key, result in pool.run(seed_task, tasks):
-        ws.save_unit(ws.path("world_model", f"{key}.npz"), f"{fp}:{key}", result)
-        results[key] = result
-        bar.update(1)
-    bar.close()
+    results.update(run_units(ws, "world_model", fp, seed_task, pending, pool, progress, "seed"))
     j_star = SessionModel(make_patient(cfg.persona)).optimal().value
     frame = sweep_frame(list(graphs), wm.sizes, seeds, results, j_star)
     table = summary_table(frame, cfg.statistics.bootstrap_reps, cfg.statistics.confidence)

@@ -112,15 +112,15 @@ def test_the_factored_model_needs_less_data_than_the_unfactored_one(truth, data)
 def test_a_fitted_model_is_a_persona(truth, data):
     model = _fit(truth, data)
     env = gym.make("ReminiscenceTherapy-v0", persona=model.to_patient_model())
-    obs, _ = env.reset(seed=0)
-    total = 0.0
+    # the env steps on the fitted arrays, not on a persona's
+    np.testing.assert_allclose(env.unwrapped.patient.transitions, model.transitions_, atol=1e-15)  # rows renormalized
+    np.testing.assert_allclose(env.unwrapped.patient.give_choice, model.give_choice_, atol=1e-15)
+    env.reset(seed=0)
     for _ in range(20):
-        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-        total += reward
+        _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        assert np.isfinite(reward)
         if terminated or truncated:
             break
-    assert np.isfinite(total)
-    assert model.to_patient_model().transitions.shape == (18, N_ROBOT_ACTIONS, 18)
 
 
 def test_the_unfactored_model_is_the_smoothed_counts_per_state_and_action(data):
