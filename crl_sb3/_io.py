@@ -231,6 +231,7 @@ _JSON_KINDS = (
     ("format", "crl_sb3.transition_table", "a transition table"),
     ("schema", "crl_sb3.causal_prior", "a causal prior"),
     ("kind", "crl_sb3.policy_table", "a policy table"),
+    ("format", "crl_sb3.causal_world_model", "a causal world model"),
 )
 
 
@@ -238,7 +239,8 @@ def json_kind(doc: Any) -> str | None:
     """Which of the package's files a parsed JSON document is, for "you gave the wrong file" messages.
 
     :param doc: the parsed JSON.
-    :return: ``"a transition table"``, ``"a causal prior"``, ``"a policy table"`` or ``None``.
+    :return: ``"a transition table"``, ``"a causal prior"``, ``"a policy table"``, ``"a causal world
+        model"`` or ``None``.
     """
     if not isinstance(doc, dict):
         return None

@@ -33,7 +33,7 @@ import gymnasium as gym
 from crl_sb3._io import atomic_write, json_kind, read_saved_model_data
 from crl_sb3._outdir import check_output_dir, check_output_file
 from crl_sb3.common.evaluation import evaluate
-from crl_sb3.common.methods import METHODS, get_method
+from crl_sb3.common.methods import METHODS, MODEL_METHODS, get_method
 from crl_sb3.common.prior import Prior
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
@@ -153,12 +153,30 @@ def _discover(args: argparse.Namespace) -> int:
 def _override(args: argparse.Namespace) -> int:
     from crl_sb3.causal.prior import CausalPrior  # the causal extra
 
+    if args.world_model is not None:
+        return _override_world_model(args)
     if args.out:  # a new file: never one crl-sb3 did not write (replacing --prior itself is the default)
         check_output_file(args.out, _is_prior, args.force)
     prior = CausalPrior.load(args.prior).with_overrides(args.overrides)
     prior.save(args.out or args.prior)
     changed = dict(prior.overrides)
     print(f"{len(changed)} override(s) applied, written to {args.out or args.prior}: {changed}")
+    return 0
+
+
+def _override_world_model(args: argparse.Namespace) -> int:
+    """``override --world-model``: a clinician's conditional distributions into a ``world_model.json``."""
+    from crl_sb3.causal.world_model import CausalWorldModel
+
+    if args.out:
+        check_output_file(args.out, lambda p: _is_kind(p, "a causal world model"), args.force)
+    model = CausalWorldModel.load(args.world_model)
+    before = len(getattr(model, "overrides_", []))
+    model.apply_overrides(args.overrides)
+    model.save(args.out or args.world_model)
+    changed = model.overrides_[before:]
+    where = ", ".join(f"{o['variable']} when {o['when']}" for o in changed)
+    print(f"{len(changed)} override(s) applied, written to {args.out or args.world_model}: {where}")
     return 0
 
 
@@ -183,9 +201,14 @@ def _train(args: argparse.Namespace) -> int:
         args.save = str(_model_path(args.save, args.force))
     prior: Prior = None
     if preset.needs_prior:
+        if args.prior is None:  # the planning methods follow the world model's plan, the paper's the CATE prior
+            args.prior = "world_model" if args.method in MODEL_METHODS else "discover"
         if args.prior == "discover":
             print("learning the causal prior (20,000 random-policy steps, PC, CATE) ...", file=sys.stderr)
+        elif args.prior == "world_model":
+            print("fitting the causal world model (20,000 random-policy steps, PC) ...", file=sys.stderr)
         prior = resolve_prior(args.prior, args.persona, args.seed)
+    args.world_model_spec = _dyna_world_model(args) if preset.planning_steps else None
     engine = args.engine if args.engine != "auto" else ("numba" if args.backend == "tabular" else "sb3")
     if engine == "numba":
         if args.backend != "tabular":
@@ -194,8 +217,9 @@ def _train(args: argparse.Namespace) -> int:
             raise ValueError("the compiled engine counts epochs: use --epochs, or --engine sb3 for a step budget")
         return _train_engine(args, prior)
     env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
+    extra = {} if args.world_model_spec is None else {"world_model": args.world_model_spec}
     model = make_model(
-        args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log
+        args.method, args.backend, env, prior=prior, seed=args.seed, tensorboard_log=args.tensorboard_log, **extra
     )
     callback = CRLCallback(
         gym.make("ReminiscenceTherapy-v0", persona=args.persona),
@@ -247,8 +271,24 @@ def _metrics_line(m: dict[str, float]) -> str:
     )
 
 
+def _dyna_world_model(args: argparse.Namespace) -> Any:
+    """``--world-model``: what Dyna refits (``"unfactored"``, a ``world_model.json``, or PC's graph learned now)."""
+    spec = args.world_model
+    if spec == "unfactored":
+        return spec
+    if spec == "discover":
+        from crl_sb3.harness import learned_world_model  # the causal extra
+
+        print("learning the world model's graph (20,000 random-policy steps, PC) ...", file=sys.stderr)
+        return learned_world_model(args.persona, seed=args.seed)
+    from crl_sb3.causal.world_model import CausalWorldModel
+
+    return CausalWorldModel.load(spec)
+
+
 def _train_engine(args: argparse.Namespace, prior: Prior) -> int:
     epochs = args.epochs or 1500
+    extra = {} if args.world_model_spec is None else {"world_model": args.world_model_spec}
     spec = RunSpec(
         args.method,
         seed=args.seed,
@@ -257,6 +297,7 @@ def _train_engine(args: argparse.Namespace, prior: Prior) -> int:
         episodes_per_epoch=args.episodes_per_epoch,
         eval_episodes=args.eval_episodes,
         persona=args.persona,
+        **extra,
     )
     result = run([spec])
     print(
@@ -278,14 +319,20 @@ def _train_engine(args: argparse.Namespace, prior: Prior) -> int:
     if args.save:
         from crl_sb3.qlearning import QLearning  # the sb3 extra (torch)
 
+        cls: Any = QLearning
+        if args.world_model_spec is not None:  # the planning methods' learner (its model starts afresh)
+            from crl_sb3.dyna import DynaQ
+
+            cls, extra = DynaQ, {"world_model": args.world_model_spec}
         # the run is complete: a dynamic schedule is at its end weights for strategy-consistent use
-        model = QLearning.from_q_table(
+        model = cls.from_q_table(
             result.q_tables[0],
             gym.make("ReminiscenceTherapy-v0", persona=args.persona),
             method=args.method,
             prior=prior,
             seed=args.seed,
             trained_episodes=epochs * args.episodes_per_epoch,
+            **extra,
         )
         _save_model(model, args.save)
     return 0
@@ -457,10 +504,17 @@ def build_parser() -> argparse.ArgumentParser:
     disc.add_argument("--force", action="store_true", help=FORCE_HELP)
     disc.set_defaults(func=_discover)
 
-    ovr = sub.add_parser("override", help="apply clinician overrides to a prior")
-    ovr.add_argument("--prior", required=True, help="prior.json to update")
-    ovr.add_argument("--overrides", required=True, help='JSON file such as {"NR_Neg_Yes": "Comfort"}')
-    ovr.add_argument("--out", default=None, help="write here instead of replacing --prior")
+    ovr = sub.add_parser("override", help="apply clinician overrides to a prior or a world model")
+    target = ovr.add_mutually_exclusive_group(required=True)
+    target.add_argument("--prior", help="prior.json to update")
+    target.add_argument("--world-model", help="world_model.json to update (the discover folder's)")
+    ovr.add_argument(
+        "--overrides",
+        required=True,
+        help='JSON file such as {"NR_Neg_Yes": "Comfort"} (a prior) or '
+        '{"C_t1": [{"when": {"C_t": 1, "A_t": "Explain"}, "p": [0.4, 0.6]}]} (a world model)',
+    )
+    ovr.add_argument("--out", default=None, help="write here instead of replacing the file")
     ovr.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
     ovr.set_defaults(func=_override)
 
@@ -480,8 +534,16 @@ def build_parser() -> argparse.ArgumentParser:
     trn.add_argument("--episodes-per-epoch", type=int, default=30)
     trn.add_argument(
         "--prior",
+        default=None,
+        help="'discover' (run the causal pipeline: the one-step CATE prior; the default of the paper's methods), "
+        "'world_model' (fit the causal world model: its planned prior; the default of model and crl_model), "
+        "'oracle' (the tabular model's best action), or a prior.json or world_model.json",
+    )
+    trn.add_argument(
+        "--world-model",
         default="discover",
-        help="'discover' (run the causal pipeline), 'oracle' (the tabular model's best action), or a prior.json",
+        help="dyna: what it refits every epoch -- 'discover' (PC's graph, learned now), 'unfactored' "
+        "(classic Dyna-Q), or a world_model.json (its graph and smoothing)",
     )
     trn.add_argument("--seed", type=int, default=0)
     trn.add_argument("--tensorboard-log", default=None, help="TensorBoard log folder, e.g. runs/")

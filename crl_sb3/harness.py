@@ -16,8 +16,9 @@ from crl_sb3.common.methods import DQN_DEFAULTS, PAPER_HYPERPARAMETERS, get_meth
 from crl_sb3.common.prior import Prior, PriorLike, require_prior
 from crl_sb3.envs.reference import oracle_prior
 
-if TYPE_CHECKING:  # the causal extra (pandas): only for the annotation
+if TYPE_CHECKING:  # the causal extra (pandas): only for the annotations
     from crl_sb3.causal.prior import CausalPrior
+    from crl_sb3.causal.world_model import CausalWorldModel
 
 Backend = Literal["tabular", "dqn"]
 BACKENDS: tuple[str, ...] = ("tabular", "dqn")
@@ -35,26 +36,42 @@ def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) 
     return learn(persona, steps, seed)
 
 
+def learned_world_model(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalWorldModel:
+    """[`crl_sb3.causal.pipeline.learned_world_model`][], imported when called (the causal extra)."""
+    from crl_sb3.causal.pipeline import learned_world_model as learn
+
+    return learn(persona, steps, seed)
+
+
 def resolve_prior(
-    spec: Literal["discover", "oracle"] | str | os.PathLike[str], persona: str = "default", seed: int = 0
+    spec: Literal["discover", "oracle", "world_model"] | str | os.PathLike[str], persona: str = "default", seed: int = 0
 ) -> PriorLike | np.ndarray:
     """The prior that ``spec`` names.
 
-    :param spec: ``"discover"`` (run the causal pipeline: [`learned_prior`][]), ``"oracle"``
-        (the tabular model's best action: [`oracle_prior`][crl_sb3.envs.reference.oracle_prior])
-        or the path of a ``prior.json`` ([`CausalPrior.load`][crl_sb3.causal.prior.CausalPrior.load]).
+    :param spec: ``"discover"`` (run the causal pipeline: [`learned_prior`][], the one-step
+        prior), ``"world_model"`` (a [`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel]
+        fitted along PC's graph on the same data: [`learned_world_model`][], the planned
+        multi-step prior), ``"oracle"`` (the tabular model's best action:
+        [`oracle_prior`][crl_sb3.envs.reference.oracle_prior]), or the path of a ``prior.json``
+        ([`CausalPrior.load`][crl_sb3.causal.prior.CausalPrior.load]) or of a ``world_model.json``
+        (the discover folder's, [`CausalWorldModel.load`][crl_sb3.causal.world_model.CausalWorldModel.load]).
     :param persona: the patient persona the prior is learned or computed for.
-    :param seed: the causal pipeline's seed (``"discover"`` only).
-    :return: a ``CausalPrior`` (``"discover"``, a path) or 18 action indices (``"oracle"``).
+    :param seed: the causal pipeline's seed (``"discover"``, ``"world_model"``).
+    :return: a ``CausalPrior`` or ``CausalWorldModel`` (both ``PriorLike``), or 18 action indices (``"oracle"``).
     :raises ValueError: for an unknown persona or an unreadable prior file;
         ``FileNotFoundError`` for a missing one.
     """
     if isinstance(spec, str) and spec == "discover":
         return learned_prior(persona, seed=seed)
+    if isinstance(spec, str) and spec == "world_model":
+        return learned_world_model(persona, seed=seed)
     if isinstance(spec, str) and spec == "oracle":
         return oracle_prior(persona)
     from crl_sb3.causal.prior import CausalPrior  # the causal extra (pandas)
+    from crl_sb3.causal.world_model import CausalWorldModel, is_world_model_file
 
+    if is_world_model_file(spec):
+        return CausalWorldModel.load(spec)
     return CausalPrior.load(spec)
 
 
@@ -67,18 +84,26 @@ def make_model(
     tensorboard_log: str | os.PathLike[str] | None = None,
     **kwargs: Any,
 ) -> Any:
-    """Build ``method`` (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``) for a backend.
+    """Build ``method`` for a backend: the paper's ``rl``, ``dag``, ``crl_static``, ``crl_dynamic``,
+    or the world model's ``model``, ``crl_model`` (give a fitted ``CausalWorldModel`` as ``prior``:
+    its planned policy) and ``dyna`` (tabular: [`DynaQ`][crl_sb3.dyna.DynaQ]; pass ``world_model=``).
 
     :param method: the preset.
     :param backend: ``"tabular"`` ([`QLearning`][crl_sb3.qlearning.QLearning], the paper's lr 0.05
-        and gamma 0.95) or ``"dqn"`` ([`CRLDQN`][crl_sb3.dqn.CRLDQN] with [`DQN_DEFAULTS`][]).
+        and gamma 0.95; ``DynaQ`` for ``dyna``) or ``"dqn"`` ([`CRLDQN`][crl_sb3.dqn.CRLDQN] with
+        [`DQN_DEFAULTS`][]).
     :param env: an env or VecEnv (default: ``gym.make("ReminiscenceTherapy-v0")``).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag`` and the CRL methods.
+    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag``, the CRL methods and ``model``.
     :param kwargs: passed to the algorithm (override the defaults).
+    :raises ValueError: an unknown method or backend, a missing prior, ``dyna`` on ``"dqn"``.
     """
     preset = get_method(method)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; known backends are {list(BACKENDS)}")
+    if preset.planning_steps and backend != "tabular":
+        raise ValueError(
+            f"method {method!r} plans with a tabular world model: use backend='tabular' (DynaQ), not {backend!r}"
+        )
     require_prior(preset, prior)
     env = env if env is not None else gym.make("ReminiscenceTherapy-v0")
     tb = None if tensorboard_log is None else str(tensorboard_log)
@@ -87,6 +112,12 @@ def make_model(
         from crl_sb3.qlearning import QLearning
 
         params = {"learning_rate": PAPER_HYPERPARAMETERS["learning_rate"], "gamma": PAPER_HYPERPARAMETERS["gamma"]}
+        if preset.planning_steps:
+            from crl_sb3.dyna import DynaQ  # the causal extra (the world model)
+
+            return DynaQ(
+                "TabularPolicy", env, method=method, prior=prior, seed=seed, tensorboard_log=tb, **{**params, **kwargs}
+            )
         return QLearning(
             "TabularPolicy", env, method=method, prior=prior, seed=seed, tensorboard_log=tb, **{**params, **kwargs}
         )
@@ -148,6 +179,7 @@ __all__ = [
     "DQN_DEFAULTS",
     "Backend",
     "learned_prior",
+    "learned_world_model",
     "make_model",
     "oracle_prior",
     "resolve_prior",

@@ -28,13 +28,14 @@ import os
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from crl_sb3._io import atomic_write_text, read_json_file
+from crl_sb3._io import atomic_write_text, json_kind, read_json_file
 from crl_sb3.causal.dataset import state_index, validate_dataset
 from crl_sb3.causal.graph import TIERS, CausalGraph
 from crl_sb3.envs.patient import CONTINUE, NEW_TRIGGER, STOP, PatientModel, PatientParams, factor_tables
@@ -230,15 +231,19 @@ def _smoothed_table(
     n_values: int,
     alpha: float,
     min_count: int,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[Backoff]]:
     """``P(child | parents)`` over every parent configuration ``(configs, n_values)``, its
-    counts, and the cells that backed off (to the longest parent prefix with ``min_count`` rows)."""
+    counts, and the cells that backed off (to the longest parent prefix with ``min_count`` rows).
+
+    Each row of codes counts once, or ``weights`` times (the rows of a count table)."""
     n_configs = int(np.prod(sizes))
     n_rows = len(child_codes)
     # the counts under every prefix of the parents: what a cell backs off to
     counts_by_prefix = [
         np.bincount(
             _config_index(parent_codes[:k], sizes[:k], n_rows) * n_values + child_codes,
+            weights=weights,
             minlength=int(np.prod(sizes[:k])) * n_values,
         )
         .reshape(-1, n_values)
@@ -263,6 +268,23 @@ def _smoothed_table(
             values = {p: int(configs[u, i] + (VALUES[p][0] if p in VALUES else 0)) for i, p in enumerate(parents)}
             backoffs.append(Backoff(child, values, int(full[u].sum()), parents[:k], int(cell.sum())))
     return table, full, backoffs
+
+
+@cache
+def cell_codes() -> dict[str, np.ndarray]:
+    """Every variable's 0-based code in each (s, a, s') cell, cells in ``P[s, a, s']``'s C order
+    (``s_t`` / ``s_t1``: the whole state index); read-only."""
+    s, a, sp = (
+        x.ravel()
+        for x in np.meshgrid(np.arange(N_STATES), np.arange(N_ROBOT_ACTIONS), np.arange(N_STATES), indexing="ij")
+    )
+    codes = {
+        "RP_t": STATE_RP[s], "E_t": STATE_E[s] + 1, "C_t": STATE_C[s], "A_t": a,
+        "RP_t1": STATE_RP[sp], "E_t1": STATE_E[sp] + 1, "C_t1": STATE_C[sp], "s_t": s, "s_t1": sp,
+    }  # fmt: skip
+    for v in codes.values():
+        v.setflags(write=False)
+    return codes
 
 
 def _give_choice_outcomes(df: pd.DataFrame, reward: RewardConfig) -> tuple[np.ndarray, np.ndarray, int]:
@@ -302,6 +324,16 @@ def _give_choice_outcomes(df: pd.DataFrame, reward: RewardConfig) -> tuple[np.nd
     keep = stop | new | cont
     outcome = np.where(stop, STOP, np.where(new, NEW_TRIGGER, CONTINUE))
     return s[keep], outcome[keep], int(ambiguous.sum())
+
+
+def is_world_model_file(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a JSON file [`CausalWorldModel.save`][] wrote (by its ``format``; any
+    unreadable or other file: ``False``)."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return json_kind(doc) == "a causal world model"
 
 
 class CausalWorldModel:
@@ -353,6 +385,10 @@ class CausalWorldModel:
         """Fit the conditionals and the GiveChoice outcomes on transitions ``df`` (the causal
         stage's record, ``crl_sb3.causal.dataset.SCHEMA``).
 
+        The fit reads only the counts of the record: how often each (s, a, s') occurs among the
+        robot steps and each GiveChoice outcome per state. [`fit_counts`][] fits from those counts
+        directly (what Dyna's online refit does); both give the same model.
+
         :raises WorldModelError: an invalid graph, no robot steps, or (without
             ``give_choice_fallback``) no GiveChoice steps whose outcome the data shows.
         :raises crl_sb3.causal.dataset.DatasetError: a frame that is not a transition record.
@@ -360,23 +396,66 @@ class CausalWorldModel:
         self._check_settings()
         df = validate_dataset(df)
         reward = RewardConfig.from_any(self.reward)
-        unfactored = isinstance(self.graph, str)
-        if unfactored and self.graph != UNFACTORED:
-            raise WorldModelError(f"graph must be a CausalGraph, a mapping or {UNFACTORED!r}, got {self.graph!r}")
-        parents: Parents = {} if unfactored else graph_parents(self.graph)  # type: ignore[arg-type]
         robot = df[df["A_t"] < N_ROBOT_ACTIONS]
-        if len(robot) == 0:
-            raise WorldModelError("the data has no robot steps (A_t in 0-5): nothing to fit the dynamics on")
+        cells = (state_index(robot, "t") * N_ROBOT_ACTIONS + _codes(robot, "A_t")) * N_STATES + state_index(robot, "t1")
+        transitions = np.bincount(cells, minlength=N_STATES * N_ROBOT_ACTIONS * N_STATES).astype(float)
+        rows = df[df["A_t"] == GIVE_CHOICE]
+        states, outcomes, ambiguous = _give_choice_outcomes(rows, reward) if len(rows) else (
+            np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 0)  # fmt: skip
+        give_choice = np.bincount(states * 3 + outcomes, minlength=N_STATES * 3).astype(float)
+        self._fit(transitions.reshape(N_STATES, N_ROBOT_ACTIONS, N_STATES), give_choice.reshape(N_STATES, 3))
         self.n_rows_ = len(df)
+        self.ambiguous_give_choice_ = ambiguous
+        return self
+
+    def fit_counts(self, transitions: np.ndarray, give_choice: np.ndarray) -> CausalWorldModel:
+        """Fit from counts: ``transitions[s, a, s']``, the robot steps (a in 0-5) from s to s', and
+        ``give_choice[s, outcome]``, the GiveChoice outcomes (stop, new trigger, continue) per state.
+
+        :raises ValueError: counts of other shapes, or negative or non-finite ones.
+        :raises WorldModelError: as [`fit`][].
+        """
+        self._check_settings()
+        t = np.asarray(transitions, dtype=float)
+        g = np.asarray(give_choice, dtype=float)
+        for name, arr, shape in (
+            ("transitions", t, (N_STATES, N_ROBOT_ACTIONS, N_STATES)),
+            ("give_choice", g, (N_STATES, 3)),
+        ):
+            if arr.shape != shape or not np.all(np.isfinite(arr)) or (arr < 0).any():
+                raise ValueError(f"{name} must be non-negative counts of shape {shape}, got shape {arr.shape}")
+        self._fit(t, g)
+        self.n_rows_ = round(float(t.sum() + g.sum()))
+        self.ambiguous_give_choice_ = 0
+        return self
+
+    def parents_of(self) -> Parents:
+        """The parents each fitted variable is conditioned on (before any backoff), in keep order,
+        the variables in the order their conditionals multiply: ``{"s_t1": ("A_t", "s_t")}`` unfactored.
+
+        :raises WorldModelError: as [`graph_parents`][], or a string graph other than ``"unfactored"``.
+        """
+        if isinstance(self.graph, str):
+            if self.graph != UNFACTORED:
+                raise WorldModelError(f"graph must be a CausalGraph, a mapping or {UNFACTORED!r}, got {self.graph!r}")
+            return {"s_t1": ("A_t", "s_t")}
+        return graph_parents(self.graph)
+
+    def _fit(self, transitions: np.ndarray, give_choice: np.ndarray) -> None:
+        unfactored = isinstance(self.graph, str)
+        parents = self.parents_of()
+        if transitions.sum() == 0:
+            raise WorldModelError("the data has no robot steps (A_t in 0-5): nothing to fit the dynamics on")
         self.backoffs_: list[Backoff] = []
         self.tables_: dict[str, np.ndarray] = {}
         self.counts_: dict[str, np.ndarray] = {}
+        codes, weights = cell_codes(), transitions.ravel()
+        alpha, min_count = float(self.alpha), int(self.min_count)
         if unfactored:
-            names = ("A_t", "s_t")
-            codes = [_codes(robot, "A_t"), state_index(robot, "t")]
+            names = parents["s_t1"]
             table, counts, backoffs = _smoothed_table(
-                "s_t1", names, (N_ROBOT_ACTIONS, N_STATES), codes, state_index(robot, "t1"), N_STATES,
-                float(self.alpha), int(self.min_count),
+                "s_t1", names, (N_ROBOT_ACTIONS, N_STATES), [codes["A_t"], codes["s_t"]], codes["s_t1"], N_STATES,
+                alpha, min_count, weights,
             )  # fmt: skip
             self.parents_: Parents = {"s_t1": names}
             self.order_: tuple[str, ...] = ("s_t1",)
@@ -390,28 +469,23 @@ class CausalWorldModel:
             for child in CHILDREN:
                 ps = parents[child]
                 table, counts, backoffs = _smoothed_table(
-                    child, ps, tuple(len(VALUES[p]) for p in ps), [_codes(robot, p) for p in ps], _codes(robot, child),
-                    len(VALUES[child]), float(self.alpha), int(self.min_count),
+                    child, ps, tuple(len(VALUES[p]) for p in ps), [codes[p] for p in ps], codes[child],
+                    len(VALUES[child]), alpha, min_count, weights,
                 )  # fmt: skip
                 self.tables_[child], self.counts_[child] = table, counts
                 self.backoffs_ += backoffs
             self.transitions_ = self._compile()
-        self._fit_give_choice(df[df["A_t"] == GIVE_CHOICE], reward)
+        self._fit_give_choice(give_choice)
         if self.backoffs_:
             children = sorted({b.child for b in self.backoffs_})
             warnings.warn(
                 f"{len(self.backoffs_)} parent configuration(s) of {children} have fewer than {self.min_count} rows "
                 "and backed off to fewer parents (listed in backoffs_)",
                 UserWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
-        return self
 
-    def _fit_give_choice(self, rows: pd.DataFrame, reward: RewardConfig) -> None:
-        states, outcomes, ambiguous = _give_choice_outcomes(rows, reward) if len(rows) else (
-            np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 0)  # fmt: skip
-        self.ambiguous_give_choice_ = ambiguous
-        counts = np.bincount(states * 3 + outcomes, minlength=N_STATES * 3).reshape(N_STATES, 3).astype(float)
+    def _fit_give_choice(self, counts: np.ndarray) -> None:
         self.give_choice_counts_: np.ndarray = counts
         if counts.sum() == 0:
             if self.give_choice_fallback is None:
@@ -421,26 +495,21 @@ class CausalWorldModel:
                 )
             self.give_choice_ = PatientModel(self.transitions_, self.give_choice_fallback).give_choice
             return
+        states, outcomes = np.repeat(np.arange(N_STATES), 3), np.tile(np.arange(3), N_STATES)
         table, _, backoffs = _smoothed_table(
-            "give_choice", ("s_t",), (N_STATES,), [states], outcomes, 3, float(self.alpha), int(self.min_count)
-        )
+            "give_choice", ("s_t",), (N_STATES,), [states], outcomes, 3, float(self.alpha), int(self.min_count),
+            counts.ravel(),
+        )  # fmt: skip
         self.backoffs_ += backoffs
         self.give_choice_ = table
 
     def _compile(self) -> np.ndarray:
         """``P[s, a, s']`` as the product of the conditionals over every (s, a, s')."""
-        s, a, sp = (
-            x.ravel()
-            for x in np.meshgrid(np.arange(N_STATES), np.arange(N_ROBOT_ACTIONS), np.arange(N_STATES), indexing="ij")
-        )
-        codes = {
-            "RP_t": STATE_RP[s], "E_t": STATE_E[s] + 1, "C_t": STATE_C[s], "A_t": a,
-            "RP_t1": STATE_RP[sp], "E_t1": STATE_E[sp] + 1, "C_t1": STATE_C[sp],
-        }  # fmt: skip
-        prob = np.ones(len(s))
+        codes = cell_codes()
+        prob = np.ones(N_STATES * N_ROBOT_ACTIONS * N_STATES)
         for child in CHILDREN:
             ps = self.parents_[child]
-            config = _config_index([codes[p] for p in ps], [len(VALUES[p]) for p in ps], len(s))
+            config = _config_index([codes[p] for p in ps], [len(VALUES[p]) for p in ps], len(prob))
             prob *= self.tables_[child][config, codes[child]]
         return prob.reshape(N_STATES, N_ROBOT_ACTIONS, N_STATES)
 
@@ -504,6 +573,14 @@ class CausalWorldModel:
         weight = np.einsum("htncs,htncsa->sa", free, policy)[:, :N_ROBOT_ACTIONS]
         fallback = solution.policy[0, 0, 0, 0]  # round 0, first trigger, no streaks
         return np.where(weight.sum(axis=1) > 0, weight.argmax(axis=1), fallback).astype(np.int64)
+
+    def as_array(self) -> np.ndarray:
+        """The fitted model as a prior: its [`planned_prior`][] (the env's rules), ``(18,)``.
+
+        This makes a fitted model a [`PriorLike`][crl_sb3.common.prior.PriorLike]: every CRL
+        learner takes it as ``prior=`` (``crl_model`` is CRL-Dynamic on it, ``model`` follows it).
+        """
+        return self.planned_prior()
 
     # -- review -------------------------------------------------------------------------------
     def conditional_table(

@@ -1,4 +1,6 @@
-"""The paper's four methods as presets, with its hyperparameters as defaults."""
+"""The methods as presets: the paper's four, with its hyperparameters as defaults, and three that
+plan with a fitted [`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel] (see
+``docs/world-model.md``)."""
 
 from __future__ import annotations
 
@@ -12,14 +14,19 @@ from crl_sb3.common.schedules import WeightSchedule
 class MethodPreset:
     """A method of the paper (its weights table).
 
-    :param name: ``rl``, ``dag``, ``crl_static`` or ``crl_dynamic``.
-    :param schedule: the (w_RL, w_DAG) schedule; the rest (0.1) is the random branch.
+    :param name: ``rl``, ``dag``, ``crl_static``, ``crl_dynamic`` (the paper's), ``model``,
+        ``crl_model`` or ``dyna``.
+    :param schedule: the (w_RL, w_DAG) schedule; the rest is the random branch.
     :param description: one line for help texts.
+    :param planning_steps: model-generated TD updates per real step (Dyna; 0: none). A method
+        with planning steps needs a learner that plans ([`DynaQ`][crl_sb3.dyna.DynaQ], the
+        batch engine's ``RunSpec``).
     """
 
     name: str
     schedule: WeightSchedule
     description: str
+    planning_steps: int = 0
 
     @property
     def needs_prior(self) -> bool:
@@ -34,7 +41,27 @@ METHODS: dict[str, MethodPreset] = {
     "crl_dynamic": MethodPreset(
         "crl_dynamic", WeightSchedule(0.2, 0.7, 0.7, 0.2), "CRL-Dynamic: w_RL 0.2 -> 0.7, w_DAG 0.7 -> 0.2"
     ),
+    # planning with a fitted world model (give the model, or its planned_prior(), as the prior)
+    "model": MethodPreset(
+        "model", WeightSchedule.static(0.0, 1.0), "the world model's planned policy: its action always (w_DAG 1)"
+    ),
+    "crl_model": MethodPreset(
+        "crl_model",
+        WeightSchedule(0.2, 0.7, 0.7, 0.2),
+        "CRL-Dynamic on the world model's planned (multi-step) prior",
+    ),
+    "dyna": MethodPreset(
+        "dyna",
+        WeightSchedule.static(0.9, 0.0),
+        "Dyna-Q: rl plus 10 updates per step from a world model refit every epoch",
+        planning_steps=10,
+    ),
 }
+
+#: The paper's four methods (its experiments and claims are about these).
+PAPER_METHODS: tuple[str, ...] = ("rl", "dag", "crl_static", "crl_dynamic")
+#: The methods that plan with a fitted world model.
+MODEL_METHODS: tuple[str, ...] = ("model", "crl_model", "dyna")
 
 #: The paper's training details (shared by all methods).
 PAPER_HYPERPARAMETERS = {

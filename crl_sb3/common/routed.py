@@ -148,6 +148,9 @@ def resolve_rule(rule: Any, observation_space: Any, action_space: Any) -> Any:
 class RoutingMixin:
     """See the module docstring. Set up with ``_crl_configure``."""
 
+    #: whether the learner makes model-generated updates (the planning methods, ``dyna``, need one that does)
+    _crl_plans: bool = False
+
     crl_method: str
     crl_schedule: WeightSchedule
     #: the prior as a table (one action per state, -1 = none) where it is one, else ``None``
@@ -196,6 +199,11 @@ class RoutingMixin:
         if schedule is None:
             preset = get_method(method or "rl")
             schedule = preset.schedule
+            if preset.planning_steps and not self._crl_plans:
+                raise ValueError(
+                    f"method {preset.name!r} plans with a world model, which {type(self).__name__} does not: use "
+                    "crl_sb3.dyna.DynaQ (harness.make_model('dyna')) or the batch engine's RunSpec(method='dyna')"
+                )
         self.crl_method = method or "custom"
         self.crl_schedule = schedule
         if not 0.0 <= float(rl_epsilon) <= 1.0:

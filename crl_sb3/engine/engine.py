@@ -48,6 +48,10 @@ class RunSpec:
     :param reward: reward-term overrides.
     :param rule: the GiveChoice rule (``None``: off).
     :param bootstrap: ``"forced"`` or ``"max"`` (as ``QLearning``).
+    :param planning_steps: Dyna's model updates per real step (``None``: the method's, 10 for
+        ``dyna`` and 0 for the others); the engine's twin of [`DynaQ`][crl_sb3.dyna.DynaQ].
+    :param world_model: what Dyna refits at the end of every epoch on the run's own transitions:
+        ``"unfactored"``, a causal graph or a ``CausalWorldModel`` (its graph, ``alpha``, ``min_count``).
     """
 
     method: str = "rl"
@@ -67,9 +71,17 @@ class RunSpec:
     schedule: WeightSchedule | None = None
     n_triggers: int = 15
     max_rounds: int = 50
+    planning_steps: int | None = None
+    world_model: Any = "unfactored"
 
     def resolved_schedule(self) -> WeightSchedule:
         return self.schedule if self.schedule is not None else get_method(self.method).schedule
+
+    def resolved_planning_steps(self) -> int:
+        """Dyna's planning updates per step: the spec's, else the method's (0 with an explicit schedule)."""
+        if self.planning_steps is not None:
+            return int(self.planning_steps)
+        return 0 if self.schedule is not None else get_method(self.method).planning_steps
 
 
 @dataclass
@@ -141,6 +153,36 @@ def prior_tables(specs: Sequence[Any]) -> np.ndarray:
     return np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
 
 
+def dyna_arrays(specs: Sequence[RunSpec]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' form of each Dyna run's world model (zeros for the others): ``graphs (runs, 5, 6)``,
+    ``settings (runs, 3)``, and the cells' codes, the variables' sizes and the GiveChoice fallback."""
+    from crl_sb3.engine import dyna_kernels as dk
+
+    n = len(specs)
+    graphs = np.full((n, 5, dk.MAX_PARENTS), -1, dtype=np.int64)
+    settings = np.zeros((n, 3))
+    codes: np.ndarray = np.zeros((len(dk.VARIABLES), N_STATES * N_ROBOT_ACTIONS * N_STATES), dtype=np.int64)
+    fallback = np.full((N_STATES, 3), 1.0 / 3.0)
+    planners = [i for i, s in enumerate(specs) if s.resolved_planning_steps() > 0]
+    if planners:  # the causal extra: only when a run plans
+        from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE, template
+        from crl_sb3.causal.world_model import cell_codes
+
+        cells = cell_codes()
+        codes = np.stack([cells[v] for v in dk.VARIABLES])
+        fallback = UNIFORM_GIVE_CHOICE.copy()
+        for i in planners:
+            model = template(specs[i].world_model, specs[i].reward or RewardConfig())
+            parents = model.parents_of()
+            graphs[i, 4, :] = 0
+            for j, (child, ps) in enumerate(parents.items()):
+                graphs[i, 0, j] = dk.VARIABLES.index(child)
+                graphs[i, 1 + j, : len(ps)] = [dk.VARIABLES.index(p) for p in ps]
+                graphs[i, 4, j] = len(ps)
+            settings[i] = (float(model.alpha), float(model.min_count), len(parents))
+    return graphs, settings, codes, dk.SIZES.copy(), fallback
+
+
 def _validate(specs: Sequence[RunSpec]) -> None:
     if len(specs) == 0:
         raise ValueError("no runs given")
@@ -160,6 +202,9 @@ def _validate(specs: Sequence[RunSpec]) -> None:
             raise ValueError(f"{where}: gamma must be in [0, 1], got {spec.gamma!r}")
         if spec.bootstrap not in ("forced", "max"):
             raise ValueError(f"{where}: bootstrap must be 'forced' or 'max', got {spec.bootstrap!r}")
+        k = spec.planning_steps
+        if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0):
+            raise ValueError(f"{where}: planning_steps must be None or an integer >= 0, got {k!r}")
         require_prior(schedule, spec.prior, where)
         prior_actions(spec.prior)  # validates it
 
@@ -202,11 +247,13 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
                 models[(s.persona, s.reward or RewardConfig())],
                 s.final_episodes,
                 s.epochs if s.eval_epochs is None else min(s.eval_epochs, s.epochs),
+                s.resolved_planning_steps(),
             ]
             for s in specs
         ],
         dtype=np.int64,
     )
+    dyna_graphs, dyna_settings, codes, sizes, fallback = dyna_arrays(specs)
     seeds = np.stack([np.random.SeedSequence(int(s.seed)).generate_state(2, dtype=np.uint64) for s in specs])
     q_out = np.zeros((n, N_STATES, N_ACTIONS))
     eval_out = np.zeros((n, n_epochs, len(MODES), len(METRICS)))
@@ -237,6 +284,11 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
             steps_out,
             final_out,
             greedy_out,
+            dyna_graphs,
+            dyna_settings,
+            codes,
+            sizes,
+            fallback,
         )
     finally:
         numba.set_num_threads(previous)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from crl_sb3.engine.dyna_kernels import plan, record, refit, values
 from crl_sb3.envs.metrics import HIGH_RETURN, LONG_EPISODE, LOW_RETURN, METRICS
 from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, START_STATE
 
@@ -194,9 +195,13 @@ def _run_episode(
     gamma,
     forced_bootstrap,
     out,
+    k_plan,
+    dyna,
 ):
     """One session. ``mode``: 0 rl-only (greedy + rule), 1 routed. Writes return, length,
-    overrides, stopped into ``out[0:4]``."""
+    overrides, stopped into ``out[0:4]``. With ``learn`` and ``k_plan > 0`` (Dyna), every real
+    step is counted in ``dyna`` (``dyna_kernels.record``) and followed by ``k_plan`` planning
+    updates once the model has been fitted."""
     s = START
     rnd = 0
     triggers = 1
@@ -216,6 +221,7 @@ def _run_episode(
             a = route_unforced(prior[s], w_rl, w_dag, rng)
             if a < 0:
                 a = _greedy(q, s)
+        triggers_before = triggers
         s1, r, done, early_stop, rnd, triggers, neg, conf = session_step(
             cum,
             choice_cum,
@@ -236,6 +242,14 @@ def _run_episode(
         if learn:
             fires_next = rule_fires(neg, conf, k_neg, k_conf)
             td_update(q, s, a, r, s1, done, fires_next, alpha, gamma, forced_bootstrap)
+            if k_plan > 0:
+                record(dyna, s, a, s1, early_stop, triggers > triggers_before, done, fires_next)
+                if dyna[7][0] > 0:  # refit at least once
+                    value = dyna[9]
+                    values(q, value)
+                    for _ in range(k_plan):
+                        plan(q, value, dyna[5], dyna[6], reward, events, dyna[3], dyna[4][0], alpha, gamma,
+                             _uniform(rng), dyna[0], dyna[8], forced_bootstrap)  # fmt: skip
         total += r
         s = s1
         if done:
@@ -245,6 +259,30 @@ def _run_episode(
     out[1] = rnd
     out[2] = overrides
     out[3] = 1.0 if stopped else 0.0
+
+
+@njit(cache=True)
+def new_dyna(n_states, n_actions):
+    """A run's Dyna state (``dyna_kernels.record``'s layout), empty."""
+    n_cells = n_states * N_ROBOT * n_states
+    return (
+        np.zeros(n_cells),  # counts of (s, a, s'), flat
+        np.zeros((n_states, 3)),  # GiveChoice outcomes per state
+        np.zeros((n_states, n_actions), dtype=np.bool_),  # (s, a) taken
+        np.zeros((n_states * n_actions, 2), dtype=np.int64),  # the taken pairs, in order
+        np.zeros(1, dtype=np.int64),  # how many
+        np.zeros((n_states, N_ROBOT, n_states)),  # the model's P[s, a, s']
+        np.zeros((n_states, 3)),  # its GiveChoice outcomes
+        np.zeros(1, dtype=np.int64),  # refits so far
+        np.zeros(n_cells),  # of the (s, a, s') counts, how many had the rule fire next
+        np.zeros(n_states),  # max_b Q(s, b) while planning
+    )
+
+
+@njit(cache=True)
+def _no_dyna():
+    """What a run that does not plan passes for the Dyna state (never read)."""
+    return new_dyna(0, 0)
 
 
 @njit(cache=True)
@@ -269,6 +307,7 @@ def _evaluate(
     row,
 ):
     buf = np.zeros(4)
+    dyna = _no_dyna()
     steps = 0.0
     for _ in range(n_episodes):
         _run_episode(
@@ -293,6 +332,8 @@ def _evaluate(
             0.0,
             False,
             buf,
+            0,
+            dyna,
         )
         row[M_RETURN] += buf[0]
         row[M_GT150] += 1.0 if buf[0] > HIGH_RETURN else 0.0
@@ -327,6 +368,11 @@ def run_batch(
     steps_out,
     final_out,
     greedy_out,
+    dyna_graphs,
+    dyna_settings,
+    codes,
+    sizes,
+    fallback,
 ):
     """Run every configuration (one per row of ``schedules`` / ``hyper`` / ``ints`` / ``seeds``).
 
@@ -337,6 +383,12 @@ def run_batch(
     ``final_out[i, mode, metric]`` (the final evaluation of the trained policy) and
     ``greedy_out[i, epoch, s]`` (the greedy robot action of each epoch's final Q-table, the policy
     the evaluation runs and the exact evaluation values).
+
+    Dyna (``ints[i, 11]`` planning steps > 0): ``dyna_graphs[i]`` is a ``(5, 6)`` int array --
+    row 0 the children's variable indices, rows 1-3 each child's parents, row 4 how many parents
+    each has (see ``dyna_kernels``); ``dyna_settings[i] = (alpha, min_count, children)``; the
+    model is refit on the run's own transitions at the end of every epoch (``codes``, ``sizes``:
+    the cells' variable codes; ``fallback``: the GiveChoice outcomes before one is seen).
     """
     n = schedules.shape[0]
     for i in prange(n):
@@ -348,6 +400,9 @@ def run_batch(
         eval_rng = np.array([np.uint64(seeds[i, 1])], dtype=np.uint64)
         q = q_out[i]
         buf = np.zeros(4)
+        k_plan = ints[i, 11]
+        prob = np.zeros(codes.shape[1])
+        dyna = new_dyna(q.shape[0], q.shape[1]) if k_plan > 0 else _no_dyna()
         total_episodes = epochs * per_epoch
         done_episodes = 0
         steps = 0
@@ -378,9 +433,16 @@ def run_batch(
                     hyper[i, 1],
                     forced_bootstrap,
                     buf,
+                    k_plan,
+                    dyna,
                 )
                 steps += int(buf[1])
                 done_episodes += 1
+            if k_plan > 0 and dyna[0].sum() > 0.0:  # a robot step to fit on
+                g = dyna_graphs[i]
+                refit(dyna[0], dyna[1], codes, sizes, g[0], g[1:4], g[4], int(dyna_settings[i, 2]),
+                      dyna_settings[i, 0], dyna_settings[i, 1], fallback, prob, dyna[5], dyna[6])  # fmt: skip
+                dyna[7][0] += 1
             for s in range(q.shape[0]):
                 greedy_out[i, epoch, s] = _greedy(q, s)
             if n_eval > 0 and epoch < ints[i, 10]:

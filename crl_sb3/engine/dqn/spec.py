@@ -204,6 +204,11 @@ def validate_specs(specs: Sequence[Any]) -> None:
             raise TypeError(f"run {i}: expected a DQNRunSpec, got {type(spec).__name__}")
         where = f"run {i} ({spec.method}, seed {spec.seed})"
         schedule = spec.resolved_schedule()  # raises on an unknown method
+        if spec.schedule is None and get_method(spec.method).planning_steps:
+            raise ValueError(
+                f"{where}: method {spec.method!r} plans with a tabular world model: run it on the tabular engine "
+                "(crl_sb3.engine.RunSpec) or DynaQ"
+            )
         check_counts(spec, where, non_negative=("eval_episodes", "final_episodes", "seed"))
         require_prior(schedule, spec.prior, where)
         if spec.prior is not None:
