@@ -69,6 +69,8 @@ class DynaQ(QLearning):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        if hasattr(self, "dyna_model"):  # SB3's load restored it before calling this
+            return
         reward = RewardConfig()
         if self.env is not None:
             reward = RewardConfig.from_any(self.env.get_attr("reward_config")[0])

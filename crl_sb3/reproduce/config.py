@@ -324,6 +324,14 @@ class WorldModelSection(_Section):
     sizes: list[PositiveInt] = list(WORLD_MODEL_SIZES)
     alpha: PositiveFloat = 1.0
     min_count: NonNegativeInt = 5
+    #: the learners that plan (``crl_model``, ``dyna``): epochs per run (0: not run) ...
+    learner_epochs: NonNegativeInt = 1500
+    #: ... the logged rows ``crl_model``'s world model is fitted on (counted in its episodes) ...
+    logged_rows: PositiveInt = 1000
+    #: ... and Dyna's planning updates per real step
+    planning_steps: NonNegativeInt = 10
+    #: the failure claim with the multi-step prior on every fit of the simulator ensemble
+    ensemble: bool = True
 
     @field_validator("sizes")
     @classmethod
@@ -422,6 +430,10 @@ class ReproduceConfig(_Section):
             "ablations": base + self.fingerprint("tabular", "evaluation", "ablations"),
             "ensemble": self.fingerprint("seed", "causal", "tabular", "evaluation", "ensemble"),
             "world_model": causal + self.fingerprint("world_model"),
+            "world_model_ensemble": self.fingerprint(
+                "seed", "causal", "tabular", "evaluation", "ensemble", "world_model"
+            )
+            + f":early{self.statistics.early_epochs}",
         }
 
     def fingerprint(self, *sections: str) -> str:

@@ -175,6 +175,7 @@ def _reproduce(
         t = time.perf_counter()
         world = world_model.run_stage(ws, pool, n_workers, progress, log)
         world["failure"] = world_model.failure_revisited(cfg, ablations, tabular)
+        world["paper_learners"] = world_model.paper_learner_episodes(cfg, tabular, world["j_star"])
         timings["world_model"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -218,6 +219,9 @@ def _reproduce(
             "rows_to_target": world["rows_to_target"],
             "verdict": world["verdict"],
             "failure_revisited": (world.get("failure") or {}).get("verdict"),
+            "failure_ensemble": {
+                k: v["verdict"] for k, v in (world.get("failure_ensemble") or {}).get("fits", {}).items()
+            },
         }
         if world
         else None,

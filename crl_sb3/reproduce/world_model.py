@@ -91,7 +91,44 @@ def seed_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
             out["value"][i, j] = evaluation.expected_return
             out["p_stop"][i, j] = evaluation.p_stop
             out["backoffs"][i, j] = len(model.backoffs_)
+    if payload.get("learner_epochs"):
+        out.update(learner_curves(payload, data))
     return out
+
+
+#: The learners that plan, in report order.
+LEARNERS: tuple[str, ...] = ("crl_model", "dyna")
+
+
+def learner_curves(payload: Mapping[str, Any], data: pd.DataFrame) -> dict[str, np.ndarray]:
+    """``crl_model`` and ``dyna`` on the engine for one seed: the exact value of each epoch's greedy
+    policy (RL-only execution), ``(2, epochs)``, and the sessions of the logged data ``crl_model``'s
+    prior was fitted on (``logged_episodes``).
+
+    ``crl_model``: CRL-Dynamic on the planned prior of a world model fitted along the learner graph
+    on the first ``logged_rows`` rows. ``dyna``: Dyna-Q refitting a model along the same graph on its
+    own transitions every epoch, from nothing.
+    """
+    from crl_sb3.engine.engine import RunSpec, run
+    from crl_sb3.engine.exact import exact_curves
+
+    graph, rows = payload["learner_graph"], int(payload["logged_rows"])
+    alpha, min_count, persona, seed = payload["alpha"], payload["min_count"], payload["persona"], int(payload["seed"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        world = CausalWorldModel(graph, alpha=alpha, min_count=min_count).fit(data.iloc[:rows])
+    common = {"seed": seed, "epochs": int(payload["learner_epochs"]), "eval_episodes": 0, "persona": persona}
+    specs = [
+        RunSpec("crl_model", prior=world.planned_prior(), **common),
+        RunSpec(
+            "dyna",
+            world_model=CausalWorldModel(graph, alpha=alpha, min_count=min_count),
+            planning_steps=int(payload["planning_steps"]),
+            **common,
+        ),
+    ]
+    curves = exact_curves(run(specs, n_threads=1)).metrics[:, :, 0, 0]
+    return {"learner_curves": curves, "logged_episodes": np.array(float(data["episode"].iloc[:rows].nunique()))}
 
 
 def sweep_payloads(
@@ -101,8 +138,13 @@ def sweep_payloads(
     persona: str = "default",
     alpha: float = 1.0,
     min_count: int = 5,
+    learners: Mapping[str, Any] | None = None,
 ) -> list[tuple[str, dict[str, Any]]]:
-    """One ``(key, payload)`` task per seed for an executor (``seed_task``)."""
+    """One ``(key, payload)`` task per seed for an executor (``seed_task``).
+
+    :param learners: ``learner_epochs``, ``logged_rows``, ``planning_steps`` and ``learner_graph``
+        (``crl_model`` and ``dyna``, [`learner_curves`][]); ``None``: not run.
+    """
     return [
         (
             f"seed-{int(s)}",
@@ -113,6 +155,7 @@ def sweep_payloads(
                 "seed": int(s),
                 "alpha": float(alpha),
                 "min_count": int(min_count),
+                **(dict(learners) if learners else {}),
             },
         )
         for s in seeds
@@ -208,12 +251,21 @@ def run_stage(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> dic
     graphs = experiment_graphs(cfg.persona, learned)
     # the data seeds: never the causal stage's (cfg.seed), whose data the PC and LiNGAM graphs were learned on
     seeds = [(cfg.seed + 1) * 1000 + k for k in range(wm.seeds)]
-    tasks = sweep_payloads(graphs, seeds, wm.sizes, cfg.persona, wm.alpha, wm.min_count)
+    learners = None
+    if wm.learner_epochs:  # PC's graph: the learners know only what the causal stage learned
+        learners = {
+            "learner_epochs": wm.learner_epochs,
+            "logged_rows": wm.logged_rows,
+            "planning_steps": wm.planning_steps,
+            "learner_graph": graphs.get("pc", graphs["truth"]),
+        }
+    tasks = sweep_payloads(graphs, seeds, wm.sizes, cfg.persona, wm.alpha, wm.min_count, learners)
     results, pending = saved_units(ws, "world_model", fp, tasks)
     log(
         f"world model: {len(graphs)} graphs x {len(wm.sizes)} data sizes x {wm.seeds} seeds, fit, plan and exact "
-        f"value ({len(results)} seeds done earlier)"
-    )
+        f"value" + (f"; crl_model and dyna for {wm.learner_epochs} epochs" if learners else "")
+        + f" ({len(results)} seeds done earlier)"
+    )  # fmt: skip
     results.update(run_units(ws, "world_model", fp, seed_task, pending, pool, progress, "seed"))
     j_star = SessionModel(make_patient(cfg.persona)).optimal().value
     frame = sweep_frame(list(graphs), wm.sizes, seeds, results, j_star)
@@ -224,8 +276,53 @@ def run_stage(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> dic
     stats.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stats / "world_model.csv", frame.to_csv(index=False, lineterminator="\n"))
     atomic_write_text(stats / "world_model_summary.csv", table.to_csv(index=False, lineterminator="\n"))
-    return {"frame": frame, "table": table, "j_star": j_star, "seeds": len(seeds), "rows_to_target": need,
-            "verdict": what, "why": why}  # fmt: skip
+    out = {"frame": frame, "table": table, "j_star": j_star, "seeds": len(seeds), "rows_to_target": need,
+           "verdict": what, "why": why}  # fmt: skip
+    if learners:
+        out["learners"] = learner_episodes(cfg, [results[f"seed-{s}"] for s in seeds], j_star)
+    if wm.ensemble and cfg.ensemble is not None and cfg.ensemble.enabled:
+        out["failure_ensemble"] = failure_across_ensemble(ws, pool, workers, progress, log)
+    return out
+
+
+def learner_episodes(cfg: Any, results: Sequence[Mapping[str, np.ndarray]], j_star: float) -> dict[str, Any]:
+    """Per learner (``crl_model``, ``dyna``), the episodes of interaction to 90% of J* per seed
+    ([`episodes_to_90`][]), with ``crl_model``'s logged sessions added; and the curves."""
+    curves = np.stack([r["learner_curves"] for r in results], axis=1)  # (learners, seeds, epochs)
+    logged = np.array([float(r["logged_episodes"]) for r in results])
+    out: dict[str, Any] = {"curves": curves}
+    for i, name in enumerate(LEARNERS):
+        extra = logged if name == "crl_model" else 0.0
+        out[name] = {k: v + extra for k, v in episodes_to_90(cfg, curves[i], j_star).items()}
+    return out
+
+
+def episodes_to_90(cfg: Any, curves: np.ndarray, j_star: float) -> dict[str, np.ndarray]:
+    """Training episodes per seed until an exact curve ``(seeds, epochs)`` first reaches
+    ``statistics.threshold_fraction`` of J*: ``smoothed`` (the analysis' ``episodes_to_threshold_exact``:
+    the trailing mean over ``statistics.smoothing_window`` epochs) and ``raw`` (the epoch's own value)."""
+    from crl_sb3.reproduce.stats import episodes_to_threshold
+
+    s, per_epoch = cfg.statistics, cfg.tabular.episodes_per_epoch
+    level = s.threshold_fraction * j_star
+    return {
+        "smoothed": episodes_to_threshold(curves, level, per_epoch, s.smoothing_window),
+        "raw": episodes_to_threshold(curves, level, per_epoch, 1),
+    }
+
+
+def paper_learner_episodes(
+    cfg: Any, tabular: Mapping[str, Mapping[str, np.ndarray]], j_star: float
+) -> dict[str, dict[str, np.ndarray]]:
+    """[`episodes_to_90`][] of the tabular track's ``rl`` and ``crl_dynamic`` (RL-only execution), for the table."""
+    from crl_sb3.envs.metrics import METRICS
+
+    k = METRICS.index("mean_return")
+    return {
+        m: episodes_to_90(cfg, np.asarray(tabular[m]["exact"][:, :, 0, k]), j_star)
+        for m in ("rl", "crl_dynamic")
+        if m in tabular and "exact" in tabular[m]
+    }
 
 
 def summary_table(frame: pd.DataFrame, reps: int = 2000, confidence: float = 0.95) -> pd.DataFrame:
@@ -285,46 +382,46 @@ def draw(table: pd.DataFrame, folder: Any) -> list[Any]:
 GOAL_RATIO = 30.0
 
 
-def efficiency_rows(stage: Mapping[str, Any], analysis: Any | None) -> list[str]:
-    """The sample-efficiency table: episodes to 90% of J*, the world model's plans against the
-    paper's learners (the tabular track's exact curves, RL-only execution)."""
+def efficiency_rows(stage: Mapping[str, Any]) -> list[str]:
+    """The sample-efficiency table: episodes to 90% of J*, the world model's plans and the learners
+    that plan against the paper's learners (the tabular track's exact curves, RL-only execution)."""
     from crl_sb3.reproduce.stats import scalar_intervals
-
-    per_graph = episodes_to(stage["frame"], 0.9)
-    scores = {f"model ({g})": v for g, v in per_graph.items()}
-    lines = [
-        "**Sample efficiency**: episodes of interaction to 90% of J* (IQM over seeds, 95% interval). For the "
-        "world model's plan (`model`) the episodes are the logged random-policy sessions it was fitted on; for "
-        "the learners, the training episodes until the exact curve first reaches 90% of J* (the tabular track, "
-        "RL-only execution).",
-        "",
-        "| method | episodes to 90% of J* |",
-        "|---|---|",
-    ]
-    intervals = scalar_intervals(scores)
-    learners: dict[str, tuple[float, float, float]] = {}
-    if analysis is not None:
-        for method in ("rl", "crl_dynamic"):
-            try:
-                learners[method] = analysis.interval(
-                    "tabular", method, "rl_only", "mean_return", "episodes_to_threshold_exact"
-                )
-            except (KeyError, ValueError):
-                continue
 
     def cell(point: float, lo: float, hi: float) -> str:
         return "not reached" if not np.isfinite(point) else f"{point:,.0f} [{lo:,.0f}, {hi:,.0f}]"
 
-    for name, (point, lo, hi) in {**intervals, **learners}.items():
-        lines.append(f"| {name} | {cell(point, lo, hi)} |")
+    lines = [
+        "**Sample efficiency**: episodes of interaction to 90% of J* (IQM over seeds, 95% interval). For the "
+        "world model's plan (`model`) the episodes are the logged random-policy sessions it was fitted on (the "
+        "smallest data size from which on the plan stays at 90%). For the learners, the training episodes until "
+        "the exact curve (RL-only execution) first reaches 90% of J*: smoothed as the analysis smooths it (the "
+        "trailing mean over the paper's 30-epoch window, which holds back a fast learner whose first epochs are "
+        "low) and unsmoothed; `crl_model` adds the logged sessions its world model was fitted on. `crl_model` "
+        "and `dyna` use PC's graph, learned once by the causal stage.",
+        "",
+        "| method | episodes to 90% of J*, smoothed | unsmoothed |",
+        "|---|---|---|",
+    ]
+    plans = scalar_intervals({f"model ({g})": v for g, v in episodes_to(stage["frame"], 0.9).items()})
+    for name, iv in plans.items():
+        lines.append(f"| {name} | {cell(*iv)} | (same) |")
+    learners = {f"{m} (pc)": v for m, v in (stage.get("learners") or {}).items() if m in LEARNERS}
+    learners.update(stage.get("paper_learners") or {})
+    smoothed = scalar_intervals({k: v["smoothed"] for k, v in learners.items()})
+    raw = scalar_intervals({k: v["raw"] for k, v in learners.items()})
+    for name in learners:
+        lines.append(f"| {name} | {cell(*smoothed[name])} | {cell(*raw[name])} |")
     lines.append("")
-    best = min((v[0] for k, v in intervals.items() if k in ("model (pc)", "model (lingam)")), default=float("inf"))
-    if "rl" in learners and np.isfinite(best) and np.isfinite(learners["rl"][0]):
-        ratio = learners["rl"][0] / best
-        met = "met" if ratio >= GOAL_RATIO else "not met"
+    best = min((v[0] for k, v in plans.items() if k in ("model (pc)", "model (lingam)")), default=float("inf"))
+    if "rl" in smoothed and np.isfinite(smoothed["rl"][0]):
+        rl = smoothed["rl"][0]
+        ratios = [("the plan of the better learned graph's model", best)]
+        ratios += [(f"`{m}`", smoothed[f"{m} (pc)"][0]) for m in LEARNERS if f"{m} (pc)" in smoothed]
+        said = [f"{rl / v:.0f}x those of {who}" for who, v in ratios if np.isfinite(v) and v > 0]
+        met = np.isfinite(best) and rl / best >= GOAL_RATIO
         lines += [
-            f"`rl` needs {ratio:.0f}x the episodes of the plan of the better learned graph's model "
-            f"(goal >= {GOAL_RATIO:g}x: {met}).",
+            f"`rl` needs {', '.join(said)} (smoothed; goal for the plan >= {GOAL_RATIO:g}x: "
+            f"{'met' if met else 'not met'}).",
             "",
         ]
     return lines
@@ -356,8 +453,9 @@ def report_section(
         n = need[str(graph)]
         lines.append(f"| {graph} | " + " | ".join(cells) + f" | {f'{n:,.0f}' if np.isfinite(n) else 'not reached'} |")
     lines.append("")
-    lines += efficiency_rows(stage, analysis)
+    lines += efficiency_rows(stage)
     lines += failure_lines(stage.get("failure") or {})
+    lines += ensemble_failure_lines(stage.get("failure_ensemble") or {})
     for f in figures:
         if Path(f).suffix == ".png":
             lines.append(f"![{Path(f).stem}]({Path(f).relative_to(root)})")
@@ -415,6 +513,72 @@ def failure_revisited(
     }
 
 
+def ensemble_failure_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
+    """One ensemble fit: its own random-policy data (the ensemble stage's), PC's graph on it, the
+    world model along that graph and its planned prior; ``rl`` and ``crl_dynamic`` on that prior at
+    the ensemble's seeds. Returns the early share of returns < 50 per method and seed, ``(2, seeds)``."""
+    from crl_sb3.causal.discovery import discover_pc
+    from crl_sb3.envs.metrics import METRICS
+    from crl_sb3.reproduce.runs import tabular_task
+
+    data = collect_transitions(int(payload["steps"]), int(payload["prior_seed"]), persona=payload["persona"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        world = CausalWorldModel(discover_pc(data), alpha=payload["alpha"], min_count=payload["min_count"]).fit(data)
+    prior = world.planned_prior()
+    result = tabular_task({**payload, "prior": prior.tolist()})
+    early = int(payload["eval_epochs"])
+    share = result["evaluation"][:, :, :early, 0, METRICS.index("share_return_lt_50")].mean(axis=2)
+    return {"share": share, "prior": prior}
+
+
+def failure_across_ensemble(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> dict[str, Any]:
+    """The failure claim with the multi-step prior on every fit of the simulator ensemble: per fit,
+    P(RL's early share of returns < 50 > CRL-Dynamic's), paired over the ensemble's seeds, and the
+    verdict (reproduced when its interval lies above 1/2, as on the default persona)."""
+    from crl_sb3.reproduce.ensemble import ensemble_personas
+    from crl_sb3.reproduce.executors import run_units, saved_units
+    from crl_sb3.reproduce.runs import run_seeds, tabular_payload, threads_per_task
+    from crl_sb3.reproduce.stats import probability_of_improvement, scalar_intervals
+
+    cfg = ws.config
+    s = cfg.statistics
+    fits = ensemble_personas(cfg)
+    seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
+    fp = cfg.unit_fingerprints()["world_model_ensemble"]
+    tasks = []
+    for fit in fits:
+        payload = tabular_payload(
+            cfg, np.full(18, -1), ["rl", "crl_dynamic"], seeds, cfg.tabular.epochs, threads_per_task(workers), None
+        )
+        payload.update(
+            persona=fit,
+            steps=cfg.causal.steps,
+            prior_seed=cfg.seed,
+            exact=False,
+            final_episodes=0,
+            eval_epochs=s.early_epochs,
+            alpha=cfg.world_model.alpha,
+            min_count=cfg.world_model.min_count,
+        )
+        tasks.append((fit, payload))
+    found, pending = saved_units(ws, "world_model_ensemble", fp, tasks)
+    log(
+        f"world model: the failure claim with the multi-step prior on {len(fits)} ensemble fits x {len(seeds)} "
+        f"seeds ({len(found)} fits done earlier)"
+    )
+    found.update(run_units(ws, "world_model_ensemble", fp, ensemble_failure_task, pending, pool, progress, "fit"))
+    per_fit = {}
+    kw = {"reps": s.bootstrap_reps, "confidence": s.confidence, "seed": cfg.seed, "paired": True}
+    for fit in fits:
+        rl, crl = found[fit]["share"]
+        p = probability_of_improvement(rl, crl, **kw)
+        iv = scalar_intervals({"rl": rl, "crl": crl}, reps=s.bootstrap_reps, confidence=s.confidence, seed=cfg.seed)
+        per_fit[fit] = {"p": p, "rl": iv["rl"], "crl": iv["crl"], "verdict": "reproduced" if p[1] > 0.5 else "not"}
+    held = sum(v["verdict"] == "reproduced" for v in per_fit.values())
+    return {"fits": per_fit, "held": held, "seeds": len(seeds), "early_epochs": s.early_epochs}
+
+
 def failure_lines(failure: Mapping[str, Any]) -> list[str]:
     """The report's paragraph on the failure claim revisited."""
     if not failure:
@@ -427,7 +591,29 @@ def failure_lines(failure: Mapping[str, Any]) -> list[str]:
         f"execution, Monte-Carlo, first {failure['early_epochs']} epochs, {failure['seeds']} seeds): "
         f"{failure['verdict']} with the multi-step prior. Early share < 50 (IQM): {cells}. "
         f"P(RL's share > CRL-Dynamic's): multi-step prior {pm[0]:.2f} [{pm[1]:.2f}, {pm[2]:.2f}], one-step prior "
-        f"{po[0]:.2f} [{po[1]:.2f}, {po[2]:.2f}]. On the default persona only: the simulator ensemble's fits are "
-        "not re-run with the multi-step prior.",
+        f"{po[0]:.2f} [{po[1]:.2f}, {po[2]:.2f}].",
         "",
     ]
+
+
+def ensemble_failure_lines(result: Mapping[str, Any]) -> list[str]:
+    """The report's table of the failure claim with the multi-step prior on each ensemble fit."""
+    if not result:
+        return []
+    fits = result["fits"]
+    lines = [
+        f"**Across the simulator ensemble** (each fit's own data, PC's graph and world model; {result['seeds']} "
+        f"seeds, first {result['early_epochs']} epochs): the multi-step prior lowers the early share of returns "
+        f"< 50 on **{result['held']} of {len(fits)} fits**.",
+        "",
+        "| fit | RL | CRL-Dynamic, multi-step prior | P(RL's share > CRL's) | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for fit, r in fits.items():
+        (a, alo, ahi), (b, blo, bhi), (p, plo, phi) = r["rl"], r["crl"], r["p"]
+        lines.append(
+            f"| {fit} | {a:.1%} [{alo:.1%}, {ahi:.1%}] | {b:.1%} [{blo:.1%}, {bhi:.1%}] | "
+            f"{p:.2f} [{plo:.2f}, {phi:.2f}] | {r['verdict']} |"
+        )
+    lines.append("")
+    return lines

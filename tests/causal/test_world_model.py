@@ -284,3 +284,68 @@ def test_the_review_section_lists_every_conditional(truth, data):
     for child in CHILDREN:
         assert f"### {child}: given" in lines
     assert "simulator P(C_t1=0)" in lines and "world_model_overrides.json" in lines
+
+
+# ------------------------------------------------------------------------ counts, priors, files
+def _counts(df):
+    """The record's sufficient statistics, counted here independently of the model."""
+    from crl_sb3.causal.world_model import _give_choice_outcomes
+    from crl_sb3.envs.reward import RewardConfig
+
+    robot = df[df["A_t"] < N_ROBOT_ACTIONS]
+    t = np.zeros((18, N_ROBOT_ACTIONS, 18))
+    np.add.at(t, (state_index(robot, "t"), robot["A_t"].to_numpy(), state_index(robot, "t1")), 1)
+    states, outcomes, _ = _give_choice_outcomes(df[df["A_t"] == N_ROBOT_ACTIONS], RewardConfig())
+    g = np.zeros((18, 3))
+    np.add.at(g, (states, outcomes), 1)
+    return t, g
+
+
+@pytest.mark.parametrize("graph", ["truth", "unfactored", "empty"])
+def test_fitting_the_counts_is_fitting_the_record(graph, truth, data):
+    g = {"truth": truth, "unfactored": "unfactored", "empty": CausalGraph([], "empty")}[graph]
+    small = data.iloc[:1500]  # thin: backoffs happen
+    a = _fit(g, small)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        b = CausalWorldModel(g).fit_counts(*_counts(small))
+    assert np.array_equal(a.transitions_, b.transitions_)
+    assert np.array_equal(a.give_choice_, b.give_choice_)
+    assert [x.__dict__ for x in a.backoffs_] == [x.__dict__ for x in b.backoffs_]
+    assert a.parents_ == b.parents_ == b.parents_of()
+
+
+def test_fit_counts_refuses_counts_of_the_wrong_shape_or_sign(truth):
+    with pytest.raises(ValueError, match=r"transitions must be non-negative counts of shape \(18, 6, 18\)"):
+        CausalWorldModel(truth).fit_counts(np.zeros((18, 7, 18)), np.zeros((18, 3)))
+    with pytest.raises(ValueError, match="give_choice must be non-negative"):
+        CausalWorldModel(truth).fit_counts(np.ones((18, 6, 18)), -np.ones((18, 3)))
+    with pytest.raises(WorldModelError, match="no robot steps"):
+        CausalWorldModel(truth).fit_counts(np.zeros((18, 6, 18)), np.ones((18, 3)))
+
+
+def test_a_fitted_model_is_a_prior_its_planned_policy(truth, data):
+    from crl_sb3.common.prior import PriorLike, prior_actions
+
+    model = _fit(truth, data)
+    assert isinstance(model, PriorLike)
+    assert np.array_equal(prior_actions(model), model.planned_prior())
+
+
+def test_world_model_files_are_told_apart_from_priors(truth, data, tmp_path, cate):
+    from crl_sb3.causal.prior import CausalPrior
+    from crl_sb3.causal.world_model import is_world_model_file
+    from crl_sb3.harness import resolve_prior
+
+    model = _fit(truth, data)
+    path = model.save(tmp_path / "world_model.json")
+    CausalPrior.from_cate(cate).save(tmp_path / "prior.json")
+    (tmp_path / "bad.json").write_text("{not json")
+    assert is_world_model_file(path)
+    assert not is_world_model_file(tmp_path / "prior.json")
+    assert not is_world_model_file(tmp_path / "bad.json")
+    assert not is_world_model_file(tmp_path / "missing.json")
+    loaded = resolve_prior(path)
+    assert isinstance(loaded, CausalWorldModel)
+    assert np.array_equal(loaded.as_array(), model.as_array())
+    assert type(resolve_prior(tmp_path / "prior.json")).__name__ == "CausalPrior"

@@ -129,6 +129,12 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     assert (out / "figures" / "world_model_data.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "## The causal world model: data to a good plan" in report
     assert summary["world_model"]["verdict"] in (REPRODUCED, PARTLY, NOT)
+    # the learners that plan, and the failure claim on each ensemble fit with the multi-step prior
+    for row in ("| crl_model (pc) |", "| dyna (pc) |", "| rl |", "| crl_dynamic |"):
+        assert row in report
+    assert sorted(p.stem for p in (out / "world_model_ensemble").glob("*.npz")) == ["fit-01"]
+    assert "**Across the simulator ensemble**" in report and "| fit-01 |" in report
+    assert set(summary["world_model"]["failure_ensemble"]) == {"fit-01"}
 
 
 def test_tensorboard_curves_match_the_run_arrays(quick_run):
@@ -151,7 +157,8 @@ def test_tensorboard_curves_match_the_run_arrays(quick_run):
 
 @pytest.mark.slow  # ~20 s: redraws every figure (CI runs it: make test)
 def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
-    stamps = {p: p.stat().st_mtime_ns for d in ("runs", "world_model") for p in (quick_run / d).rglob("*.npz")}
+    folders = ("runs", "world_model", "world_model_ensemble")
+    stamps = {p: p.stat().st_mtime_ns for d in folders for p in (quick_run / d).rglob("*.npz")}
     stamps[quick_run / "causal" / "dataset.parquet"] = (quick_run / "causal" / "dataset.parquet").stat().st_mtime_ns
     capsys.readouterr()
     assert main(["reproduce", "--config", "quick", "--out", str(quick_run), "--quiet"]) == 0

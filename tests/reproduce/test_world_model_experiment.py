@@ -101,3 +101,53 @@ def test_a_seeds_episodes_are_the_sessions_in_each_prefix():
     out = wm.seed_task(payload)
     data = collect_transitions(1000, seed=3)
     assert out["episodes"].tolist() == [data["episode"].iloc[:100].nunique(), data["episode"].nunique()]
+
+
+def test_the_learners_that_plan_run_on_the_engine_from_the_seeds_own_data():
+    graphs = wm.experiment_graphs("default")
+    learners = {"learner_epochs": 6, "logged_rows": 800, "planning_steps": 5, "learner_graph": graphs["truth"]}
+    ((_, payload),) = wm.sweep_payloads({"unfactored": UNFACTORED}, [5], sizes=[800], learners=learners)
+    out = wm.seed_task(payload)
+    data = collect_transitions(800, seed=5)
+    assert out["learner_curves"].shape == (2, 6) and float(out["logged_episodes"]) == data["episode"].nunique()
+    j_star = SessionModel(make_patient("default")).optimal().value
+    assert (out["learner_curves"] <= j_star + 1e-9).all()
+    # crl_model's prior is the plan of the model fitted on those 800 rows: its first epoch already beats rl's
+    from crl_sb3.engine.engine import RunSpec, run
+    from crl_sb3.engine.exact import exact_curves
+
+    rl = exact_curves(run([RunSpec("rl", seed=5, epochs=6, eval_episodes=0)])).metrics[0, :, 0, 0]
+    assert out["learner_curves"][0, 0] > rl[0]
+
+
+def test_episodes_to_90_smoothed_and_raw():
+    from crl_sb3.reproduce.config import load_config
+
+    cfg = load_config("quick")
+    j = 100.0
+    curves = np.array([[50.0, 95.0, 95.0, 95.0, 95.0], [50.0, 50.0, 50.0, 50.0, 50.0]])
+    got = wm.episodes_to_90(cfg.model_copy(update={"statistics": cfg.statistics.model_copy(
+        update={"smoothing_window": 2})}), curves, j)  # fmt: skip
+    per = cfg.tabular.episodes_per_epoch
+    np.testing.assert_array_equal(got["raw"], [2 * per, np.inf])
+    np.testing.assert_array_equal(got["smoothed"], [3 * per, np.inf])  # (95 + 95) / 2 first at epoch 2
+
+
+def test_the_efficiency_table_and_the_ensemble_verdicts_in_the_report():
+    frame = pd.DataFrame([{"graph": "pc", "size": 100, "seed": s, "share": 0.95, "episodes": 4} for s in range(4)])
+    stage = {
+        "frame": frame,
+        "learners": {"crl_model": {"smoothed": np.full(4, 60.0), "raw": np.full(4, 40.0)},
+                     "dyna": {"smoothed": np.full(4, 900.0), "raw": np.array([90.0, 90, 120, np.inf])}},
+        "paper_learners": {"rl": {"smoothed": np.full(4, 1800.0), "raw": np.full(4, 1500.0)}},
+    }  # fmt: skip
+    text = "\n".join(wm.efficiency_rows(stage))
+    assert "| model (pc) | 4 [4, 4] | (same) |" in text
+    assert "| crl_model (pc) | 60 [60, 60] | 40 [40, 40] |" in text and "| rl | 1,800 [1,800, 1,800] |" in text
+    assert "450x those of the plan" in text and "30x those of `crl_model`" in text and "2x those of `dyna`" in text
+    assert "goal for the plan >= 30x: met" in text
+    fits = {"fit-01": {"p": (0.9, 0.7, 1.0), "rl": (0.08, 0.07, 0.09), "crl": (0.05, 0.04, 0.06),
+                       "verdict": "reproduced"},
+            "fit-02": {"p": (0.5, 0.2, 0.8), "rl": (0.08, 0.07, 0.09), "crl": (0.08, 0.07, 0.09), "verdict": "not"}}  # fmt: skip
+    lines = "\n".join(wm.ensemble_failure_lines({"fits": fits, "held": 1, "seeds": 10, "early_epochs": 200}))
+    assert "on **1 of 2 fits**" in lines and "| fit-02 | 8.0% [7.0%, 9.0%] |" in lines and lines.count("| fit-") == 2

@@ -81,6 +81,10 @@ world_model:              # the causal world model: the exact value of its plan 
   sizes: [250, 500, 1000, 2000, 3500, 5000, 10000, 20000]
   alpha: 1.0              # Dirichlet pseudo-counts per value of every cell
   min_count: 5            # a parent configuration with fewer rows backs off to fewer parents
+  learner_epochs: 1500     # crl_model and dyna on the engine (episodes to 90% of J*); 0: not run
+  logged_rows: 1000       # crl_model's world model is fitted on this many logged rows (counted in its episodes)
+  planning_steps: 10      # dyna: model updates per real step
+  ensemble: true          # the failure claim with the multi-step prior on every ensemble fit
 
 executor:
   kind: local             # local processes; `ray` with --executor ray

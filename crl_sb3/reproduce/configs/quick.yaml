@@ -77,6 +77,10 @@ world_model:              # the causal world model's data-size experiment (docs/
   enabled: true
   seeds: 2
   sizes: [500, 2000]
+  learner_epochs: 60
+  logged_rows: 1000
+  planning_steps: 10
+  ensemble: true
 
 executor:
   kind: local
