@@ -113,6 +113,7 @@ nav:
       - crl_sb3.common: api/common.md
       - crl_sb3.qlearning: api/qlearning.md
       - crl_sb3.dqn: api/dqn.md
+      - crl_sb3.dyna: api/dyna.md
       - crl_sb3.engine: api/engine.md
       - crl_sb3.reproduce: api/reproduce.md
       - crl_sb3.deploy: api/deploy.md

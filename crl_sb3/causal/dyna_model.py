@@ -22,8 +22,8 @@ rule never fires: the max. The goal bonus belongs to the round cap, which (s, a)
 Why expected updates and the rule-aware bootstrap (measured, ``docs/world-model.md``): with the
 paper's alpha of 0.05, sampled planning updates left the greedy policy flipping between
 near-tied actions (on the simulator's own arrays its exact value jumped between 90 and 168, where
-expected updates settle on J* = 169.7); and a max-only bootstrap pulls towards another fixed
-point than the real updates', so the mixture plateaued near 135, below ``rl``'s 156.
+expected updates settle on 169.68, within 0.03 of J*); and a max-only bootstrap pulls towards
+another fixed point than the real updates', so the mixture plateaued near 135, below ``rl``'s 156.
 
 **Which GiveChoice outcomes are counted**: a stop, a new trigger, and a continue that did not end
 the session. A GiveChoice step that ends the session with the goal bonus alone (the round cap,
