@@ -146,8 +146,10 @@ def test_the_efficiency_table_and_the_ensemble_verdicts_in_the_report():
     assert "| crl_model (pc) | 60 [60, 60] | 40 [40, 40] |" in text and "| rl | 1,800 [1,800, 1,800] |" in text
     assert "450x those of the plan" in text and "30x those of `crl_model`" in text and "2x those of `dyna`" in text
     assert "goal for the plan >= 30x: met" in text
-    fits = {"fit-01": {"p": (0.9, 0.7, 1.0), "rl": (0.08, 0.07, 0.09), "crl": (0.05, 0.04, 0.06),
-                       "verdict": "reproduced"},
-            "fit-02": {"p": (0.5, 0.2, 0.8), "rl": (0.08, 0.07, 0.09), "crl": (0.08, 0.07, 0.09), "verdict": "not"}}  # fmt: skip
+    same = (0.08, 0.07, 0.09)
+    fits = {
+        "fit-01": {"p": (0.9, 0.7, 1.0), "rl": same, "crl": (0.05, 0.04, 0.06), "verdict": "reproduced"},
+        "fit-02": {"p": (0.5, 0.2, 0.8), "rl": same, "crl": same, "verdict": "not"},
+    }
     lines = "\n".join(wm.ensemble_failure_lines({"fits": fits, "held": 1, "seeds": 10, "early_epochs": 200}))
     assert "on **1 of 2 fits**" in lines and "| fit-02 | 8.0% [7.0%, 9.0%] |" in lines and lines.count("| fit-") == 2
