@@ -16,6 +16,7 @@ import warnings
 
 import gymnasium as gym
 import numpy as np
+from _timing import best_of  # benchmarks/_timing.py (run as python benchmarks/<name>.py)
 
 from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE
 from crl_sb3.causal.graph import CausalGraph
@@ -27,15 +28,6 @@ from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.truth import ground_truth_graph
 from crl_sb3.harness import train
 from crl_sb3.qlearning import QLearning
-
-
-def best_of(n: int, fn: object) -> float:
-    times = []
-    for _ in range(n):
-        start = time.perf_counter()
-        fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:
@@ -70,7 +62,7 @@ def main() -> None:
             CausalWorldModel(truth, give_choice_fallback=UNIFORM_GIVE_CHOICE).fit_counts(transitions, give_choice)
 
     compiled()
-    t_compiled, t_reference = best_of(20, compiled), best_of(20, reference)
+    t_compiled, t_reference = best_of(compiled, 20), best_of(reference, 20)
     print(
         f"refit (true graph): compiled {t_compiled * 1e6:,.0f} us, reference {t_reference * 1e3:,.1f} ms: "
         f"{t_reference / t_compiled:.0f}x"

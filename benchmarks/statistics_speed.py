@@ -12,23 +12,14 @@ include it; without it only our timings are printed.
 from __future__ import annotations
 
 import argparse
-import time
 import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from _timing import best_of  # benchmarks/_timing.py (run as python benchmarks/<name>.py)
 
 from crl_sb3.reproduce import stats
-
-
-def best_of(fn: Callable[[], Any], repeat: int = 3) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:

@@ -16,21 +16,14 @@ import argparse
 import time
 import warnings
 
+from _timing import best_of  # benchmarks/_timing.py (run as python benchmarks/<name>.py)
+
 from crl_sb3.causal.dataset import collect_transitions
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
 from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.reproduce.world_model import SIZES, TARGET, data_to_target, experiment_graphs, run_sweep
-
-
-def best_of(n: int, fn: object) -> float:
-    times = []
-    for _ in range(n):
-        start = time.perf_counter()
-        fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:
@@ -45,11 +38,11 @@ def main() -> None:
         graph = graphs[name]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            fit = best_of(5, lambda graph=graph: CausalWorldModel(graph).fit(data))
+            fit = best_of(lambda graph=graph: CausalWorldModel(graph).fit(data), 5)
             model = CausalWorldModel(graph).fit(data)
         planned = SessionModel(model.to_patient_model())
-        plan = best_of(5, planned.optimal)
-        value = best_of(5, lambda planned=planned: true.evaluate(planned.policy_array(planned.optimal())))
+        plan = best_of(planned.optimal, 5)
+        value = best_of(lambda planned=planned: true.evaluate(planned.policy_array(planned.optimal())), 5)
         print(f"{name:<11} fit on 20,000 rows {fit:.3f} s, plan {plan:.3f} s, plan + exact value {value:.3f} s")
     start = time.perf_counter()
     frame = run_sweep(graphs, seeds=range(1, args.seeds + 1), sizes=SIZES, workers=2)

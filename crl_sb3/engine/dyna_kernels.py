@@ -121,22 +121,24 @@ def plan(q, value, transitions, give_choice, reward, events, pairs, n_pairs, alp
         target += give_choice[s, 2] * (reward[s, GIVE_CHOICE] + gamma * value[s])
     q[s, a] += alpha * (target - q[s, a])
     if a != GIVE_CHOICE:
-        best = q[s, 0]
-        for b in range(1, N_ROBOT_ACTIONS):
-            if q[s, b] > best:
-                best = q[s, b]
-        value[s] = best
+        value[s] = _best(q, s)
+
+
+@njit(cache=True, inline="always")
+def _best(q, s):
+    """``max_b Q(s, b)`` over the robot actions."""
+    best = q[s, 0]
+    for b in range(1, N_ROBOT_ACTIONS):
+        if q[s, b] > best:
+            best = q[s, b]
+    return best
 
 
 @njit(cache=True)
 def values(q, value):
     """``value[s] = max_b Q(s, b)`` over the robot actions, every state."""
     for s in range(q.shape[0]):
-        best = q[s, 0]
-        for b in range(1, N_ROBOT_ACTIONS):
-            if q[s, b] > best:
-                best = q[s, b]
-        value[s] = best
+        value[s] = _best(q, s)
 
 
 @njit(cache=True)
