@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from crl_sb3.cli import main
-from crl_sb3.common.methods import METHODS
+from crl_sb3.common.methods import METHODS, MODEL_METHODS, PAPER_METHODS
 from crl_sb3.reproduce.config import BUILTIN_CONFIGS, ConfigError, MethodName, load_config, parse_config
 from tests.reproduce.conftest import quick_doc
 
@@ -41,8 +41,9 @@ def test_paper_config_is_the_papers_protocol():
     assert sorted(cfg.evaluation.modes) == ["rl_only", "strategy"] and cfg.evaluation.final_episodes == 100
 
 
-def test_the_method_names_are_the_presets():
-    assert set(typing.get_args(MethodName)) == set(METHODS)
+def test_the_method_names_are_the_papers_presets():
+    # the planning methods (model, crl_model, dyna) run in the world-model stage, not the paper's tracks
+    assert set(typing.get_args(MethodName)) == set(PAPER_METHODS) == set(METHODS) - set(MODEL_METHODS)
 
 
 def _set(doc, path, value):
