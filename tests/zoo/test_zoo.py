@@ -143,7 +143,11 @@ def test_a_wrong_algorithm_name_lists_the_names(tmp_path, capsys):
     [
         ("prior:'orcale'", "unknown prior: 'orcale'. Give 'oracle', 'discover', the path of a prior.json"),
         ("prior:'missing/prior.json'", "file not found: 'missing/prior.json'"),
-        ("method:'crl'", "unknown method 'crl'; known methods are ['rl', 'dag', 'crl_static', 'crl_dynamic', 'model', 'crl_model', 'dyna']"),
+        (
+            "method:'crl'",
+            "unknown method 'crl'; known methods are ['rl', 'dag', 'crl_static', 'crl_dynamic', 'model', 'crl_model', "
+            "'dyna']",
+        ),
         ("rule:'off'", "'rule' must be 'default', 'auto', null (no rule) or {k_neg: 2, k_conf: 2}"),
     ],
 )
