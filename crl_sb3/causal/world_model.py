@@ -114,14 +114,14 @@ class Backoff:
     used_count: int
 
 
-def _priority(child: str, parents: Sequence[str]) -> tuple[str, ...]:
+def keep_order(child: str, parents: Sequence[str], record: Sequence[str] = tuple(VALUES)) -> tuple[str, ...]:
     """The parents in keep order: the action first, then the child's own past value, then the
-    rest in record order. Backoff drops from the end."""
-    own = child.replace("_t1", "_t")
-    order = list(VALUES)
+    rest in ``record`` order (the RT record's by default; a factored env's variables). Backoff
+    drops from the end."""
+    own = child[: -len("_t1")] + "_t" if child.endswith("_t1") else None
 
     def key(p: str) -> tuple[int, int]:
-        return (0 if p == "A_t" else 1 if p == own else 2, order.index(p))
+        return (0 if p == "A_t" else 1 if p == own else 2, list(record).index(p))
 
     return tuple(sorted(parents, key=key))
 
@@ -172,38 +172,42 @@ def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
                 raise WorldModelError(f"{p!r} -> {child}: {p!r} is not a variable of the record {list(VALUES)}")
             if p == child:
                 raise WorldModelError(f"{child} cannot be its own parent")
-        parents[child] = _priority(child, given)
-    _check_acyclic(parents)
+        parents[child] = keep_order(child, given)
+    check_acyclic(parents)
     return parents
 
 
-def _check_acyclic(parents: Parents) -> None:
+def check_acyclic(parents: Parents, children: Sequence[str] = CHILDREN, what: str = "t+1 variables") -> None:
+    """Refuse a cycle among ``children`` (the t+1 variables) in ``parents``, naming it.
+
+    :raises WorldModelError: ``the graph has a cycle among the t+1 variables: C_t1 -> E_t1 -> C_t1``.
+    """
     done: set[str] = set()
     path: list[str] = []
 
     def visit(node: str) -> None:
         if node in path:
             cycle = [*path[path.index(node) :], node]
-            raise WorldModelError(f"the graph has a cycle among the t+1 variables: {' -> '.join(reversed(cycle))}")
+            raise WorldModelError(f"the graph has a cycle among the {what}: {' -> '.join(reversed(cycle))}")
         if node in done:
             return
         path.append(node)
         for p in parents.get(node, ()):
-            if p in CHILDREN:
+            if p in children:
                 visit(p)
         path.pop()
         done.add(node)
 
-    for child in CHILDREN:
+    for child in children:
         visit(child)
 
 
-def topological(parents: Parents) -> tuple[str, ...]:
-    """The t+1 variables in an order where each comes after its t+1 parents."""
+def topological(parents: Parents, children: Sequence[str] = CHILDREN) -> tuple[str, ...]:
+    """``children`` (the t+1 variables) in an order where each comes after its t+1 parents (acyclic)."""
     out: list[str] = []
-    while len(out) < len(CHILDREN):
-        for child in CHILDREN:
-            if child not in out and all(p in out for p in parents[child] if p in CHILDREN):
+    while len(out) < len(children):
+        for child in children:
+            if child not in out and all(p in out for p in parents[child] if p in children):
                 out.append(child)
     return tuple(out)
 
