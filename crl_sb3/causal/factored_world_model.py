@@ -211,12 +211,12 @@ def _backoff_estimate(
 
 
 class MDPArrays(NamedTuple):
-    """A finite MDP as arrays over states ``S`` and actions ``A``.
+    """A finite MDP as arrays over states ``S`` and actions ``A`` (a tuple: ``P, R, T, mu = arrays``).
 
-    :param transitions: ``P[s, a, s']``, ``(S, A, S)``.
-    :param rewards: the expected reward of the step ``s -a-> s'``, ``(S, A, S)``.
-    :param terminal: the probability that the step ``s -a-> s'`` ends the episode, ``(S, A, S)``.
-    :param initial: the initial state distribution, ``(S,)``.
+    * ``transitions``: ``P[s, a, s']``, ``(S, A, S)``;
+    * ``rewards``: the expected reward of the step ``s -a-> s'``, ``(S, A, S)``;
+    * ``terminal``: the probability that the step ``s -a-> s'`` ends the episode, ``(S, A, S)``;
+    * ``initial``: the initial state distribution, ``(S,)``.
     """
 
     transitions: np.ndarray
@@ -702,8 +702,8 @@ def random_value(
 
 
 def true_arrays(env: Any) -> MDPArrays:
-    """A toy-text env's true MDP from ``env.unwrapped.P`` (``P[s][a] = [(prob, next_state, reward,
-    terminated), ...]``) and ``env.unwrapped.initial_state_distrib``.
+    """A toy-text env's true MDP from ``env.unwrapped.P`` (per state and action, a list of
+    ``(prob, next_state, reward, terminated)``) and ``env.unwrapped.initial_state_distrib``.
 
     Outcomes that reach the same next state are merged: their probabilities add, the reward and
     the termination are their probability-weighted means.
