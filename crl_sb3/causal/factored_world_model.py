@@ -56,6 +56,7 @@ from crl_sb3.causal.world_model import (
     WorldModelError,
     _smoothed_table,
     check_acyclic,
+    check_tables,
     keep_order,
     topological,
 )
@@ -540,11 +541,7 @@ class FactoredWorldModel:
             probabilities outside [0, 1].
         """
         self._check_fitted()
-        for child, table in self.tables_.items():
-            if table.ndim != 2 or not np.all(np.isfinite(table)) or (table < 0).any():
-                raise ValueError(f"tables_[{child!r}] must hold finite, non-negative probabilities")
-            if np.abs(table.sum(axis=1) - 1.0).max() > 1e-9:
-                raise ValueError(f"every row of tables_[{child!r}] must sum to 1")
+        check_tables(self.tables_)
         t = self.terminal_table_
         if not np.all(np.isfinite(t)) or (t < 0).any() or (t > 1).any():
             raise ValueError("terminal_table_ must hold probabilities in [0, 1]")

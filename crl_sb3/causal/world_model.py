@@ -340,6 +340,18 @@ def is_world_model_file(path: str | os.PathLike[str]) -> bool:
     return json_kind(doc) == "a causal world model"
 
 
+def check_tables(tables: Mapping[str, np.ndarray]) -> None:
+    """Every conditional table one probability distribution per row (after a user edited them).
+
+    :raises ValueError: naming the table that is not.
+    """
+    for child, table in tables.items():
+        if table.ndim != 2 or not np.all(np.isfinite(table)) or (table < 0).any():
+            raise ValueError(f"tables_[{child!r}] must hold finite, non-negative probabilities")
+        if np.abs(table.sum(axis=1) - 1.0).max() > 1e-9:
+            raise ValueError(f"every row of tables_[{child!r}] must sum to 1")
+
+
 class CausalWorldModel:
     """The patient's dynamics fitted along a causal graph (see the module docstring).
 
@@ -524,11 +536,7 @@ class CausalWorldModel:
         :raises ValueError: an edited table that is not one probability distribution per row.
         """
         self._check_fitted()
-        for child, table in self.tables_.items():
-            if table.ndim != 2 or not np.all(np.isfinite(table)) or (table < 0).any():
-                raise ValueError(f"tables_[{child!r}] must hold finite, non-negative probabilities")
-            if np.abs(table.sum(axis=1) - 1.0).max() > 1e-9:
-                raise ValueError(f"every row of tables_[{child!r}] must sum to 1")
+        check_tables(self.tables_)
         if self.order_ == ("s_t1",):
             table = self.tables_["s_t1"]
             self.transitions_ = table.reshape(N_ROBOT_ACTIONS, N_STATES, N_STATES).transpose(1, 0, 2).copy()
