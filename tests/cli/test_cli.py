@@ -2,7 +2,10 @@ import json
 import subprocess
 import sys
 
+import numpy as np
+
 from crl_sb3.cli import main
+from crl_sb3.envs.spaces import ACTION_NAMES
 
 
 def test_simulate_prints_the_reference_policies(capsys):
@@ -129,3 +132,58 @@ assert not [m for m in sys.modules if m.startswith("crl_sb3.causal")]
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert "policy table:" in result.stdout and "3 turns" in result.stdout
+
+
+def _world_model_file(tmp_path):
+    import warnings
+
+    from crl_sb3.causal.dataset import collect_transitions
+    from crl_sb3.causal.graph import CausalGraph
+    from crl_sb3.causal.world_model import CausalWorldModel
+    from crl_sb3.envs.patient import make_patient
+    from crl_sb3.envs.truth import ground_truth_graph
+
+    truth = CausalGraph.from_truth(ground_truth_graph(make_patient("default")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        model = CausalWorldModel(truth).fit(collect_transitions(3000, seed=4))
+    return model, model.save(tmp_path / "world_model.json")
+
+
+def test_override_applies_a_clinicians_conditional_to_a_world_model(tmp_path, capsys):
+    from crl_sb3.causal.world_model import CausalWorldModel
+
+    _, path = _world_model_file(tmp_path)
+    original = path.read_bytes()
+    (tmp_path / "ovr.json").write_text(json.dumps({"C_t1": [{"when": {"C_t": 1, "A_t": "Explain"}, "p": [0.4, 0.6]}]}))
+    args = ["override", "--world-model", str(path), "--overrides", str(tmp_path / "ovr.json")]
+    assert main([*args, "--out", str(tmp_path / "reviewed.json")]) == 0
+    out = capsys.readouterr().out
+    assert "1 override(s) applied" in out and "C_t1 when {'C_t': 1, 'A_t': 'Explain'}" in out
+    reviewed = CausalWorldModel.load(tmp_path / "reviewed.json")
+    np.testing.assert_allclose(
+        reviewed.conditional_table("C_t1").query(f"C_t == 1 and A_t == {ACTION_NAMES.index('Explain')}")[
+            ["P=0", "P=1"]
+        ],
+        [[0.4, 0.6]],
+    )
+    assert path.read_bytes() == original  # --out: the original untouched
+    (tmp_path / "mine.json").write_text("{}")
+    assert main([*args, "--out", str(tmp_path / "mine.json")]) != 0  # a file crl-sb3 did not write
+    assert (tmp_path / "mine.json").read_text() == "{}"
+
+
+def test_train_runs_the_planning_methods_on_a_saved_world_model(tmp_path, capsys):
+    _, path = _world_model_file(tmp_path)
+    assert main(["train", "--method", "crl_model", "--prior", str(path), "--epochs", "3"]) == 0
+    assert "crl_model (tabular, compiled engine)" in capsys.readouterr().out
+    save = tmp_path / "dyna.zip"
+    assert main(["train", "--method", "dyna", "--world-model", str(path), "--epochs", "3", "--save", str(save)]) == 0
+    assert "dyna (tabular, compiled engine)" in capsys.readouterr().out
+    from crl_sb3.dyna import DynaQ
+
+    loaded = DynaQ.load(save)
+    assert loaded.q_table.any() and loaded.crl_method == "dyna"
+    args = ["train", "--method", "dyna", "--world-model", "unfactored", "--engine", "sb3", "--timesteps", "300"]
+    assert main(args) == 0
+    assert "dyna (tabular), rl_only" in capsys.readouterr().out
