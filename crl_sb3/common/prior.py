@@ -303,9 +303,10 @@ def require_prior(method: str | MethodPreset | WeightSchedule | None, prior: Pri
         return
     raise ValueError(
         f"{where + ': ' if where else ''}{subject} routes through the causal prior (it gives the DAG branch "
-        "weight), but no prior was given: give prior= a CausalPrior or 18 action indices (-1: no suggestion), or on "
+        "weight), but no prior was given: give prior= a CausalPrior, a fitted CausalWorldModel (its plan: what "
+        "model and crl_model follow) or 18 action indices (-1: no suggestion), or on "
         "another env a table, a mapping, a callable obs -> action | None or an SB3 model; "
-        "pass prior=None only to a method whose w_DAG is 0 (rl)"
+        "pass prior=None only to a method whose w_DAG is 0 (rl, dyna)"
     )
 
 

@@ -47,13 +47,7 @@ def run_ensemble(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> 
     fp = cfg.unit_fingerprints()["ensemble"]
     fits = ensemble_personas(cfg)
     seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
-    tasks = []
-    for fit in fits:
-        payload = tabular_payload(
-            cfg, np.full(18, -1), list(cfg.methods), seeds, cfg.tabular.epochs, threads_per_task(workers), None
-        )
-        payload.update(persona=fit, steps=cfg.causal.steps, prior_seed=cfg.seed, exact_shares=0)
-        tasks.append((fit, payload))
+    tasks = fit_payloads(cfg, list(cfg.methods), workers, exact_shares=0)
     found, pending = saved_units(ws, "ensemble", fp, tasks)
     log(
         f"ensemble: {len(fits)} fits x {len(cfg.methods)} methods x {len(seeds)} seeds x {cfg.tabular.epochs} epochs, "
@@ -61,6 +55,21 @@ def run_ensemble(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> 
     )
     found.update(run_units(ws, "ensemble", fp, ensemble_task, pending, pool, progress, "fit"))
     return {fit: found[fit] for fit in fits}
+
+
+def fit_payloads(cfg: Any, methods: list[str], workers: int, **settings: Any) -> list[tuple[str, dict[str, Any]]]:
+    """One ``(fit, payload)`` task per ensemble fit: ``methods`` at the ensemble's seeds with the
+    tabular settings, the fit's persona, and the causal stage's data size and seed (each fit
+    collects its own data and learns its prior from it); ``settings`` override payload keys."""
+    seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
+    tasks = []
+    for fit in ensemble_personas(cfg):
+        payload = tabular_payload(
+            cfg, np.full(18, -1), methods, seeds, cfg.tabular.epochs, threads_per_task(workers), None
+        )
+        payload.update(persona=fit, steps=cfg.causal.steps, prior_seed=cfg.seed, **settings)
+        tasks.append((fit, payload))
+    return tasks
 
 
 def fit_runs(cfg: Any, arrays: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
@@ -108,4 +117,12 @@ def holds_table(judged: dict[str, list[Any]]) -> list[dict[str, Any]]:
     return list(rows.values())
 
 
-__all__ = ["ensemble_personas", "fit_config", "fit_runs", "holds_table", "judge_ensemble", "run_ensemble"]
+__all__ = [
+    "ensemble_personas",
+    "fit_config",
+    "fit_payloads",
+    "fit_runs",
+    "holds_table",
+    "judge_ensemble",
+    "run_ensemble",
+]

@@ -536,9 +536,9 @@ def failure_across_ensemble(ws: Any, pool: Any, workers: int, progress: bool, lo
     """The failure claim with the multi-step prior on every fit of the simulator ensemble: per fit,
     P(RL's early share of returns < 50 > CRL-Dynamic's), paired over the ensemble's seeds, and the
     verdict (reproduced when its interval lies above 1/2, as on the default persona)."""
-    from crl_sb3.reproduce.ensemble import ensemble_personas
+    from crl_sb3.reproduce.ensemble import ensemble_personas, fit_payloads
     from crl_sb3.reproduce.executors import run_units, saved_units
-    from crl_sb3.reproduce.runs import run_seeds, tabular_payload, threads_per_task
+    from crl_sb3.reproduce.runs import run_seeds
     from crl_sb3.reproduce.stats import probability_of_improvement, scalar_intervals
 
     cfg = ws.config
@@ -546,22 +546,10 @@ def failure_across_ensemble(ws: Any, pool: Any, workers: int, progress: bool, lo
     fits = ensemble_personas(cfg)
     seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
     fp = cfg.unit_fingerprints()["world_model_ensemble"]
-    tasks = []
-    for fit in fits:
-        payload = tabular_payload(
-            cfg, np.full(18, -1), ["rl", "crl_dynamic"], seeds, cfg.tabular.epochs, threads_per_task(workers), None
-        )
-        payload.update(
-            persona=fit,
-            steps=cfg.causal.steps,
-            prior_seed=cfg.seed,
-            exact=False,
-            final_episodes=0,
-            eval_epochs=s.early_epochs,
-            alpha=cfg.world_model.alpha,
-            min_count=cfg.world_model.min_count,
-        )
-        tasks.append((fit, payload))
+    tasks = fit_payloads(
+        cfg, ["rl", "crl_dynamic"], workers, exact=False, final_episodes=0, eval_epochs=s.early_epochs,
+        alpha=cfg.world_model.alpha, min_count=cfg.world_model.min_count,
+    )  # fmt: skip
     found, pending = saved_units(ws, "world_model_ensemble", fp, tasks)
     log(
         f"world model: the failure claim with the multi-step prior on {len(fits)} ensemble fits x {len(seeds)} "

@@ -41,10 +41,11 @@ def test_it_refits_every_epoch_and_plans_k_updates_per_step_after_the_first_refi
     train(model, episodes=30)
     counts = model.dyna_model.transitions.sum() + model.dyna_model.give_choice.sum()
     assert model.dyna_model.refits == 3
-    steps = model.num_timesteps
-    # every step after the first 10 episodes plans 4 updates
-    first_ten = model.dyna_updates / 4
-    assert 0 < first_ten < steps and model.dyna_updates % 4 == 0
+    lengths = [int(e["l"]) for e in model.ep_info_buffer]
+    steps = model.replay_buffer.pos  # the stored transitions: SB3 stops the learn loop one step after the budget
+    assert len(lengths) == 30 and sum(lengths) == steps
+    # no planning before the first refit (the end of episode 10), then 4 updates every step
+    assert model.dyna_updates == 4 * sum(lengths[10:])
     assert counts <= steps and counts >= steps - 30  # ambiguous GiveChoice steps are left out
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
