@@ -11,7 +11,6 @@ from crl_sb3.causal.dyna_model import DynaModel, WorldModelSpec
 from crl_sb3.common.methods import get_method
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.spaces import is_rt_spaces
-from crl_sb3.qlearning.policies import table_states
 from crl_sb3.qlearning.qlearning import QLearning
 
 
@@ -79,24 +78,21 @@ class DynaQ(QLearning):
         self._dyna_episodes = 0
         self.dyna_updates = 0
 
-    def _store_transition(
+    def _after_td_updates(
         self,
-        replay_buffer: Any,
-        buffer_action: np.ndarray,
-        new_obs: Any,
-        reward: np.ndarray,
+        states: np.ndarray,
+        actions: np.ndarray,
+        next_states: np.ndarray,
         dones: np.ndarray,
         infos: list[dict[str, Any]],
+        alpha: float,
     ) -> None:
-        states = table_states(self.observation_space, np.asarray(self._last_obs))
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        next_states = table_states(self.observation_space, np.asarray(self._crl_next_obs))
+        """Count each real step, plan ``planning_steps`` updates after it, refit every ``refit_every`` episodes."""
         model, q = self.dyna_model, self.q_table
-        alpha = float(self.lr_schedule(self._current_progress_remaining))
         forced = self.bootstrap == "forced"
         for i in range(len(dones)):
             info = infos[i]
-            model.record(int(states[i]), int(buffer_action[i]), int(next_states[i]),
+            model.record(int(states[i]), int(actions[i]), int(next_states[i]),
                          bool(info.get("early_stop", False)), bool(info.get("new_trigger", False)), bool(dones[i]),
                          bool(self._crl_forced_next[i] >= 0))  # fmt: skip
             self.dyna_updates += model.plan(q, self.planning_steps, alpha, self.gamma, self._dyna_rng, forced)

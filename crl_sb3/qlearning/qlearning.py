@@ -209,6 +209,18 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
                     value = q[s1, :n_free].max()
                 target = float(reward[i]) + self.gamma * float(value)
             q[s, a] += alpha * (target - q[s, a])
+        self._after_td_updates(states, buffer_action, next_states, dones, infos, alpha)
+
+    def _after_td_updates(
+        self,
+        states: np.ndarray,
+        actions: np.ndarray,
+        next_states: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+        alpha: float,
+    ) -> None:
+        """Called after every step's TD updates with its table states (a subclass's hook: Dyna plans here)."""
 
     def train(self, gradient_steps: int, batch_size: int = 1) -> None:
         """Nothing to do: the TD update happens at every step in ``_store_transition``."""
