@@ -19,7 +19,12 @@ with the table), and the robot says the GiveChoice template instead of the LLM's
 
 Every reply, whatever the backend, is cleaned before it is parsed, shown, spoken or written
 ([`clean_reply`][crl_sb3.deploy.sanitize.clean_reply]): API keys and anything that looks like a
-credential are redacted, and undecodable characters are replaced.
+credential are redacted, terminal control codes are removed, and undecodable characters are
+replaced. A reply that is JSON is cleaned again once decoded (every string of it,
+[`clean_value`][crl_sb3.deploy.sanitize.clean_value]): ``json.loads`` turns ``\\u0063...`` escapes into
+the characters they spell (a key, ``ESC``, ``BEL``), which the first pass could not see. The turn's
+record is cleaned field by field before it is returned, so nothing a model wrote reaches the
+terminal or a transcript uncleaned.
 
 A backend that fails (unreachable, timed out, retries exhausted) raises
 [`BackendError`][crl_sb3.deploy.types.BackendError]: the session stops with a clear error and keeps its
@@ -33,7 +38,7 @@ state it shows.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -42,7 +47,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, fie
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER, build_system_prompt, build_user_message
 from crl_sb3.deploy.reader import OfflineStateReader
-from crl_sb3.deploy.sanitize import clean_reply, clean_text
+from crl_sb3.deploy.sanitize import clean_reply, clean_text, clean_value
 from crl_sb3.deploy.templates import robot_utterance
 from crl_sb3.deploy.types import DIALOGUE_MODES, ChatBackend, ChatMessage, Mode, Trigger, TurnRecord
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
@@ -198,6 +203,7 @@ class DialogueAgent:
             reading={"state": reading.label, **{k: round(float(v), 4) for k, v in reading.scores.items()}},
             llm_action=llm_action,
         )
+        _clean_record(record)
         self._neg, self._conf = self._streaks_after(state)
         read = streaks_after(self._read_neg, self._read_conf, self._last_action, reading.label)
         self._read_neg, self._read_conf = read
@@ -222,6 +228,24 @@ class DialogueAgent:
             msgs.append(ChatMessage("assistant", _assistant_text(past, self.mode)))
         msgs.append(ChatMessage("user", build_user_message(patient, state=state, action=action)))
         return msgs
+
+
+def _clean_record(record: TurnRecord) -> None:
+    """Clean every field of ``record`` in place (every string at any depth: redacted, no control codes).
+
+    :param record: the turn's record, before it is kept, shown or written.
+    """
+    for f in fields(record):
+        setattr(record, f.name, clean_value(getattr(record, f.name)))
+
+
+def _decoded(text: str) -> Any:
+    """``json.loads(text)`` with every decoded string cleaned: the escapes it decodes (``\\u0063``,
+    ``\\u001b``) may spell a key or a control code that the raw reply did not show.
+
+    :raises json.JSONDecodeError: ``text`` is not JSON.
+    """
+    return clean_value(json.loads(text))
 
 
 def _assistant_text(record: TurnRecord, mode: str) -> str:
@@ -265,7 +289,7 @@ def _utterance(raw: str) -> tuple[str | None, str | None]:
     if not _looks_like_json(text) and not (text.startswith('"') and text.endswith('"') and len(text) > 1):
         return text, None
     try:
-        doc: Any = json.loads(text)
+        doc: Any = _decoded(text)
     except json.JSONDecodeError as err:
         if text.startswith('"'):  # words that merely start and end with a quote
             return text, None
@@ -283,7 +307,7 @@ def _utterance(raw: str) -> tuple[str | None, str | None]:
 def _parse_reply(raw: str) -> LLMReply:
     text = _unfence(raw)
     try:
-        doc: Any = json.loads(text)
+        doc: Any = _decoded(text)
     except json.JSONDecodeError as err:
         raise ValueError(f"malformed JSON ({err.msg} at position {err.pos})") from None
     if not isinstance(doc, dict):

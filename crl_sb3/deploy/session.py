@@ -15,6 +15,10 @@ wrote is ever opened again. In it:
 The three files are written on every exit path -- the normal end, a backend error, Ctrl-C, any
 exception -- and always describe the same turns: a turn is kept only once its JSONL line is
 written, and the Markdown and the summary are built from those kept turns.
+
+Every string that is written to the three files or shown on the terminal is cleaned first
+([`clean_value`][crl_sb3.deploy.sanitize.clean_value], [`clean_reply`][crl_sb3.deploy.sanitize.clean_reply]):
+API keys and credential-looking strings redacted, terminal escape sequences and control codes removed.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ import numpy as np
 
 from crl_sb3._io import atomic_write_json, atomic_write_text
 from crl_sb3.deploy.agent import DialogueAgent
-from crl_sb3.deploy.sanitize import clean_text
+from crl_sb3.deploy.sanitize import clean_reply, clean_text, clean_value
 from crl_sb3.deploy.templates import patient_utterance
 from crl_sb3.deploy.types import TurnRecord
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
@@ -119,8 +123,9 @@ class Transcript:
         self._write({"type": "session", **meta})
 
     def _write(self, doc: dict[str, Any]) -> None:
-        # clean_text: whatever a caller put in a record, the line is valid UTF-8 (no lone surrogates)
-        self._fh.write(clean_text(json.dumps(doc, ensure_ascii=False)) + "\n")
+        # every string cleaned before it is encoded (json.dumps would write an ESC as the text "\u001b",
+        # which a reader decodes back into the ESC), then the line: valid UTF-8 (no lone surrogates)
+        self._fh.write(clean_text(json.dumps(clean_value(doc), ensure_ascii=False)) + "\n")
         self._fh.flush()
 
     def add(self, record: TurnRecord) -> None:
@@ -142,7 +147,7 @@ class Transcript:
         self._closed = True
         summary = summarize(self.records)
         if error is not None:
-            summary["error"] = clean_text(error)
+            summary["error"] = clean_reply(error)
         try:
             if error is not None:
                 self._write({"type": "error", "error": summary["error"]})
@@ -150,8 +155,8 @@ class Transcript:
                 os.fsync(self._fh.fileno())
         finally:
             self._fh.close()
-        atomic_write_json(self.folder / "summary.json", {**self.meta, **summary})
-        atomic_write_text(self.folder / "transcript.md", clean_text(to_markdown(self.records, self.meta, summary)))
+        atomic_write_json(self.folder / "summary.json", clean_value({**self.meta, **summary}))
+        atomic_write_text(self.folder / "transcript.md", clean_reply(to_markdown(self.records, self.meta, summary)))
         self.summary = summary
         return summary
 
@@ -359,7 +364,8 @@ def interactive_session(
         read = input
     assert agent.trigger is not None
     with _session(agent, out, "interactive", per_session, on_folder) as transcript:
-        write(f"Memory trigger: {agent.trigger.title}. {agent.trigger.description}")
+        # every line shown is cleaned: no escape sequence or BEL reaches the terminal, no key is shown
+        write(clean_reply(f"Memory trigger: {agent.trigger.title}. {agent.trigger.description}"))
         write("Type what the patient says (an empty line is silence); 'quit' ends the session.")
         while True:
             try:
@@ -372,5 +378,5 @@ def interactive_session(
                     break
             record = agent.turn(text)
             transcript.add(record)
-            write(f"[{_flags(record)}] robot: {record.robot}")
+            write(clean_reply(f"[{_flags(record)}] robot: {record.robot}"))
     return _result(transcript)

@@ -230,13 +230,18 @@ class EchoHeader(Behaviour):
     :param template: the assistant's content; every ``{value}`` becomes the header's value (plain
         replacement, so a JSON template needs no brace escaping).
     :param name: the header to echo (case-insensitive).
+    :param escape: write the value as JSON ``\\uXXXX`` escapes, one per character (``\\u0042\\u0065...``):
+        a template that is JSON then decodes, on the client, to the literal header.
     """
 
     template: str = "You sent me {value}."
     name: str = "authorization"
+    escape: bool = False
 
     def serve(self, handler: _Handler, request: RecordedRequest) -> None:
         value = request.headers.get(self.name.lower(), "")
+        if self.escape:
+            value = "".join(f"\\u{ord(c):04x}" for c in value)
         Reply(self.template.replace("{value}", value)).serve(handler, request)
 
 
@@ -271,9 +276,12 @@ def delay(seconds: float, then: Behaviour | None = None) -> Delay:
     return Delay(seconds, then)
 
 
-def echo_header(template: str = "You sent me {value}.", name: str = "authorization") -> EchoHeader:
-    """A 200 completion whose content is ``template`` with ``{value}`` replaced by the header ``name``."""
-    return EchoHeader(template, name)
+def echo_header(
+    template: str = "You sent me {value}.", name: str = "authorization", *, escape: bool = False
+) -> EchoHeader:
+    """A 200 completion whose content is ``template`` with ``{value}`` replaced by the header ``name``
+    (``escape``: written as JSON ``\\uXXXX`` escapes)."""
+    return EchoHeader(template, name, escape)
 
 
 def garbage(data: bytes = b"<html>this is not json{", content_type: str = "application/json") -> Garbage:

@@ -317,3 +317,91 @@ def test_a_folder_as_policy_is_a_clear_error(tmp_path, capsys):
     assert main(["chat", "--policy", str(tmp_path / "adir"), "--simulate", "--out", str(tmp_path / "c")]) == 2
     assert "is a folder" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()  # --out is claimed only once the policy and backend are ready
+
+
+# -- issue 25: a key JSON-escaped in the reply; terminal control codes from the model -----------------
+
+#: a key no credential pattern matches: only its exact value (registered by the backend) redacts it
+ESCAPED_KEY = "crl-test-ESCAPED-7f3a9c"
+
+
+def _chat_args(policy: Path, out: Path, base_url: str, mode: str, simulate: bool) -> list[str]:
+    """``crl-sb3 chat`` against ``base_url`` with the key in ``MY_KEY``, two turns."""
+    args = ["chat", "--policy", str(policy), "--mode", mode, "--backend", "openai", "--base-url", base_url]
+    args += ["--model", "m", "--api-key-env", "MY_KEY", "--turns", "2", "--out", str(out)]
+    return [*args, "--simulate"] if simulate else args
+
+
+@pytest.mark.parametrize("simulate", [True, False], ids=["simulated", "interactive"])
+@pytest.mark.parametrize("mode", ["prompt_embedded", "code_enforced"])
+def test_a_key_echoed_json_escaped_never_leaks(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, chat_server, mode, simulate
+) -> None:
+    """The server writes the ``Authorization`` header as ``\\u0042\\u0065...`` inside the JSON reply: the
+    raw reply does not show the key, ``json.loads`` decodes it; the key must be redacted after decoding,
+    in stdout, stderr and every file of the session, in both dialogue modes."""
+    doc = {"utterance": "raw key: {value}. What do you see?"}
+    if mode == "prompt_embedded":
+        doc = {"state": "RR_Neu_No", "action": "ModeratePrompt", **doc}
+    template = json.dumps(doc)
+    chat_server.responder = lambda request: echo_header(template, escape=True)
+    monkeypatch.setenv("MY_KEY", ESCAPED_KEY)
+    said = iter(["Oh, the glacier. We went there on a boat.", "What a lovely blue sky."])
+    monkeypatch.setattr("builtins.input", lambda prompt="": next(said, "quit"))
+    out = tmp_path / "chat"
+    assert main(_chat_args(_policy_file(tmp_path), out, chat_server.base_url, mode, simulate)) == 0
+    assert chat_server.chat_requests[0].headers["authorization"] == f"Bearer {ESCAPED_KEY}"  # sent, and echoed
+    captured = capsys.readouterr()
+    files = {p.name: p.read_text(encoding="utf-8") for p in out.rglob("*") if p.is_file()}
+    assert {"transcript.jsonl", "transcript.md", "summary.json"} <= set(files)
+    decoded = [json.dumps(json.loads(line)) for line in files["transcript.jsonl"].splitlines()]
+    for text in [captured.out, captured.err, *files.values(), *decoded]:
+        assert "ESCAPED-7f3a9c" not in text and "\\u0045\\u0053\\u0043" not in text, text
+    (folder,) = sessions(out)
+    lines, md, summary = assert_consistent(folder, turns=2)
+    robots = [x["robot"] for x in lines if x["type"] == "turn"]
+    assert robots == ["raw key: Bearer [REDACTED]. What do you see?"] * 2 and summary["fallbacks"] == 0
+    if not simulate:
+        assert captured.out.count("robot: raw key: Bearer [REDACTED]. What do you see?") == 2
+
+
+#: what a model's reply may carry: colours, a cursor move, a screen clear, a window title, a hyperlink, BEL
+CONTROL_CODES = (
+    "\x1b[31mred\x1b[0m \x1b[2J\x1b[H\x1b]0;pwned\x07\x1b]8;;http://evil.example\x1b\\link\x1b]8;;\x1b\\ \x07"
+)
+
+
+@pytest.mark.parametrize(
+    ("mode", "escaped"),
+    [("prompt_embedded", True), ("code_enforced", True), ("code_enforced", False)],
+    ids=["prompt-embedded-json-escaped", "code-enforced-json-escaped", "code-enforced-raw-text"],
+)
+def test_control_codes_from_the_model_reach_neither_the_terminal_nor_the_transcript(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, chat_server, mode, escaped
+) -> None:
+    """ANSI escape sequences and BEL in a reply, as JSON ``\\u001b`` escapes that ``json.loads`` decodes
+    (either mode) or as the characters themselves in a plain-text reply, are removed whole before the
+    words are shown on the terminal or written."""
+    words = f"Look at the {CONTROL_CODES}glacier."
+    if not escaped:
+        reply = words
+    elif mode == "prompt_embedded":
+        reply = json.dumps({"state": "RR_Neu_No", "action": "ModeratePrompt", "utterance": words})
+    else:
+        reply = json.dumps({"utterance": words})
+    chat_server.responder = lambda request: reply
+    monkeypatch.setenv("MY_KEY", KEY)
+    said = iter(["Oh, the glacier. We went there on a boat.", "What a lovely blue sky."])
+    monkeypatch.setattr("builtins.input", lambda prompt="": next(said, "quit"))
+    out = tmp_path / "chat"
+    code = main(_chat_args(_policy_file(tmp_path), out, chat_server.base_url, mode, simulate=False))
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    (folder,) = sessions(out)
+    lines, md, summary = assert_consistent(folder, turns=2)
+    robots = [x["robot"] for x in lines if x["type"] == "turn"]
+    assert robots == ["Look at the red link glacier."] * 2 and summary["fallbacks"] == 0
+    assert captured.out.count("robot: Look at the red link glacier.") == 2
+    raw = (folder / "transcript.jsonl").read_text(encoding="utf-8")
+    for text in [captured.out, captured.err, md, raw, *map(json.dumps, lines)]:
+        assert not re.search(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]|\\u00[01]|\[31m|\[2J|pwned|evil", text), repr(text)
