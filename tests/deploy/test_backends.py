@@ -423,3 +423,21 @@ def test_configuration_errors_are_value_errors(monkeypatch: pytest.MonkeyPatch) 
             OpenAIChatBackend("http://127.0.0.1:1/v1", **{"model": "m", **kwargs})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="http"):
         OpenAIChatBackend("ftp://127.0.0.1/v1", "m", api_key_env=None)
+
+
+# -- issue 25: a key JSON-escaped in a raw body the error message quotes ---------------------------------
+
+
+def test_a_key_json_escaped_in_a_quoted_body_is_redacted(chat_server: ChatServer, key: str) -> None:
+    """A reply that is not a chat completion is quoted (an excerpt of its raw body) in the error: a key the
+    server wrote there as ``\\u`` escapes, which nothing decodes, is redacted all the same."""
+
+    def escaped_echo(request: RecordedRequest) -> Behaviour:
+        value = "".join(f"\\u{ord(c):04X}" for c in request.headers["authorization"])
+        return garbage(b'{"choices": [], "echo": "' + value.encode() + b'"}')
+
+    chat_server.script(escaped_echo)
+    with pytest.raises(BackendError, match="has no choices") as info:
+        make(chat_server).complete(MESSAGES)
+    message = str(info.value)
+    assert "[REDACTED]" in message and "\\u0053\\u0045\\u0043" not in message.upper(), message
