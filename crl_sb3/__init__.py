@@ -21,13 +21,15 @@ from crl_sb3.envs import (
 )
 from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs.safety import EnvMaskRule, SafetyRule
+from crl_sb3.envs.shield import Shield
 from crl_sb3.version import __version__
 
 ENV_ID = "ReminiscenceTherapy-v0"
 
 if ENV_ID not in registry:
-    # No max_episode_steps: the env ends sessions at its own round cap (see docs/env.md).
-    register(id=ENV_ID, entry_point="crl_sb3.envs.reminiscence:ReminiscenceTherapyEnv")
+    # No max_episode_steps: the env ends sessions at its own round cap (see docs/env.md). The
+    # entry point puts the env behind its safety shield (shield=False: the bare env).
+    register(id=ENV_ID, entry_point="crl_sb3.envs.registration:make_reminiscence_therapy")
 
 _LAZY = {  # need torch: imported on first use, so that the core stays torch-free
     "QLearning": "crl_sb3.qlearning",
@@ -39,6 +41,7 @@ _LAZY = {  # need torch: imported on first use, so that the core stays torch-fre
     "learned_prior": "crl_sb3.harness",
     "oracle_prior": "crl_sb3.harness",
     "evaluate": "crl_sb3.common.evaluation",
+    "StoreExecutedActions": "crl_sb3.common.callbacks",
 }
 
 
@@ -68,6 +71,8 @@ __all__ = [
     "SafetyRule",
     "SessionModel",
     "SessionRules",
+    "Shield",
+    "StoreExecutedActions",
     "__version__",
     "evaluate",
     "learned_prior",

@@ -114,3 +114,29 @@ class EpisodeBudget(BaseCallback):
 
     def _on_step(self) -> bool:
         return bool(getattr(self.model, "_episode_num", 0) < self.episodes)
+
+
+class StoreExecutedActions(BaseCallback):
+    """Make a plain off-policy learner store the action the env *executed*, not the one it sent.
+
+    Behind a [`Shield`][crl_sb3.envs.shield.Shield] (``gym.make("ReminiscenceTherapy-v0")``) an
+    action may be replaced before it runs; SB3's off-policy algorithms would then store the
+    sent action with the transition of another. This callback runs between ``env.step`` and
+    SB3's ``_store_transition`` and writes each env's ``info["executed_action"]`` into the
+    actions about to be stored (in place: SB3 hands the callback the very array it stores), so
+    ``DQN("MlpPolicy", gym.make("ReminiscenceTherapy-v0")).learn(n, callback=StoreExecutedActions())``
+    learns the true transitions. The CRL learners do this themselves; on an on-policy algorithm
+    (PPO) it does nothing (its rollout keeps the sampled action and its log-probability, and the
+    shield is part of the env it learns).
+    """
+
+    def _on_step(self) -> bool:
+        buffer_actions = self.locals.get("buffer_actions")
+        infos = self.locals.get("infos")
+        if buffer_actions is None or infos is None:
+            return True  # not an off-policy rollout
+        for i, info in enumerate(infos):
+            executed = info.get("executed_action")
+            if executed is not None:
+                buffer_actions[i] = executed
+        return True

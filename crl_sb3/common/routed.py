@@ -25,6 +25,7 @@ import numpy as np
 from gymnasium import spaces
 
 from crl_sb3._io import read_saved_model_data
+from crl_sb3.common.load_guard import LoadGuard, crl_loading
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.prior import BoundPrior, Prior, PriorError, bind_prior, require_prior
 from crl_sb3.common.routing import Router
@@ -35,10 +36,12 @@ from crl_sb3.envs.safety import (
     Rule,
     RuleSet,
     check_mask,
+    check_rules_for_env,
     give_choice_rule_of,
     observation_row,
     rule_list,
     show_observation,
+    with_give_choice,
 )
 from crl_sb3.envs.spaces import GIVE_CHOICE, free_action_count, is_rt_spaces, state_indices
 
@@ -52,8 +55,7 @@ _NOT_SAVED = (
     "_crl_prior_source",
     "_crl_tracker",
     "_crl_last_branches",
-    "_crl_stateless_calls",
-    "_crl_warned_stateless",
+    "_crl_live_state",
     "_crl_warned_horizon",
 )
 
@@ -109,6 +111,12 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
             )
 
 
+class UnsupportedSpaceError(ValueError, AssertionError):
+    """An env CRL routing cannot act in: a ``ValueError`` with a clear message, and an
+    ``AssertionError`` as SB3's own space checks raise (SB3's contract: code that catches SB3's
+    error keeps working)."""
+
+
 def check_env_spaces(observation_space: spaces.Space[Any], action_space: spaces.Space[Any]) -> None:
     """Refuse envs CRL routing cannot act in: it chooses among ``Discrete`` actions.
 
@@ -116,7 +124,7 @@ def check_env_spaces(observation_space: spaces.Space[Any], action_space: spaces.
     rules that need a ``Discrete`` observation say so when they are given.
     """
     if not isinstance(action_space, spaces.Discrete):
-        raise ValueError(
+        raise UnsupportedSpaceError(
             f"CRL routing chooses among discrete actions (a Discrete action space); got action space {action_space}: "
             "a continuous action cannot be routed between the learner, a prior and a random branch"
         )
@@ -129,20 +137,19 @@ AUTO_RULE = "auto"
 def resolve_rule(rule: Any, observation_space: Any, action_space: Any) -> Any:
     """``rule=`` for an env's spaces: ``"auto"`` resolved, every rule checked.
 
+    On ``ReminiscenceTherapy-v0``'s spaces a user's rules add to the paper's GiveChoice rule
+    ([`with_give_choice`][crl_sb3.envs.safety.with_give_choice]): ``rule=MyRule()`` is
+    ``[GiveChoiceRule(), MyRule()]`` unless the list holds a ``GiveChoiceRule`` (``GiveChoiceRule.off()``
+    removes it) or an ``EnvMaskRule``; ``None`` is no rule.
+
     :raises TypeError: for anything but a rule, a list of rules, ``None`` or ``"auto"``.
     :raises ValueError: for a ``GiveChoiceRule`` on an env that is not ``ReminiscenceTherapy-v0``'s spaces.
     """
     rt = is_rt_spaces(observation_space, action_space)
     if isinstance(rule, str) and rule == AUTO_RULE:
         return DEFAULT_RULE if rt else EnvMaskRule()
-    items = rule_list(rule)
-    if not rt and any(isinstance(r, GiveChoiceRule) for r in items):
-        raise ValueError(
-            "GiveChoiceRule is defined on ReminiscenceTherapy-v0's 18 states (its Neg and confused streaks) and forces "
-            f"its GiveChoice action; this env has observation space {observation_space} and action space "
-            f"{action_space}. Use EnvMaskRule() (the env's own mask), your own SafetyRule, or rule=None"
-        )
-    return rule
+    check_rules_for_env(rule, observation_space, action_space)
+    return with_give_choice(rule, DEFAULT_RULE) if rt else rule
 
 
 class RoutingMixin:
@@ -181,8 +188,8 @@ class RoutingMixin:
     #: the budget of the learn() call that started counting timesteps (the default horizon)
     _crl_implicit_horizon: int | None = None
     _crl_warned_horizon: bool = False
-    _crl_stateless_calls: int = 0
-    _crl_warned_stateless: bool = False
+    #: the state of the last stateless ``predict`` call, per batch size (the model's own sessions)
+    _crl_live_state: dict[int, tuple[Any, ...]] | None = None
 
     def _crl_configure(
         self,
@@ -294,6 +301,18 @@ class RoutingMixin:
             excluded.append("_crl_router")  # it holds the callable or model prior, which is not saved
         return excluded
 
+    #: how a saved model of this class is loaded (what a plain SB3 loader's refusal names)
+    _crl_loader_name: str | None = None
+
+    def save(self, path: Any, exclude: Any = None, include: Any = None) -> None:
+        """SB3's ``save``; the zip also carries a [`LoadGuard`][crl_sb3.common.load_guard.LoadGuard], so that a
+        plain SB3 ``load`` (``DQN.load``), which would drop the safety rule, refuses it and names the loader."""
+        cls = type(self)
+        loader = cls._crl_loader_name or f"{cls.__module__}.{cls.__name__}.load"
+        rule = self._crl_rule_now() if self._crl_spaces() is not None else self.crl_rule
+        self._crl_guard = LoadGuard(cls.__name__, loader, self.crl_method, repr(rule))
+        super().save(path, exclude=exclude, include=include)  # type: ignore[misc]
+
     @classmethod
     def load(
         cls: type[_Routed],
@@ -323,15 +342,16 @@ class RoutingMixin:
         if cls._crl_loads is not None:
             check_saved_model(cls, path, cls._crl_loads)
         prior = kwargs.pop("prior", None)
-        loaded: _Routed = super().load(  # type: ignore[misc]
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        with crl_loading():  # the file's LoadGuard lets a CRL loader through
+            loaded: _Routed = super().load(  # type: ignore[misc]
+                path,
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
         if prior is not None:
             loaded.set_prior(prior)
         return loaded
@@ -400,6 +420,7 @@ class RoutingMixin:
         out = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)  # type: ignore[misc]
         if env_reset:  # SB3 reset the env: new sessions, so fresh streak counters
             self._crl_tracker = None
+            self._crl_live_state = None
         if from_zero or self._crl_implicit_horizon is None:
             # SB3 counts timesteps from here: this call's budget is the default horizon
             self._crl_implicit_horizon = int(self._total_timesteps)  # type: ignore[attr-defined]
@@ -502,6 +523,12 @@ class RoutingMixin:
         infos: list[dict[str, Any]],
     ) -> None:
         _, rules = self._crl_ensure(len(dones))
+        for i, info in enumerate(infos):
+            # behind a Shield that replaced the routed action: store (and advance the rules with)
+            # what the env executed, so the learner learns the true transition
+            executed = info.get("executed_action")
+            if executed is not None and executed != buffer_action[i]:
+                buffer_action[i] = executed
         next_obs = _reached_observations(new_obs, dones, infos)
         reset_infos = getattr(getattr(self, "env", None), "reset_infos", None)
         forced_next, allowed_next = rules.advance(
@@ -530,26 +557,37 @@ class RoutingMixin:
     ) -> tuple[np.ndarray, tuple[Any, ...] | None]:
         """The learner's greedy action with the safety rules (RL-only execution).
 
-        The rules' state travels in ``state``: pass back what the previous call returned and
-        ``episode_start`` (as ``evaluate_policy`` does); with ``state=None`` the rules start a
-        session. A model with a rule that is called a second time with ``state=None`` (and not at
-        the start of every session, ``episode_start`` all true, and without ``action_masks``) warns
-        once: that is a loop that drops the rule. ``action_masks`` (sb3-contrib's convention, one
-        row per observation) is the env's mask for this step: ``model.predict(obs,
-        action_masks=env.action_masks())`` keeps a plain loop safe; a mask that leaves one action
-        forces it. ``deterministic`` is accepted for API compatibility: execution is greedy.
+        Safe in any loop. The rules' state (the GiveChoice streaks, a user rule's session)
+        travels in ``state``, as for recurrent policies: pass back what the previous call
+        returned and ``episode_start`` (as ``evaluate_policy`` does). A call **without** ``state``
+        continues the model's own sessions instead: the model keeps the state of its last
+        stateless call per batch size and advances it with the action it returned, so the SB3
+        loop ``action, _ = model.predict(obs)`` applies the rule with nothing to carry.
+        ``episode_start`` (per env) starts a session afresh; on the RT env a new session's first
+        state also zeroes the streaks by itself. (A look at the greedy table that must not count
+        as a step: ``predict(obs, episode_start=np.ones(n, bool))``.) ``action_masks``
+        (sb3-contrib's convention, one row per observation) is the env's mask for this step,
+        combined with the model's rules; a mask that leaves one action forces it.
+        ``deterministic`` is accepted for API compatibility: execution is greedy.
 
         :param observation: one observation or a batch (one per env).
-        :param state: what the previous call returned (``None``: a new session).
+        :param state: what the previous call returned (``None``: the model's own sessions).
         :param episode_start: per env, whether this observation starts a new session.
         :param deterministic: ignored (execution is greedy).
         :param action_masks: the allowed actions now, shape ``(n_actions,)`` or ``(n, n_actions)``.
-        :return: the actions and the new state.
+        :return: the actions (an array: shape ``()`` for one observation, ``(n,)`` for a batch, as
+            SB3's) and the new state.
         :raises ValueError: for a mask of the wrong shape or dtype, conflicting rules, or no allowed action.
         """
         rule = self._crl_rule_now()
         batch, single = self._crl_batch(observation)
         n = _batch_len(batch)
+        stateless = state is None
+        if stateless:
+            live = self._crl_live_state
+            if live is None:
+                live = self._crl_live_state = {}
+            state = live.get(n)
         n_actions = self._crl_n_actions()
         rules = RuleSet(rule, n, n_actions, self._crl_free(), give_choice=GIVE_CHOICE)
         gc = rules.tracker
@@ -560,13 +598,6 @@ class RoutingMixin:
             # episode (or no previous action) starts them at zero
             gc.neg, gc.conf, last = (np.array(x, dtype=np.int64).reshape(n) for x in state[:3])
             gc.update(np.maximum(last, 0), state_indices(batch), starts | (last < 0))
-        elif (
-            state is None
-            and action_masks is None
-            and _stateful(rule)
-            and not (episode_start is not None and np.all(episode_start))
-        ):
-            self._crl_note_stateless_call()
         if rules.templates:
             previous = state[3] if state is not None and len(state) > 3 else None
             sessions = previous if isinstance(previous, _PredictSessions) else _PredictSessions(rules)
@@ -586,7 +617,9 @@ class RoutingMixin:
         new_state: tuple[Any, ...] = (neg, conf, actions.copy())
         if sessions is not None:
             new_state = (*new_state, sessions)
-        return (actions[0] if single else actions), new_state
+        if stateless:
+            self._crl_live_state[n] = new_state  # type: ignore[index]
+        return (actions.reshape(()) if single else actions), new_state
 
     def _crl_batch(self, observation: Any) -> tuple[Any, bool]:
         """``observation`` as a batch, and whether it was a single observation."""
@@ -600,23 +633,6 @@ class RoutingMixin:
         shape = getattr(space, "shape", None) or ()
         single = obs.shape == tuple(shape)
         return (obs[None] if single else obs), single
-
-    def _crl_note_stateless_call(self) -> None:
-        """Warn once per model at the second stateless call: a loop that drops the safety rule."""
-        self._crl_stateless_calls += 1
-        if self._crl_stateless_calls < 2 or self._crl_warned_stateless:
-            return  # a first call is the first step of a session: counters at zero are right
-        self._crl_warned_stateless = True
-        name = type(self).__name__
-        warnings.warn(
-            f"{name}.predict was called again without state=: the GiveChoice safety rule's streak counters "
-            "travel in predict's state (as for a recurrent policy), so without it they restart at zero on every "
-            "call and the rule never fires. Pass back what predict returned: "
-            "`action, state = model.predict(obs, state=state, episode_start=done)` "
-            "(SB3's evaluate_policy and EvalCallback do this). This warning is shown once per model.",
-            UserWarning,
-            stacklevel=3,
-        )
 
 
 class _PredictSessions:
@@ -642,11 +658,6 @@ class _PredictSessions:
 
     def __repr__(self) -> str:
         return f"<rule sessions of {self.rules.n_envs} env(s)>"
-
-
-def _stateful(rule: Any) -> bool:
-    """Whether a rule needs ``predict``'s state (an env mask alone does not: it comes with ``action_masks``)."""
-    return any(not isinstance(r, EnvMaskRule) for r in rule_list(rule))
 
 
 def _batch_len(batch: Any) -> int:

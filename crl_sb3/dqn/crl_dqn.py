@@ -34,8 +34,9 @@ class CRLDQN(RoutedQNetwork, DQN):
     the router's random branch (the exploration arguments are accepted and ignored:
     ``exploration_rate`` stays at 0). The routed action -- GiveChoice overrides included -- is the
     executed action and the action stored in the replay buffer, during the warm-up steps
-    (``learning_starts``) too. A saved model loads with ``CRLDQN.load``, and its weights with plain
-    ``DQN.load``. The DQN target is SB3's (max over all seven actions); the tabular ``QLearning``
+    (``learning_starts``) too. A saved model loads with ``CRLDQN.load``; plain ``DQN.load``, which
+    would drop the safety rule, refuses it and says so (a plain DQN takes the weights alone with
+    ``set_parameters``). The DQN target is SB3's (max over all seven actions); the tabular ``QLearning``
     bootstraps over the robot actions and through the forced GiveChoice (see docs/sb3.md).
     ``rollout/exploration_rate`` logs the router's exploration (``1 - w_RL - w_DAG``, plus
     ``rl_epsilon`` inside the RL branch), not DQN's unused epsilon schedule.
@@ -85,6 +86,8 @@ class CRLDQN(RoutedQNetwork, DQN):
     """
 
     _crl_loads = "stable_baselines3.dqn"
+
+    _crl_loader_name = "crl_sb3.CRLDQN.load"
 
     def __init__(
         self,

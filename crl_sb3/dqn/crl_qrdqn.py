@@ -72,6 +72,8 @@ class CRLQRDQN(RoutedQNetwork, QRDQN):
 
     _crl_loads = "sb3_contrib.qrdqn"
 
+    _crl_loader_name = "crl_sb3.dqn.crl_qrdqn.CRLQRDQN.load"
+
     def __init__(
         self,
         policy: str | type[QRDQNPolicy],

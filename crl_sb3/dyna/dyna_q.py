@@ -40,6 +40,7 @@ class DynaQ(QLearning):
     """
 
     _crl_plans = True
+    _crl_loader_name = "crl_sb3.dyna.DynaQ.load"
 
     def __init__(
         self,

@@ -61,6 +61,20 @@ class GiveChoiceRule:
             if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
                 raise ValueError(f"{name} must be a positive integer or None, got {k!r}")
 
+    @classmethod
+    def off(cls) -> GiveChoiceRule:
+        """A rule that never fires: in a rule list on the RT env, it removes the default GiveChoice rule.
+
+        (A list of rules without a ``GiveChoiceRule`` adds the paper's rule to them; see
+        [`with_give_choice`][crl_sb3.envs.safety.with_give_choice].)
+        """
+        return cls(k_neg=None, k_conf=None)
+
+    @property
+    def is_off(self) -> bool:
+        """Whether the rule never fires (both parts disabled)."""
+        return self.k_neg is None and self.k_conf is None
+
     def fires(self, neg: int, conf: int) -> bool:
         """Whether GiveChoice must be executed given the current streaks."""
         return (self.k_neg is not None and neg >= self.k_neg) or (self.k_conf is not None and conf >= self.k_conf)

@@ -45,7 +45,7 @@ from typing import Any, TypeAlias
 import numpy as np
 
 from crl_sb3.envs.rule import GiveChoiceRule, SafetyTracker
-from crl_sb3.envs.spaces import state_indices
+from crl_sb3.envs.spaces import is_rt_spaces, state_indices
 
 
 class SafetyRule:
@@ -120,6 +120,40 @@ def rule_list(rule: Any) -> list[GiveChoiceRule | SafetyRule]:
             )
     if sum(isinstance(item, GiveChoiceRule) for item in items) > 1:
         raise ValueError("give at most one GiveChoiceRule")
+    return items
+
+
+def with_give_choice(rule: Any, default: GiveChoiceRule | None) -> Any:
+    """``rule=`` on ``ReminiscenceTherapy-v0``: a user's rules *add* to the GiveChoice rule.
+
+    A list (or one rule) without a [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule] gets
+    ``default`` (the paper's rule) in front, so a clinician's own rule never silently replaces
+    the paper's safety rule. Left as given: ``None`` and ``[]`` (no rule: the explicit rule-off
+    ablation), a list that holds a ``GiveChoiceRule`` (``GiveChoiceRule.off()`` removes the
+    default explicitly) or an [`EnvMaskRule`][] (the RT env's mask is its GiveChoice rule).
+
+    :param rule: what ``rule=`` was given (checked by [`rule_list`][]).
+    :param default: the GiveChoice rule to add (``None``: nothing to add).
+    """
+    items = rule_list(rule)
+    if not items or default is None or any(isinstance(r, (GiveChoiceRule, EnvMaskRule)) for r in items):
+        return rule
+    return [default, *items]
+
+
+def check_rules_for_env(rule: Any, observation_space: Any, action_space: Any) -> list[GiveChoiceRule | SafetyRule]:
+    """``rule=`` as a checked list for an env's spaces.
+
+    :raises TypeError: for anything but a rule, a list of rules or ``None``.
+    :raises ValueError: for a ``GiveChoiceRule`` on an env that is not ``ReminiscenceTherapy-v0``'s spaces.
+    """
+    items = rule_list(rule)
+    if not is_rt_spaces(observation_space, action_space) and any(isinstance(r, GiveChoiceRule) for r in items):
+        raise ValueError(
+            "GiveChoiceRule is defined on ReminiscenceTherapy-v0's 18 states (its Neg and confused streaks) and forces "
+            f"its GiveChoice action; this env has observation space {observation_space} and action space "
+            f"{action_space}. Use EnvMaskRule() (the env's own mask), your own SafetyRule, or rule=None"
+        )
     return items
 
 
@@ -450,9 +484,11 @@ __all__ = [
     "RuleSet",
     "SafetyRule",
     "check_forced",
+    "check_rules_for_env",
     "check_mask",
     "give_choice_rule_of",
     "observation_row",
     "rule_list",
     "show_observation",
+    "with_give_choice",
 ]

@@ -68,6 +68,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": QTablePolicy}
     policy: QTablePolicy
     _crl_loads = "crl_sb3.qlearning"
+    _crl_loader_name = "crl_sb3.QLearning.load"
 
     def __init__(
         self,

@@ -137,18 +137,25 @@ def trained(prior):
     return model
 
 
-def test_a_plain_predict_loop_without_state_warns_once(trained):
+def test_a_plain_predict_loop_without_state_keeps_the_rule_and_never_warns(trained):
+    # the SB3 loop `action, _ = model.predict(obs)` on the bare (unshielded) env: the model
+    # continues its own sessions, so every must-fire step executes GiveChoice
     model = QLearning("TabularPolicy", gym.make(ENV_ID), method="rl", seed=0)
     model.q_table[:] = trained.q_table
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        must, fired = _play(model, 5, pass_state=False)
-        _play(model, 5, pass_state=False)
-    assert must > 0 and fired == 0  # what the warning is about: the rule silently dropped
-    found = _state_warnings(caught)
-    assert len(found) == 1 and found[0].category is UserWarning
-    assert "state=state, episode_start=done" in str(found[0].message)
-    assert found[0].filename == __file__  # it points at the caller's loop
+        must, fired = _play(model, 10, pass_state=False)
+    assert must > 0 and fired == must
+    assert not _state_warnings(caught)
+
+
+def test_a_stateless_table_look_that_starts_sessions_never_advances_them(trained):
+    # `episode_start` all true: every row starts a session, however often the table is read
+    obs, starts = np.arange(18), np.ones(18, dtype=bool)
+    first = trained.predict(obs, episode_start=starts)[0]
+    for _ in range(3):
+        np.testing.assert_array_equal(trained.predict(obs, episode_start=starts)[0], first)
+    assert (first < 6).all()
 
 
 def test_passing_state_keeps_the_rule_and_never_warns(trained):

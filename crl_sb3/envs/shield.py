@@ -1,0 +1,238 @@
+"""The safety shield: the rules applied at the env boundary, to whatever action any policy sends.
+
+A shield (Alshiekh et al., "Safe Reinforcement Learning via Shielding", AAAI 2018) sits between
+a policy and the env and replaces an unsafe action before it is executed. [`Shield`][] does this
+for any [`SafetyRule`][crl_sb3.envs.safety.SafetyRule] (or list of rules) on any env with a
+``Discrete`` action space, so safety does not depend on the caller: a plain SB3 ``DQN`` or
+``PPO``, a hand-written loop, ``evaluate_policy`` or the RL Zoo's ``enjoy`` all act through it.
+``gym.make("ReminiscenceTherapy-v0")`` is shielded by the GiveChoice rule by default
+(``shield=False`` turns it off: see [`make_reminiscence_therapy`][crl_sb3.envs.registration.make_reminiscence_therapy]).
+
+What is allowed is what the CRL learners allow (the same [`RuleSet`][crl_sb3.envs.safety.RuleSet]
+combination): a forced action replaces the sent one; otherwise the sent action must be a free
+action (the six robot actions on the RT env: GiveChoice is the rule's action, never a free
+choice) within every rule's mask, and one that is not is replaced by the **lowest-numbered
+allowed action** -- a deterministic choice that needs no generator, so the env's own random
+stream is untouched. A policy that reads the mask (``action_masks()``, which the shield
+publishes for all its rules) never meets that replacement.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crl_sb3.envs.rule import GiveChoiceRule, next_streaks
+from crl_sb3.envs.safety import EnvMaskRule, RuleSet, SafetyRule, check_rules_for_env, with_give_choice
+from crl_sb3.envs.spaces import GIVE_CHOICE, free_action_count, is_rt_spaces, observation_state
+
+#: ``rule=`` default of the shield: the env's own GiveChoice rule on the RT env, the env's mask elsewhere
+AUTO = "auto"
+
+
+class Shield(gym.Wrapper[Any, Any, Any, Any]):
+    """Apply safety rules to every action sent to ``env`` (see the module docstring).
+
+    ``info`` of every step gains ``"sent_action"``, ``"executed_action"``, ``"shielded"``
+    (``True`` when the sent action was replaced) and ``"shield_rule"`` (the name of the rule that
+    forced or masked it, ``None`` when not shielded). The counters [`n_steps`][] and
+    [`n_shielded`][] and the per-rule [`shielded_by`][] add up over the shield's life.
+
+    A policy that already obeys the rules -- the CRL learners, which choose the forced action
+    themselves, or ``MaskablePPO`` with the shield's ``action_masks()`` -- is never overridden:
+    the shield is then a no-op that counts 0 overrides. An off-policy learner that does not obey
+    them stores the action it *sent* unless told otherwise: train it with
+    ``callback=crl_sb3.StoreExecutedActions()`` so that its replay buffer holds the executed one
+    (the CRL learners do this themselves).
+
+    :param env: the env to shield (a ``Discrete`` action space starting at 0).
+    :param rule: ``"auto"`` (default: on ``ReminiscenceTherapy-v0`` the env's own
+        [`GiveChoiceRule`][crl_sb3.envs.rule.GiveChoiceRule], elsewhere the env's own mask,
+        [`EnvMaskRule`][crl_sb3.envs.safety.EnvMaskRule]), a rule, a list of rules, or ``None``
+        (nothing enforced). On the RT env a list without a ``GiveChoiceRule`` *adds* to the
+        env's rule; ``GiveChoiceRule.off()`` in the list removes it.
+    :raises TypeError: for a rule of the wrong type or a non-``Discrete`` action space.
+    :raises ValueError: for a ``GiveChoiceRule`` on another env, or a ``Discrete`` space with ``start != 0``.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], rule: Any = AUTO) -> None:
+        super().__init__(env)
+        space = env.action_space
+        if not isinstance(space, spaces.Discrete):
+            raise TypeError(f"Shield needs a Discrete action space, got {space}")
+        if int(space.start) != 0:
+            raise ValueError(f"Shield needs a Discrete action space starting at 0, got {space}")
+        self.n_actions = int(space.n)
+        self._rt = is_rt_spaces(env.observation_space, space)
+        if isinstance(rule, str) and rule == AUTO:
+            rule = getattr(env.unwrapped, "rule", None) if self._rt else EnvMaskRule()
+        elif self._rt:
+            env_rule = getattr(env.unwrapped, "rule", None)
+            rule = with_give_choice(rule, env_rule if isinstance(env_rule, GiveChoiceRule) else None)
+        items = check_rules_for_env(rule, env.observation_space, space)
+        #: the rules the shield applies (the GiveChoice rule first, where there is one)
+        self.rules: list[GiveChoiceRule | SafetyRule] = items
+        self.n_free = free_action_count(env.observation_space, space)
+        self._gc: GiveChoiceRule | None = next((r for r in items if isinstance(r, GiveChoiceRule)), None)
+        templates = [r for r in items if isinstance(r, SafetyRule)]
+        # the combination of the other rules is RuleSet's (one session): one home for the semantics
+        self._set = RuleSet(templates, 1, self.n_actions, self.n_free, give_choice=GIVE_CHOICE)
+        self._session: list[SafetyRule] = self._set.sessions[0]
+        self._reads_mask_method = any(isinstance(r, EnvMaskRule) for r in templates)
+        self._neg = 0
+        self._conf = 0
+        self._obs: Any = None
+        self._info: dict[str, Any] = {}
+        #: steps taken through the shield, and how many of them it overrode
+        self.n_steps = 0
+        self.n_shielded = 0
+        #: overrides per rule name (``"GiveChoiceRule"``, a SafetyRule's class name, ``"free actions"``)
+        self.shielded_by: Counter[str] = Counter()
+        # the RT env's default (its GiveChoice rule alone): the per-step hot path
+        self._fast = not templates
+
+    # -- what is allowed now -----------------------------------------------------------------
+    def _gc_fires(self) -> bool:
+        return self._gc is not None and self._gc.fires(self._neg, self._conf)
+
+    def _method_mask(self) -> np.ndarray | None:
+        if not self._reads_mask_method:
+            return None
+        try:
+            method = self.env.get_wrapper_attr("action_masks")
+        except AttributeError:
+            return None
+        return np.asarray(method())
+
+    def constraints(self) -> tuple[int, np.ndarray, str | None]:
+        """Now: the forced action (-1: none), the allowed actions, and the rule that forces one.
+
+        :raises ValueError: when the rules conflict or leave no action allowed (naming the observation).
+        """
+        gc_forced = GIVE_CHOICE if self._gc_fires() else -1
+        if self._fast:
+            if gc_forced >= 0:
+                only = np.zeros(self.n_actions, dtype=bool)
+                only[gc_forced] = True
+                return gc_forced, only, "GiveChoiceRule"
+            return -1, self._set.free_mask.copy(), None
+        forced, allowed = self._set._combine(0, self._obs, self._info, gc_forced, self._method_mask())
+        return forced, allowed, (self._forcer(forced) if forced >= 0 else None)
+
+    def _forcer(self, forced: int) -> str:
+        """The name of the rule that forces ``forced`` now (the GiveChoice rule first)."""
+        if self._gc_fires() and forced == GIVE_CHOICE:
+            return "GiveChoiceRule"
+        method_mask = self._method_mask()
+        for r in self._session:
+            raw = method_mask if isinstance(r, EnvMaskRule) and method_mask is not None else r.action_mask(self._obs, self._info)
+            if raw is not None and int(np.asarray(raw, dtype=bool).sum()) == 1:
+                return type(r).__name__
+            if r.forced_action(self._obs, self._info) is not None:
+                return type(r).__name__
+        return "rules"
+
+    def _blocker(self, action: int) -> str:
+        """The name of the rule whose mask excludes ``action`` (``"free actions"``: it is not a free one)."""
+        if action >= self.n_free:
+            return "free actions"
+        method_mask = self._method_mask()
+        for r in self._session:
+            raw = method_mask if isinstance(r, EnvMaskRule) and method_mask is not None else r.action_mask(self._obs, self._info)
+            if raw is not None and not bool(np.asarray(raw, dtype=bool)[action]):
+                return type(r).__name__
+        return "rules"
+
+    def action_masks(self) -> np.ndarray:
+        """The allowed actions now, in sb3-contrib's convention (``True`` = allowed): what ``MaskablePPO`` reads.
+
+        A forced action alone where a rule forces one, else the free actions within every mask.
+        On the RT env with its default rule it equals the env's own ``action_masks()``.
+        """
+        return self.constraints()[1]
+
+    # -- Gymnasium API -------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Reset the env and start every rule's session."""
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._neg = self._conf = 0
+        self._obs, self._info = obs, info
+        for r in self._session:
+            r.reset(obs, info)
+        if not self._fast and "action_mask" in info:
+            info["action_mask"] = tuple(bool(x) for x in self.constraints()[1])
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        """Execute ``action``, or the action the rules put in its place."""
+        a = _as_action(action, self.n_actions)
+        if a is None:  # not a valid action: the env's own error, nothing replaced
+            return self.env.step(action)
+        if self._fast:
+            if self._gc is not None and self._gc.fires(self._neg, self._conf):
+                executed, by = GIVE_CHOICE, "GiveChoiceRule"
+            elif a >= self.n_free:
+                executed, by = 0, "free actions"
+            else:
+                executed, by = a, None
+        else:
+            forced, allowed, forcer = self.constraints()
+            if forced >= 0:
+                executed, by = forced, forcer
+            elif allowed[a]:
+                executed, by = a, None
+            else:
+                executed, by = int(np.flatnonzero(allowed)[0]), self._blocker(a)
+        if executed == a:
+            by = None
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        self.n_steps += 1
+        if by is not None:
+            self.n_shielded += 1
+            self.shielded_by[by] += 1
+        if self._gc is not None:
+            self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
+        if not self._fast:
+            for r in self._session:
+                r.update(self._obs, executed, obs, info)
+        self._obs, self._info = obs, info
+        info["sent_action"] = a
+        info["executed_action"] = executed
+        info["shielded"] = by is not None
+        info["shield_rule"] = by
+        if not self._fast and "action_mask" in info and not (terminated or truncated):
+            info["action_mask"] = tuple(bool(x) for x in self.constraints()[1])
+        return obs, reward, terminated, truncated, info
+
+    def __repr__(self) -> str:
+        return f"<Shield{[type(r).__name__ for r in self.rules]}{self.env}>"
+
+
+def _as_action(action: Any, n: int) -> int | None:
+    """``action`` as an int in ``[0, n)``, or ``None`` when it is not one (the env then says why)."""
+    if type(action) is int:
+        return action if 0 <= action < n else None
+    if isinstance(action, np.ndarray):
+        if action.size != 1 or not np.issubdtype(action.dtype, np.integer):
+            return None
+        action = action.reshape(()).item()
+    elif isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+        return None
+    value = int(action)
+    return value if 0 <= value < n else None
+
+
+def shield_of(env: Any) -> Shield | None:
+    """The [`Shield`][] inside ``env``'s wrappers, or ``None``."""
+    while env is not None:
+        if isinstance(env, Shield):
+            return env
+        env = getattr(env, "env", None)
+    return None
+
+
+__all__ = ["AUTO", "Shield", "shield_of"]
