@@ -11,7 +11,11 @@ was let in. The rules (docs/outputs.md):
   user passes ``--force``; then its entries are recorded as *foreign* and are never touched.
 * An input of the run (``--data``, ``--overrides``, ...) is never overwritten, even with ``--force``.
 * One run at a time per folder: [`folder_lock`][] takes an exclusive lock (released by the
-  kernel if the process dies), and a second run is told who holds it.
+  kernel if the process dies), and a second run is told who holds it. A command takes it when it
+  starts, re-entrantly, so that the library call it runs (``run_discovery``, which takes it again at
+  its final write) shares it.
+* A path crl-sb3 cannot create or write (a read-only parent) is refused when it is checked, not
+  when the first file is written.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import json
 import os
 import socket
 import sys
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +56,41 @@ def _check_path(path: Path, what: str) -> None:
     for parent in reversed(path.parents):
         if parent.exists() and not parent.is_dir():
             raise OutputError(f"{what} {path}: {parent} is a file, so no folder can be created under it")
+
+
+def _check_writable(path: Path, what: str, given: str | os.PathLike[str]) -> None:
+    """Refuse ``path`` (a folder or file to create, or an existing folder to write in) that this process
+    cannot write: the existing folder itself, or the nearest existing parent that would hold it.
+
+    :param path: the absolute path.
+    :param what: how the path is named in errors (``--out``, ``--save``, ...).
+    :param given: the path as the user gave it.
+    """
+    existing = path if path.is_dir() else next((p for p in path.parents if p.exists()), None)
+    if existing is None:  # pragma: no cover - the root always exists
+        return
+    if not os.access(existing, os.W_OK | os.X_OK):
+        where = "the folder" if existing == path else f"its parent {existing}"
+        raise OutputError(
+            f"{what} {given}: {where} is not writable (permission denied); choose a folder you can write, "
+            "e.g. under your home folder"
+        )
+
+
+def check_output_folder(path: str | os.PathLike[str], what: str) -> Path:
+    """Check a folder crl-sb3 writes into without owning it (``train --tensorboard-log``): not a file,
+    not under a file, and writable; before any work. Writes nothing.
+
+    :param path: the folder.
+    :param what: how the path is named in errors.
+    :raises OutputError: with a one-line message.
+    """
+    root = Path(os.path.abspath(Path(path).expanduser()))
+    _check_path(root, what)
+    if root.exists() and not root.is_dir():
+        raise OutputError(f"{what} {path}: is a file, not a folder; give a folder (new or existing)")
+    _check_writable(root, what, path)
+    return root
 
 
 def _read_manifest(folder: Path) -> dict[str, Any] | None:
@@ -149,6 +189,7 @@ def check_output_dir(
     _check_path(root, what)
     if root.exists() and not root.is_dir():
         raise OutputError(f"{what} {path}: is a file, not a folder; give a folder (new or written by crl-sb3)")
+    _check_writable(root, what, path)
     manifest = _read_manifest(root) if root.is_dir() else None
     if manifest is None and root.is_dir() and (legacy := _legacy_owner(root)) is not None:
         # written by crl-sb3 before folders carried a manifest: ours, with nothing recorded as foreign
@@ -218,19 +259,62 @@ def check_output_file(
             f"{what} {path}: the file exists and crl-sb3 did not write it; choose another name, or pass --force "
             "to replace it"
         )
+    _check_writable(target.parent if target.parent.exists() else target, what, path)  # the write is a sibling
     return target
 
 
+def foreign_subfolder(folder: OutputFolder, name: str, command: str) -> str | None:
+    """Why ``command`` cannot write its subfolder ``name`` of ``folder`` (``None``: it can).
+
+    ``--force`` lets crl-sb3 write *beside* a folder's foreign entries, never *into* one of them:
+    a foreign subfolder with the name of one ``command`` writes its own files in is refused.
+
+    :param folder: the checked output folder.
+    :param name: the subfolder's name (``causal`` for ``reproduce``).
+    :param command: the command that writes it.
+    """
+    sub = folder.root / name
+    if not folder.is_foreign(name) or not sub.is_dir():
+        return None
+    entries = sorted(e.name for e in sub.iterdir() if e.name not in BOOKKEEPING)
+    if not entries or _read_manifest(sub) is not None or _legacy_owner(sub) is not None:
+        return None
+    shown = ", ".join(entries[:3]) + (f" and {len(entries) - 3} more" if len(entries) > 3 else "")
+    return (
+        f"its subfolder {name}/ holds files crl-sb3 did not write ({shown}), and {command} writes its own files "
+        f"in {name}/; --force lets crl-sb3 write beside a folder's files, never into a subfolder of them: "
+        f"move or rename {name}/, or choose another --out"
+    )
+
+
 # ------------------------------------------------------------------------------------ the lock
+#: the folders whose lock this process holds re-entrantly (``folder_lock(..., reentrant=True)``), by thread,
+#: and how many blocks hold it
+_HELD: dict[tuple[Path, int], int] = {}
+
+
 @contextlib.contextmanager
-def folder_lock(folder: str | os.PathLike[str], command: str) -> Iterator[None]:
+def folder_lock(folder: str | os.PathLike[str], command: str, reentrant: bool = False) -> Iterator[None]:
     """Hold ``folder``'s exclusive lock for the block; the kernel releases it if the process dies.
 
-    :raises FolderBusyError: another process holds it (the message says which, and since when).
+    :param folder: the folder (created).
+    :param command: the command that holds it (named to a second run).
+    :param reentrant: let a block inside this one, in the same thread, on the same folder, share the
+        lock (a command takes it when it starts; the library call it runs takes it again to write).
+        Without it a second block is refused, in this process as in any other.
+    :raises FolderBusyError: another process (or block) holds it (the message says which, and since when).
     """
     from filelock import FileLock, Timeout
 
     root = make_dirs(folder)
+    key = (Path(os.path.realpath(root)), threading.get_ident())
+    if _HELD.get(key):  # inside a re-entrant block on this folder
+        _HELD[key] += 1
+        try:
+            yield
+        finally:
+            _HELD[key] -= 1
+        return
     lock = FileLock(str(root / LOCK), timeout=0)
     try:
         lock.acquire()
@@ -247,8 +331,11 @@ def folder_lock(folder: str | os.PathLike[str], command: str) -> Iterator[None]:
             "argv": sys.argv,
         }
         atomic_write_json(root / LOCK_OWNER, owner)
+        if reentrant:
+            _HELD[key] = 1
         yield
     finally:
+        _HELD.pop(key, None)
         with contextlib.suppress(OSError):
             (root / LOCK_OWNER).unlink()
         lock.release()
@@ -269,6 +356,8 @@ __all__ = [
     "OutputFolder",
     "check_output_dir",
     "check_output_file",
+    "check_output_folder",
     "folder_lock",
+    "foreign_subfolder",
     "prepare_output_dir",
 ]

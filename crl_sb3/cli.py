@@ -20,6 +20,8 @@ commands import what needs them when they run (``COMMAND_EXTRAS`` names the extr
 from __future__ import annotations
 
 import argparse
+import contextlib
+import difflib
 import json
 import math
 import os
@@ -31,7 +33,14 @@ from typing import Any
 import gymnasium as gym
 
 from crl_sb3._io import atomic_write, json_kind, read_saved_model_data
-from crl_sb3._outdir import check_output_dir, check_output_file
+from crl_sb3._outdir import (
+    BOOKKEEPING,
+    OutputError,
+    check_output_dir,
+    check_output_file,
+    check_output_folder,
+    folder_lock,
+)
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import METHODS, MODEL_METHODS, get_method
 from crl_sb3.common.prior import Prior
@@ -126,9 +135,46 @@ def _calibration(args: argparse.Namespace) -> int:
 
 
 def _discover(args: argparse.Namespace) -> int:
-    from crl_sb3.causal.pipeline import run_discovery  # the causal extra
+    from crl_sb3.causal.pipeline import OUTPUTS, run_discovery  # the causal extra
 
-    summary = run_discovery(
+    # the folder checked and locked before any work, as reproduce does (run_discovery checks it again and
+    # takes the same lock for its final write: it shares this one): a second discover on it is refused now
+    folder = check_output_dir(
+        args.out, "discover", force=args.force, inputs=(args.data, args.overrides), outputs=OUTPUTS
+    )
+    created = not folder.root.exists()
+    args.on_interrupt = (
+        f"nothing was written to {args.out} (discover writes its files only at the end): rerun the command"
+    )
+    try:
+        with folder_lock(folder.root, "discover", reentrant=True):
+            summary = _run_discovery(args, run_discovery)
+    except BaseException:
+        if created:  # the folder the lock created, holding nothing but the lock: removed again
+            _remove_if_only_bookkeeping(folder.root)
+        raise
+    print(f"review folder written to {args.out}: open {args.out}/report.md")
+    for name, score in summary["scores"].items():
+        print(f"  {name}: recall {score['recall']:.2f}, precision {score['precision']:.2f}, SHD {score['shd']}")
+    print(f"  {summary['masked_cells']} masked CATE cells; timings (s): {summary['timings_s']}")
+    return 0
+
+
+def _remove_if_only_bookkeeping(root: Path) -> None:
+    """Remove ``root`` if it holds nothing but crl-sb3's lock files (a run that created it and failed).
+
+    :param root: the folder.
+    """
+    with contextlib.suppress(OSError):
+        if all(e.name in BOOKKEEPING for e in root.iterdir()):
+            for e in root.iterdir():
+                e.unlink()
+            root.rmdir()
+
+
+def _run_discovery(args: argparse.Namespace, run_discovery: Any) -> dict[str, Any]:
+    """``run_discovery`` with the command's arguments."""
+    summary: dict[str, Any] = run_discovery(
         args.out,
         persona=args.persona,
         steps=args.steps,
@@ -143,16 +189,14 @@ def _discover(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         force=args.force,
     )
-    print(f"review folder written to {args.out}: open {args.out}/report.md")
-    for name, score in summary["scores"].items():
-        print(f"  {name}: recall {score['recall']:.2f}, precision {score['precision']:.2f}, SHD {score['shd']}")
-    print(f"  {summary['masked_cells']} masked CATE cells; timings (s): {summary['timings_s']}")
-    return 0
+    return summary
 
 
 def _override(args: argparse.Namespace) -> int:
     from crl_sb3.causal.prior import CausalPrior  # the causal extra
 
+    target = args.out or args.world_model or args.prior
+    args.on_interrupt = f"{target} is unchanged (it is replaced in one atomic step): rerun the command"
     if args.world_model is not None:
         return _override_world_model(args)
     if args.out:  # a new file: never one crl-sb3 did not write (replacing --prior itself is the default)
@@ -197,8 +241,19 @@ def _train(args: argparse.Namespace) -> int:
     from crl_sb3.common.callbacks import CRLCallback
 
     preset = get_method(args.method)
-    if args.save:  # checked before the training it would otherwise come after
+    # every path and name checked before the training (and the prior's discovery) it would otherwise come after
+    if args.save:
         args.save = str(_model_path(args.save, args.force))
+    if args.tensorboard_log:
+        check_output_folder(args.tensorboard_log, "--tensorboard-log")
+    make_patient(args.persona)  # an unknown persona or a bad table file: now, not after the prior
+    if preset.needs_prior and args.prior is not None:
+        _check_spec("--prior", args.prior, PRIOR_KEYWORDS, "a prior.json or world_model.json")
+    if preset.planning_steps:
+        _check_spec("--world-model", args.world_model, WORLD_MODEL_KEYWORDS, "a world_model.json")
+    kept = f"; the TensorBoard curves so far, if any, are in {args.tensorboard_log}" if args.tensorboard_log else ""
+    what = f"nothing was saved (--save {args.save} is written when training ends)" if args.save else "nothing was saved"
+    args.on_interrupt = f"{what}{kept}: rerun the command (a training run does not resume)"
     prior: Prior = None
     if preset.needs_prior:
         if args.prior is None:  # the planning methods follow the world model's plan, the paper's the CATE prior
@@ -232,7 +287,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         train(model, timesteps=args.timesteps or 100_000, callback=callback)
     if args.save:
-        _save_model(model, args.save)
+        _save_model(model, args.save, args)
     eval_env = gym.make("ReminiscenceTherapy-v0", persona=args.persona)
     for mode in ("rl_only", "strategy"):
         m = evaluate(model, eval_env, 100, mode=mode, seed=args.seed + 1).metrics
@@ -242,9 +297,37 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+#: the named priors of ``train --prior`` (anything else is a file)
+PRIOR_KEYWORDS = ("discover", "world_model", "oracle")
+#: the named world models of ``train --world-model`` (anything else is a file)
+WORLD_MODEL_KEYWORDS = ("discover", "unfactored")
+
+
+def _check_spec(flag: str, value: str, keywords: tuple[str, ...], files: str) -> None:
+    """Refuse a ``flag`` value that is neither one of ``keywords`` nor a path (a bare word such as the
+    typo ``oracel``), listing the keywords and the closest one.
+
+    :param flag: the flag, for the message.
+    :param value: what the user gave.
+    :param keywords: the names the flag takes.
+    :param files: what a file given to the flag is.
+    """
+    path = Path(value).expanduser()
+    if value in keywords or path.exists() or path.suffix or len(path.parts) > 1:
+        return  # a file (a missing one is named by its loader)
+    close = difflib.get_close_matches(value, keywords, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise ValueError(f"{flag} {value!r}: not one of {list(keywords)}{hint}, and no such file ({files})")
+
+
 def _model_path(path: str, force: bool) -> Path:
     """``--save``: where SB3 writes the model (it adds ``.zip`` to a name without a suffix), checked."""
     target = Path(path)
+    if target.expanduser().is_dir():  # SB3 would write <folder>.zip beside it
+        raise OutputError(
+            f"--save {path}: is a folder (SB3 would write {path.rstrip('/')}.zip beside it); give a file name, "
+            f"e.g. --save {Path(path) / 'model.zip'}"
+        )
     if not target.suffix:
         target = target.with_name(target.name + ".zip")
     return check_output_file(target, _is_crl_model, force, what="--save")
@@ -256,10 +339,16 @@ def _is_crl_model(path: Path) -> bool:
     return data is not None and "crl_method" in data
 
 
-def _save_model(model: Any, path: str) -> None:
-    """Save atomically: an interrupted save leaves the previous model file whole."""
+def _save_model(model: Any, path: str, args: argparse.Namespace) -> None:
+    """Save atomically: an interrupted save leaves the previous model file whole.
+
+    :param model: the trained model.
+    :param path: the checked ``--save`` path.
+    :param args: the command's arguments (what an interruption after the save says).
+    """
     atomic_write(path, model.save)
     print(f"model saved to {path}")
+    args.on_interrupt = f"the model was saved to {path} (the evaluation after it was cut short)"
 
 
 def _metrics_line(m: dict[str, float]) -> str:
@@ -334,7 +423,7 @@ def _train_engine(args: argparse.Namespace, prior: Prior) -> int:
             trained_episodes=epochs * args.episodes_per_epoch,
             **extra,
         )
-        _save_model(model, args.save)
+        _save_model(model, args.save, args)
     return 0
 
 
@@ -347,6 +436,9 @@ def _reproduce(args: argparse.Namespace) -> int:
     if args.dqn_engine is not None and cfg.dqn is not None:
         cfg = cfg.with_dqn_engine(args.dqn_engine)  # re-validated; the DQN units' fingerprint follows
     out = Path(args.out or f"results/{cfg.name}")
+    args.on_interrupt = (
+        f"the finished units are kept in {out}: rerun the same command to resume (the finished units are skipped)"
+    )
     summary = reproduce(
         cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet, force=args.force
     )
@@ -370,6 +462,11 @@ def _policy_table(args: argparse.Namespace) -> object:
     """``--policy``: a policy-table JSON, a saved QLearning/CRLDQN ``.zip``, or ``train`` (CRL-Dynamic
     on the compiled engine with the oracle prior, the paper's protocol)."""
     if args.policy != "train":
+        if getattr(args, "persona_given", False):
+            raise ValueError(
+                f"--persona {args.persona} applies to --policy train (the patient it trains on); "
+                f"--policy {args.policy} is used as it was saved: leave --persona out"
+            )
         return PolicyTable.load(args.policy)
     print(
         f"training CRL-Dynamic on the engine (1,500 epochs, seed {args.seed}) for the policy table ...", file=sys.stderr
@@ -388,6 +485,11 @@ def _is_policy_table(path: Path) -> bool:
 
 def _policy(args: argparse.Namespace) -> int:
     check_output_file(args.out, _is_policy_table, args.force)  # before any training
+    args.persona_given = args.persona is not None
+    args.persona = args.persona or "default"
+    if args.policy == "train":
+        make_patient(args.persona)  # before the training
+    args.on_interrupt = f"{args.out} was not written: rerun the command"
     table: Any = _policy_table(args)
     table.save(args.out)
     for state, action in table.actions.items():
@@ -464,11 +566,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="crl-sb3", description="Causal RL for reminiscence therapy.")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    def persona_arg(p: argparse.ArgumentParser, extra: tuple[str, ...] = ()) -> None:
+    def persona_arg(
+        p: argparse.ArgumentParser, extra: tuple[str, ...] = (), default: str | None = "default", what: str = ""
+    ) -> None:
         p.add_argument(
             "--persona",
-            default="default",
-            help=f"persona name ({', '.join(PERSONAS + extra)}) or a table file (.json/.npz)",
+            default=default,
+            help=f"{what}persona name ({', '.join(PERSONAS + extra)}) or a table file (.json/.npz)",
         )
 
     sim = sub.add_parser("simulate", help="run the reference policies through the env")
@@ -578,17 +682,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--force", action="store_true", help=FORCE_HELP)
     rep.set_defaults(func=_reproduce)
 
-    def policy_arg(p: argparse.ArgumentParser) -> None:
+    def policy_arg(p: argparse.ArgumentParser, persona_default: str | None = "default", persona_what: str = "") -> None:
         p.add_argument(
             "--policy",
             default="train",
             help="a policy-table JSON, a saved QLearning/CRLDQN .zip, or 'train' (CRL-Dynamic)",
         )
-        persona_arg(p)
+        persona_arg(p, default=persona_default, what=persona_what)
         p.add_argument("--seed", type=int, default=0)
 
     pol = sub.add_parser("policy", help="the policy table of a trained model (state -> action), as JSON")
-    policy_arg(pol)
+    # --persona: the patient --policy train trains on (default: default); refused with a policy file
+    policy_arg(
+        pol, persona_default=None, persona_what="--policy train only: the patient it trains on (default: default); "
+    )
     pol.add_argument("--out", default="results/policy.json")
     pol.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
     pol.set_defaults(func=_policy)
@@ -641,6 +748,34 @@ COMMAND_EXTRAS = {
 }
 
 
+#: the largest value of each size flag: far above any real budget, low enough that a typo is refused
+SIZE_BOUNDS = {
+    "steps": 10_000_000,  # discover: the dataset is held in memory
+    "timesteps": 1_000_000_000,
+    "epochs": 1_000_000,  # the engine holds every epoch's evaluation
+    "episodes": 10_000_000,
+    "episodes_per_epoch": 1_000_000,
+    "eval_episodes": 1_000_000,
+    "turns": 100_000,
+}
+
+
+#: what Ctrl-C says before a command has said more (each command sets ``args.on_interrupt`` as it goes)
+INTERRUPTED = {"train": "nothing was saved: rerun the command (a training run does not resume)"}
+
+
+def _cut(message: str, limit: int = 2000) -> str:
+    """Each line of ``message`` cut to ``limit`` characters (a value echoed back may be megabytes).
+
+    :param message: the error message.
+    :param limit: the most characters per line.
+    """
+    return "\n".join(
+        line if len(line) <= limit else f"{line[: limit - 40]}... ({len(line):,} characters)"
+        for line in message.split("\n")
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``crl-sb3``."""
     parser = build_parser()
@@ -660,6 +795,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         value = getattr(args, name, None)
         if value is not None and value < 1:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
+    # upper bounds: a typo (10**12) is refused now, not by a MemoryError after the first stage
+    for name, most in SIZE_BOUNDS.items():
+        value = getattr(args, name, None)
+        if value is not None and value > most:
+            parser.error(f"--{name.replace('_', '-')} must be at most {most:,}, got {value:,}")
     # the other numeric flags, checked here too: a bad value must not surface deep inside a run
     for name, least in (("seed", 0), ("refute_simulations", 0), ("min_count", 1), ("jobs", 1)):
         value = getattr(args, name, None)
@@ -688,9 +828,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:  # Ctrl-C (chat says its own): what was kept and how to go on, one line
+        what = getattr(args, "on_interrupt", INTERRUPTED.get(args.command, "nothing was written"))
+        print(f"crl-sb3: interrupted; {what}", file=sys.stderr)
+        return 130
     except ModuleNotFoundError as exc:  # an optional dependency of this command is missing
-        extra = COMMAND_EXTRAS.get(args.command, "dev")
         package = (exc.name or "a package").split(".")[0]
+        extra = "ray" if package == "ray" else COMMAND_EXTRAS.get(args.command, "dev")
         print(
             f"crl-sb3: error: `crl-sb3 {args.command}` needs {package!r}, which is not installed: "
             f"pip install 'crl-sb3[{extra}]'",
@@ -698,7 +842,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     except (ValueError, FileNotFoundError) as exc:  # our errors are ValueError subclasses
-        print(f"crl-sb3: error: {exc}", file=sys.stderr)
+        print(f"crl-sb3: error: {_cut(str(exc))}", file=sys.stderr)
         return 2
     except OSError as exc:  # a path the loaders did not anticipate (a file where a folder goes, permissions)
         where = f": {exc.filename}" if exc.filename else ""

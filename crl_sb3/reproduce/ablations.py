@@ -301,6 +301,14 @@ def _ensemble_personas(log: Log) -> tuple[str, ...]:
     return tuple(ENSEMBLE_PERSONAS)
 
 
+def transfer_names(cfg: Any) -> list[str]:
+    """``ablations.transfer``, or its default without an ``ablations`` section (the generalization claim is
+    valued on those personas either way)."""
+    from crl_sb3.reproduce.config import AblationSection
+
+    return list(cfg.ablations.transfer if cfg.ablations is not None else AblationSection().transfer)
+
+
 def transfer_personas(cfg: Any, log: Log) -> list[str]:
     """The training persona, then the personas of ``ablations.transfer``: persona names, ensemble fits by
     name, and ``ensemble`` for every fit (none, with a log line, before ``crl_sb3.envs.patient`` has them;
@@ -310,7 +318,7 @@ def transfer_personas(cfg: Any, log: Log) -> list[str]:
     """
     names: list[str] = [cfg.persona]
     fits: tuple[str, ...] | None = None
-    for name in cfg.ablations.transfer:
+    for name in transfer_names(cfg):
         if name in PERSONAS:
             names.append(name)
             continue

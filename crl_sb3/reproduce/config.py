@@ -1,8 +1,13 @@
 """The experiment config: a YAML file, every value validated on load, before any work starts.
 
 ``load_config(path)`` returns a [`ReproduceConfig`][]; anything wrong -- a missing key, an
-unknown key or method, a negative number, a string where a number belongs -- raises
-[`ConfigError`][] naming the file and every offending key.
+unknown key or method, a negative number, a size beyond its upper bound, a string where a number
+belongs -- raises [`ConfigError`][] naming the file, every offending key and its line.
+
+Every section but ``name``, ``causal``, ``tabular`` and ``evaluation`` may be left out:
+``statistics`` and ``executor`` then take their defaults, ``dqn``, ``sweep``, ``ablations``,
+``ensemble`` and ``world_model`` are not run (the generalization claim is still valued on the
+default transfer personas, ``AblationSection().transfer``).
 """
 
 from __future__ import annotations
@@ -10,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from collections.abc import Hashable
 from functools import lru_cache
 from importlib import resources
@@ -30,12 +36,30 @@ from pydantic import (
 from typing_extensions import TypedDict
 
 from crl_sb3._io import read_text_file
-from crl_sb3.envs.patient import known_personas
+from crl_sb3.envs.patient import PERSONAS, known_personas
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.harness import DQN_DEFAULTS
 
 PositiveInt = Annotated[int, Field(strict=True, gt=0)]
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
+# Upper bounds on sizes: far above any real budget (the paper's is 20,000 steps, 100 seeds, 1,500
+# epochs), low enough that a typo (10**12) is refused on load, not by a MemoryError deep in a run.
+#: random-policy transitions of one dataset (the causal stage, a world-model size)
+MAX_STEPS = 10_000_000
+#: seeds of one section (a run's seed is ``seed x 1000 + k``: more than 1,000 would overlap the next seed's)
+MAX_SEEDS = 1_000
+#: epochs of one run
+MAX_EPOCHS = 1_000_000
+#: episodes of one epoch or one evaluation
+MAX_EPISODES = 1_000_000
+#: seeds x epochs of one section: the run arrays take about 400 bytes per seed and epoch
+MAX_RUN_EPOCHS = 5_000_000
+#: the largest ``seed``: every derived seed (``(seed + 1) x 1000 + k``) fits numpy's 32-bit seeding
+MAX_SEED = (2**32 - 1) // 1000 - 2
+Steps = Annotated[int, Field(strict=True, gt=0, le=MAX_STEPS)]
+Seeds = Annotated[int, Field(strict=True, gt=0, le=MAX_SEEDS)]
+Epochs = Annotated[int, Field(strict=True, gt=0, le=MAX_EPOCHS)]
+Episodes = Annotated[int, Field(strict=True, gt=0, le=MAX_EPISODES)]
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
 PositiveFloat = Annotated[float, Field(gt=0.0)]
 MethodName = Literal["rl", "dag", "crl_static", "crl_dynamic"]
@@ -55,9 +79,9 @@ class _Section(BaseModel):
 class CausalSection(_Section):
     """The causal stage: data, discovery, CATE and prior (``crl_sb3.causal.run_discovery``)."""
 
-    steps: PositiveInt
+    steps: Steps
     alpha: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
-    refute_simulations: NonNegativeInt = 5
+    refute_simulations: Annotated[int, Field(strict=True, ge=0, le=1_000)] = 5
     identify_with: Literal["pc", "lingam"] = "pc"
     #: the DAG figure; the paper draws LiNGAM's graph
     figure_graph: Literal["pc", "lingam"] = "lingam"
@@ -66,9 +90,9 @@ class CausalSection(_Section):
 class TabularSection(_Section):
     """Tabular Q-learning on the compiled engine (the paper's protocol)."""
 
-    seeds: PositiveInt
-    epochs: PositiveInt
-    episodes_per_epoch: PositiveInt
+    seeds: Seeds
+    epochs: Epochs
+    episodes_per_epoch: Episodes
     learning_rate: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
     gamma: Probability = 0.95
     exploration: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.1
@@ -101,7 +125,7 @@ class _AdamKwargs(TypedDict, total=False):
 class _PolicyKwargs(TypedDict, total=False):
     """``hyperparameters.policy_kwargs`` (the Q-network; classes such as ``activation_fn`` need Python)."""
 
-    net_arch: list[PositiveInt]
+    net_arch: Annotated[list[Annotated[int, Field(strict=True, gt=0, le=65_536)]], Field(max_length=64)]
     normalize_images: bool
     optimizer_kwargs: _AdamKwargs
 
@@ -112,9 +136,10 @@ class DQNHyperparameters(TypedDict, total=False):
 
     learning_rate: Annotated[float, Field(gt=0.0, le=1.0)]
     gamma: Annotated[float, Field(gt=0.0, le=1.0)]
-    buffer_size: PositiveInt
+    #: transitions kept (each run allocates its buffer whole)
+    buffer_size: Annotated[int, Field(strict=True, gt=0, le=10_000_000)]
     learning_starts: NonNegativeInt
-    batch_size: PositiveInt
+    batch_size: Annotated[int, Field(strict=True, gt=0, le=1_000_000)]
     #: env steps between two updates (SB3's ``(n, "episode")`` form is not available in a config)
     train_freq: PositiveInt
     target_update_interval: PositiveInt
@@ -141,11 +166,11 @@ class DQNSection(_Section):
 
     enabled: bool = True
     engine: Literal["batched", "sb3"] = "batched"
-    seeds: PositiveInt
-    epochs: PositiveInt
-    episodes_per_epoch: PositiveInt
-    eval_episodes: PositiveInt
-    final_episodes: PositiveInt
+    seeds: Seeds
+    epochs: Epochs
+    episodes_per_epoch: Episodes
+    eval_episodes: Episodes
+    final_episodes: Episodes
     #: overrides of ``crl_sb3.harness.DQN_DEFAULTS``
     hyperparameters: DQNHyperparameters = Field(default_factory=lambda: DQNHyperparameters())
 
@@ -196,8 +221,8 @@ class EvaluationSection(_Section):
     """
 
     modes: list[Literal["rl_only", "strategy"]] = ["rl_only", "strategy"]
-    episodes_per_epoch: PositiveInt
-    final_episodes: PositiveInt
+    episodes_per_epoch: Episodes
+    final_episodes: Episodes
     exact: bool = True
     exact_share_seeds: NonNegativeInt | None = None
 
@@ -212,7 +237,7 @@ class EvaluationSection(_Section):
 class StatisticsSection(_Section):
     """IQM and stratified-bootstrap intervals over seeds (after rliable) and the sample-efficiency figures."""
 
-    bootstrap_reps: PositiveInt = 2000
+    bootstrap_reps: Annotated[int, Field(strict=True, gt=0, le=1_000_000)] = 2000
     confidence: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.95
     smoothing_window: PositiveInt = 30
     early_epochs: PositiveInt = 200
@@ -232,8 +257,8 @@ class SweepSection(_Section):
     """
 
     enabled: bool = True
-    seeds: PositiveInt
-    epochs: PositiveInt
+    seeds: Seeds
+    epochs: Epochs
     factors: dict[str, list[Any]]
 
     @field_validator("factors")
@@ -290,10 +315,20 @@ class AblationSection(_Section):
     """
 
     enabled: bool = True
-    seeds: PositiveInt = 20
+    seeds: Seeds = 20
     priors: list[AblationPrior] = ["reported", "random", "adversarial", "permuted_dag"]
     rule_off: bool = True
     transfer: list[str] = ["mild", "moderate", "severe", "ensemble"]
+
+    @field_validator("transfer")
+    @classmethod
+    def _known_transfer(cls, value: list[str]) -> list[str]:
+        # checked on load: the ablations stage would meet a typo only after the causal and tabular stages
+        known = [*PERSONAS, "ensemble", *(p for p in known_personas() if p not in PERSONAS)]
+        unknown = [name for name in value if name not in known]
+        if unknown:
+            raise ValueError(f"unknown persona(s) {_short(unknown)}; known: {_known_text(known)}")
+        return value
 
 
 class EnsembleSection(_Section):
@@ -305,9 +340,22 @@ class EnsembleSection(_Section):
     """
 
     enabled: bool = True
-    seeds: PositiveInt = 20
+    seeds: Seeds = 20
     #: the fits to use (default: every shipped one)
     personas: list[str] | None = None
+
+    @field_validator("personas")
+    @classmethod
+    def _known_fits(cls, value: list[str] | None) -> list[str] | None:
+        # checked on load: a fit that does not exist would fail only when the ensemble stage reaches it
+        if value is None:
+            return value
+        if not value:
+            raise ValueError("give at least one persona, or null for every shipped fit")
+        unknown = [name for name in value if name not in known_personas()]
+        if unknown:
+            raise ValueError(f"unknown persona(s) {_short(unknown)}; known: {_known_text(list(known_personas()))}")
+        return value
 
 
 #: Logged transitions per fit in the world-model experiment: 250 ... 20,000 (about 10 ... 800 sessions).
@@ -320,16 +368,16 @@ class WorldModelSection(_Section):
     of the plan of a model fitted on that much random-policy data."""
 
     enabled: bool = True
-    seeds: PositiveInt = 20
-    sizes: list[PositiveInt] = list(WORLD_MODEL_SIZES)
+    seeds: Seeds = 20
+    sizes: list[Steps] = list(WORLD_MODEL_SIZES)
     alpha: PositiveFloat = 1.0
     min_count: NonNegativeInt = 5
     #: the learners that plan (``crl_model``, ``dyna``): epochs per run (0: not run) ...
-    learner_epochs: NonNegativeInt = 1500
+    learner_epochs: Annotated[int, Field(strict=True, ge=0, le=MAX_EPOCHS)] = 1500
     #: ... the logged rows ``crl_model``'s world model is fitted on (counted in its episodes) ...
-    logged_rows: PositiveInt = 1000
+    logged_rows: Steps = 1000
     #: ... and Dyna's planning updates per real step
-    planning_steps: NonNegativeInt = 10
+    planning_steps: Annotated[int, Field(strict=True, ge=0, le=10_000)] = 10
     #: the failure claim with the multi-step prior on every fit of the simulator ensemble
     ensemble: bool = True
 
@@ -345,15 +393,16 @@ class ExecutorSection(_Section):
     """Where the sweep's tasks run: local processes, or a Ray cluster (``address``; null starts a local one)."""
 
     kind: Literal["local", "ray"] = "local"
-    workers: PositiveInt = 2
+    workers: Annotated[int, Field(strict=True, gt=0, le=4096)] = 2
     address: str | None = None
 
 
 class ReproduceConfig(_Section):
     """The whole experiment (see ``experiments/configs/paper.yaml`` for every key, commented)."""
 
+    #: the run's name: the default output folder is ``results/<name>``
     name: str
-    seed: NonNegativeInt = 0
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
     persona: str = "default"
     prior: Literal["learned", "oracle"] = "learned"
     methods: list[MethodName] = ["rl", "dag", "crl_static", "crl_dynamic"]
@@ -371,11 +420,29 @@ class ReproduceConfig(_Section):
     #: draw the figures (off: statistics and report only, for quick checks)
     figures: bool = True
 
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, value: str) -> str:
+        # the default --out is results/<name>: a path (../escape, /tmp/x, a/b) would write elsewhere
+        if not _NAME.fullmatch(value):
+            raise ValueError(
+                "not a plain name: use letters, digits, '.', '_' and '-' (at most 100, "
+                "not starting with '.'), no '/' or '..': the default output folder is results/<name>"
+            )
+        return value
+
+    @field_validator("seed")
+    @classmethod
+    def _seed_fits(cls, value: int) -> int:
+        if value > MAX_SEED:
+            raise ValueError(f"at most {MAX_SEED}: the runs' seeds, seed x 1000 + k, must fit numpy's 32-bit seeds")
+        return value
+
     @field_validator("persona")
     @classmethod
     def _known_persona(cls, value: str) -> str:
         if value not in known_personas():
-            raise ValueError(f"unknown persona {value!r}; known: {list(known_personas())}")
+            raise ValueError(f"unknown persona {_short(value)}; known: {list(known_personas())}")
         return value
 
     @field_validator("methods")
@@ -405,6 +472,22 @@ class ReproduceConfig(_Section):
             f"statistics.verdict_seeds: {n} exceeds tabular.seeds ({self.tabular.seeds})"
             for n in s.verdict_seeds
             if n > self.tabular.seeds
+        ]
+        # the run arrays of one section are held whole: seeds x epochs bounds their memory
+        budgets = {"tabular": (self.tabular.seeds, epochs)}
+        if self.dqn is not None and self.dqn.enabled:
+            budgets["dqn"] = (self.dqn.seeds, self.dqn.epochs)
+        if self.sweep is not None and self.sweep.enabled:
+            budgets["sweep"] = (self.sweep.seeds, self.sweep.epochs)
+        for section in ("ablations", "ensemble"):
+            part = getattr(self, section)
+            if part is not None and part.enabled:
+                budgets[section] = (part.seeds, epochs)
+        problems += [
+            f"{k}: seeds x epochs = {n:,} x {e:,} = {n * e:,} run-epochs exceeds {MAX_RUN_EPOCHS:,} "
+            "(about 400 bytes of results each, held in memory)"
+            for k, (n, e) in budgets.items()
+            if n * e > MAX_RUN_EPOCHS
         ]
         if problems:
             raise ValueError("; ".join(problems))
@@ -443,31 +526,113 @@ class ReproduceConfig(_Section):
         return hashlib.sha256(json.dumps(part, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _format_errors(where: str, err: ValidationError) -> str:
+#: a config name: one plain path component (the default output folder is ``results/<name>``)
+_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
+#: the longest echoed value in a message; a longer one is cut, with its length
+_ECHO = 120
+
+
+def _short(value: Any, limit: int = _ECHO) -> str:
+    """``repr(value)``, cut to ``limit`` characters with its full length said (a 5 MB value is not echoed).
+
+    :param value: what to show.
+    :param limit: the most characters shown.
+    """
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit - 20]}... ({len(text):,} characters)"
+
+
+def _known_text(names: list[str]) -> str:
+    """The known names, with a run of ensemble fits shown as its first and last."""
+    fits = [n for n in names if n.startswith("fit-")]
+    if len(fits) > 3:
+        rest = [n for n in names if not n.startswith("fit-")]
+        return f"{rest} and the ensemble's {fits[0]!r} ... {fits[-1]!r}"
+    return str(names)
+
+
+def _format_errors(where: str, err: ValidationError, lines_of: dict[tuple[Any, ...], int] | None = None) -> str:
+    """Every problem on a line of its own, naming the key (and its line of the file, when known).
+
+    :param where: the file.
+    :param err: pydantic's errors.
+    :param lines_of: the line of each key path (``_key_lines``), for a config read from a file.
+    """
     lines = [f"{where}: {err.error_count()} problem(s) in the config:"]
     for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"].removeprefix("Value error, ")
+        loc = tuple(e["loc"])
+        key = ".".join(str(p) for p in loc) or "(top level)"
+        msg = _short_message(e["msg"].removeprefix("Value error, "))
         if e["type"] == "missing":
             msg = "missing (required)"
         elif e["type"] == "value_error" and isinstance(e.get("input"), (dict, list)):
             pass  # our own checks name the values; a whole section echoed back would bury them
         elif "input" in e and e["type"] != "extra_forbidden":
-            msg = f"{msg} (got {e['input']!r})"
+            msg = f"{msg} (got {_short(e['input'])})"
         elif e["type"] == "extra_forbidden":
             msg = "unknown key (a typo?)"
-        lines.append(f"  - {key}: {msg}")
+        line = _line_of(loc, lines_of or {})
+        lines.append(f"  - {key}: {msg}" + (f" (line {line})" if line is not None else ""))
     return "\n".join(lines)
 
 
-def parse_config(doc: Any, where: str = "config") -> ReproduceConfig:
-    """Validate a config already read into Python objects."""
+def _short_message(msg: str, limit: int = 600) -> str:
+    """A message cut to ``limit`` characters (pydantic's own messages may quote the input)."""
+    return msg if len(msg) <= limit else f"{msg[: limit - 30]}... ({len(msg):,} characters)"
+
+
+def _line_of(loc: tuple[Any, ...], lines_of: dict[tuple[Any, ...], int]) -> int | None:
+    """The line of the deepest key of ``loc`` the file has (a missing key: its section's line)."""
+    for n in range(len(loc), 0, -1):
+        if loc[:n] in lines_of:
+            return lines_of[loc[:n]]
+    return None
+
+
+def _key_lines(text: str) -> dict[tuple[Any, ...], int]:
+    """The 1-based line of every key path of a YAML document (``("causal", "steps") -> 11``); ``{}`` if
+    it does not compose (its parse error is reported instead).
+
+    :param text: the YAML text.
+    """
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return {}
+    out: dict[tuple[Any, ...], int] = {}
+
+    def walk(node: Any, path: tuple[Any, ...]) -> None:
+        if isinstance(node, yaml.MappingNode):
+            for key_node, value_node in node.value:
+                if isinstance(key_node, yaml.ScalarNode):
+                    sub = (*path, key_node.value)
+                    out[sub] = key_node.start_mark.line + 1
+                    walk(value_node, sub)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                sub = (*path, i)
+                out[sub] = item.start_mark.line + 1
+                walk(item, sub)
+
+    walk(root, ())
+    return out
+
+
+def parse_config(doc: Any, where: str = "config", text: str | None = None) -> ReproduceConfig:
+    """Validate a config already read into Python objects.
+
+    :param doc: the parsed config.
+    :param where: names the config in errors (its file).
+    :param text: the YAML text ``doc`` was read from: errors then give each key's line.
+    """
     if not isinstance(doc, dict):
         raise ConfigError(f"{where}: the config must be a mapping of keys to values, got {type(doc).__name__}")
     try:
         return ReproduceConfig.model_validate(doc)
     except ValidationError as err:
-        raise ConfigError(_format_errors(where, err)) from None
+        raise ConfigError(_format_errors(where, err, _key_lines(text) if text is not None else None)) from None
 
 
 def resolve_config_path(path: str | os.PathLike[str]) -> Path:
@@ -489,7 +654,7 @@ def load_config(path: str | os.PathLike[str]) -> ReproduceConfig:
         doc = yaml.load(text, Loader=_unique_key_loader())  # a SafeLoader subclass: no arbitrary objects
     except yaml.YAMLError as err:
         raise ConfigError(f"{p}: not valid YAML{_yaml_problem(err)}") from None
-    return parse_config(doc, str(p))
+    return parse_config(doc, str(p), text)
 
 
 @lru_cache(maxsize=1)

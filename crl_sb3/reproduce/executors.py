@@ -6,8 +6,11 @@ atomically the moment it exists: an interrupted run loses only the tasks in flig
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -37,6 +40,23 @@ def _init_worker() -> None:
         pass
 
 
+def _start_worker(parent: int) -> None:
+    """A pool worker: Ctrl-C (SIGINT to the terminal's whole process group) is the parent's to handle, and
+    the worker dies with the parent.
+
+    :param parent: the parent's pid.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End a pool's workers now (an interrupted run: their tasks' results would be thrown away)."""
+    for process in list(getattr(pool, "_processes", {}).values()):  # the public terminate_workers is 3.14+
+        with contextlib.suppress(OSError, AttributeError):
+            process.kill()
+
+
 def _call(fn: TaskFn, payload: Any) -> Any:
     _init_worker()
     return fn(payload)
@@ -62,11 +82,11 @@ class LocalExecutor:
                 yield key, fn(payload)
             return
         ctx = multiprocessing.get_context("spawn")
-        # the workers die with this process, even when it is killed with SIGKILL
+        # the workers die with this process, even when it is killed with SIGKILL, and leave Ctrl-C to it
         with ProcessPoolExecutor(
             max_workers=min(self.workers, len(tasks)),
             mp_context=ctx,
-            initializer=die_with_parent,
+            initializer=_start_worker,
             initargs=(os.getpid(),),
         ) as pool:
             pending = {pool.submit(_call, fn, payload): key for key, payload in tasks}
@@ -79,6 +99,8 @@ class LocalExecutor:
             except BaseException:
                 for future in pending:
                     future.cancel()
+                if not isinstance(sys.exc_info()[1], GeneratorExit):  # interrupted or failed: not waited for
+                    _stop_workers(pool)
                 raise
 
 
@@ -91,10 +113,10 @@ class RayExecutor:
     """
 
     def __init__(self, address: str | None = None, workers: int = 2) -> None:
-        try:  # the ray extra: checked here, imported where the executor runs
+        try:  # the ray extra: checked here (before any work), imported where the executor runs
             import ray  # noqa: F401
         except ImportError:
-            raise ImportError("the Ray executor needs Ray: pip install 'crl-sb3[ray]'") from None
+            raise ModuleNotFoundError("the Ray executor needs Ray: pip install 'crl-sb3[ray]'", name="ray") from None
         self.address = address
         self.workers = workers
 

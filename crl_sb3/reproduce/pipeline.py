@@ -24,7 +24,7 @@ import yaml
 from tqdm import tqdm
 
 from crl_sb3._io import atomic_save_npz, atomic_write_json, atomic_write_text, clean_leftovers
-from crl_sb3._outdir import check_output_dir, folder_lock
+from crl_sb3._outdir import OutputError, check_output_dir, folder_lock, foreign_subfolder
 from crl_sb3.causal.pipeline import run_discovery
 from crl_sb3.common.prior import prior_actions
 from crl_sb3.envs.metrics import METRICS, MODES
@@ -117,6 +117,10 @@ def reproduce(
     """
     cfg = config if isinstance(config, ReproduceConfig) else load_config(config)
     folder = check_output_dir(out, "reproduce", force=force)
+    # --force lets the run beside a folder's files, never into a foreign subfolder the causal stage writes
+    refused = foreign_subfolder(folder, "causal", "reproduce")
+    if refused is not None:
+        raise OutputError(f"--out {out}: {refused}")
     kind = executor or cfg.executor.kind
     n_workers = workers or cfg.executor.workers
     pool = make_executor(kind, n_workers, cfg.executor.address)  # fails before any work on a bad choice
