@@ -259,7 +259,7 @@ def check_output_file(
             f"{what} {path}: the file exists and crl-sb3 did not write it; choose another name, or pass --force "
             "to replace it"
         )
-    _check_writable(target.parent if target.parent.exists() else target, what, path)  # the write is a sibling
+    _check_writable(target, what, path)  # its folder: the write is a temporary sibling, then a rename
     return target
 
 

@@ -316,3 +316,166 @@ def test_the_dqn_engine_is_a_config_choice_and_the_batched_one_takes_every_confi
     assert changed == {"dqn"}  # only the DQN runs depend on the engine
     with pytest.raises(ConfigError, match="engine"):
         parse_config({**doc, "dqn": {**doc["dqn"], "engine": "jax"}})
+
+
+# --- issue 25, section 4: names, bounds, personas and absent sections, refused or defaulted on load --------
+
+
+@pytest.mark.parametrize("name", ["../escape", "/tmp/x", "a/b", "..", ".hidden", "", "x" * 101])
+def test_a_name_that_is_a_path_is_refused(name):
+    # before: `name: ../escape` made the default --out results/../escape, outside results/
+    doc = copy.deepcopy(quick_doc())
+    doc["name"] = name
+    with pytest.raises(ConfigError) as err:
+        parse_config(doc, "c.yaml")
+    assert (
+        "  - name: not a plain name: use letters, digits, '.', '_' and '-' (at most 100, not starting with '.'), "
+        in (str(err.value))
+    )
+
+
+def test_the_cli_refuses_an_escaping_name_before_writing_anything(tmp_path, capsys, monkeypatch):
+    doc = copy.deepcopy(quick_doc())
+    doc["name"] = "../escape"
+    (tmp_path / "work").mkdir()
+    path = tmp_path / "work" / "c.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    monkeypatch.chdir(tmp_path / "work")
+    assert main(["reproduce", "--config", str(path), "--quiet"]) == 2
+    assert "name: not a plain name" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["work"] and not (tmp_path / "work" / "results").exists()
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "expected"),
+    [
+        (
+            "causal.steps",
+            10**30,
+            f"  - causal.steps: Input should be less than or equal to 10000000 (got {10**30}) (line {{line}})",
+        ),
+        (
+            "tabular.seeds",
+            2000,
+            "  - tabular.seeds: Input should be less than or equal to 1000 (got 2000) (line {line})",
+        ),
+        (
+            "seed",
+            2**40,
+            "  - seed: at most 4294965: the runs' seeds, seed x 1000 + k, must fit numpy's 32-bit seeds "
+            "(got 1099511627776) (line {line})",
+        ),
+        (
+            "ablations.transfer",
+            ["severe", "fit-99"],
+            "  - ablations.transfer: unknown persona(s) ['fit-99']; known: ['default', 'mild', 'moderate', 'severe', "
+            "'ensemble'] and the ensemble's 'fit-01' ... 'fit-10' (line {line})",
+        ),
+        (
+            "ensemble.personas",
+            ["fit-99"],
+            "  - ensemble.personas: unknown persona(s) ['fit-99']; known: ['default', 'mild', 'moderate', 'severe'] "
+            "and the ensemble's 'fit-01' ... 'fit-10' (line {line})",
+        ),
+        (
+            "dqn.hyperparameters",
+            {"learning_starts": 100, "buffer_size": 10**15},
+            "  - dqn.hyperparameters.buffer_size: Input should be less than or equal to 10000000 "
+            "(got 1000000000000000)",
+        ),
+    ],
+)
+def test_values_that_failed_after_work_started_name_the_key_file_and_line(tmp_path, path, value, expected):
+    # before: steps 10**30 failed in the causal stage ("Maximum allowed dimension exceeded"), seed 2**40 in
+    # LiNGAM's seeding, an unknown transfer persona 25 s in (after the causal and tabular stages), an unknown
+    # ensemble fit when the ensemble stage reached it, a 10**15 buffer with a MemoryError
+    doc = copy.deepcopy(quick_doc())
+    _set(doc, path, value)
+    file = tmp_path / "c.yaml"
+    file.write_text(yaml.safe_dump(doc, sort_keys=False))
+    with pytest.raises(ConfigError) as err:
+        load_config(file)
+    lines = str(err.value).splitlines()
+    assert lines[0] == f"{file}: 1 problem(s) in the config:"
+    if path == "dqn.hyperparameters":
+        assert lines[1].startswith(expected), lines
+    else:
+        assert lines[1] == expected.format(line=_line_of(file.read_text(), path)), lines
+
+
+def _line_of(text: str, path: str) -> int:
+    """The 1-based line of the key ``path`` (``section.key`` or ``key``) in a block-style YAML text."""
+    *section, key = path.split(".")
+    rows = text.splitlines()
+    start = next(i for i, row in enumerate(rows) if row.startswith(f"{section[0]}:")) + 1 if section else 0
+    indent = "  " if section else ""
+    return next(i for i in range(start, len(rows)) if rows[i].startswith(f"{indent}{key}:")) + 1
+
+
+def test_a_five_megabyte_value_is_not_echoed_whole():
+    # before: the 5 MB persona was echoed twice (10 MB on stderr)
+    doc = copy.deepcopy(quick_doc())
+    doc["persona"] = "x" * 5_000_000
+    doc["tabular"]["epochs"] = "y" * 5_000_000
+    with pytest.raises(ConfigError) as err:
+        parse_config(doc, "c.yaml")
+    message = str(err.value)
+    assert len(message) < 2_000
+    assert "... (5,000,002 characters)" in message
+
+
+def test_a_huge_run_budget_is_refused_on_load():
+    doc = copy.deepcopy(quick_doc())
+    doc["tabular"].update(seeds=1000, epochs=10_000)
+    doc["statistics"]["verdict_seeds"] = []
+    with pytest.raises(ConfigError) as err:
+        parse_config(doc, "c.yaml")
+    assert (
+        "tabular: seeds x epochs = 1,000 x 10,000 = 10,000,000 run-epochs exceeds 5,000,000 (about 400 bytes of "
+        "results each, held in memory)"
+    ) in str(err.value)
+
+
+OPTIONAL_SECTIONS = ("statistics", "dqn", "sweep", "ablations", "ensemble", "world_model", "executor")
+
+
+@pytest.mark.parametrize("section", OPTIONAL_SECTIONS)
+def test_every_optional_section_may_be_absent(section):
+    from crl_sb3.reproduce.config import ExecutorSection, StatisticsSection
+
+    doc = copy.deepcopy(quick_doc())
+    del doc[section]
+    if section == "statistics":  # its default windows (200 early epochs) need curves that long
+        doc["tabular"]["epochs"] = 200
+    cfg = parse_config(doc, "c.yaml")
+    defaults = {"statistics": StatisticsSection(), "executor": ExecutorSection()}
+    assert getattr(cfg, section) == defaults.get(section)
+    cfg.unit_fingerprints()  # every unit's fingerprint is defined without it
+
+
+def test_without_an_ablations_section_the_transfer_uses_its_default_personas():
+    # before: AttributeError: 'NoneType' object has no attribute 'transfer', after the statistics stage
+    from crl_sb3.envs.patient import ENSEMBLE_PERSONAS
+    from crl_sb3.reproduce.ablations import transfer_personas
+
+    doc = copy.deepcopy(quick_doc())
+    del doc["ablations"]
+    cfg = parse_config(doc)
+    logged: list[str] = []
+    assert transfer_personas(cfg, logged.append) == ["default", "mild", "moderate", "severe", *ENSEMBLE_PERSONAS]
+
+
+@pytest.mark.slow  # ~90 s: the causal stage and 4 x 2 tabular runs
+def test_a_config_of_only_the_required_sections_runs_end_to_end(tmp_path, capsys):
+    doc = {
+        "name": "minimal",
+        "causal": {"steps": 2000, "refute_simulations": 0},
+        "tabular": {"seeds": 2, "epochs": 200, "episodes_per_epoch": 5},
+        "evaluation": {"episodes_per_epoch": 5, "final_episodes": 10},
+        "figures": False,
+    }
+    path = tmp_path / "minimal.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / "out"
+    assert main(["reproduce", "--config", str(path), "--out", str(out), "--quiet"]) == 0
+    assert (out / "report.md").exists() and (out / "summary.json").exists()
