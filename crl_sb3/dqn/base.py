@@ -20,8 +20,12 @@ class TorchQValues:
     """``q_values`` for algorithms whose policy has a ``q_net`` (DQN) or quantiles (QR-DQN)."""
 
     def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """Q-values ``(n, n_actions)`` of a batch of observations (QR-DQN: the mean over quantiles)."""
+        """Q-values ``(n, n_actions)`` of a batch of observations (QR-DQN: the mean over quantiles).
+
+        In eval mode, as SB3's ``predict``: dropout off, batch norm on its running statistics (and not updating them).
+        """
         policy = self.policy  # type: ignore[attr-defined]
+        policy.set_training_mode(False)
         obs_tensor, _ = policy.obs_to_tensor(observation)
         net = policy.q_net if hasattr(policy, "q_net") else policy.quantile_net
         with th.no_grad():
