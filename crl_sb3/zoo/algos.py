@@ -36,8 +36,41 @@ AUTO = "auto"
 CRL_KEYS = ("method", "prior", "rule", "rl_epsilon", "horizon", "horizon_unit")
 
 
+#: the longest echo of a value in a message (a longer one is cut, with its length)
+ECHO_LIMIT = 80
+
+
 class ZooConfigError(ValueError):
     """A hyperparameter (or command-line argument) of the zoo entry point that cannot be used."""
+
+
+def echo(value: Any, limit: int = ECHO_LIMIT) -> str:
+    """``repr(value)`` for a one-line message: control characters escaped, cut at ``limit`` characters.
+
+    :param value: what to show (a 5 MB string shows as its first characters and its length).
+    :param limit: the longest result.
+    """
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if isinstance(value, str) and len(value) > limit:
+        return f"{value[:limit]!r}... ({len(value):,} characters)"
+    try:
+        text = repr(value)
+    except Exception:  # a user object whose repr fails still gets a message
+        text = f"<{type(value).__name__}>"
+    text = " ".join(text.split())  # one line
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"
+
+
+def one_line(error: BaseException | str, limit: int = 300) -> str:
+    """An error (or text) as one line of at most ``limit`` characters: its first line, ``Type: message``."""
+    text = error if isinstance(error, str) else str(error)
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    first = lines[0] if lines else ""
+    if not isinstance(error, str):
+        name = type(error).__name__
+        first = f"{name}: {first}" if first and not isinstance(error, (ValueError, ZooConfigError)) else first or name
+    return first if len(first) <= limit else f"{first[:limit]}... ({len(first):,} characters)"
 
 
 def env_persona(env: Any) -> str:
@@ -67,14 +100,13 @@ def check_prior_spec(spec: str | os.PathLike[str]) -> str | Path:
     """
     if isinstance(spec, str) and spec in PRIOR_NAMES:
         return spec
-    path = Path(spec)
-    if not path.is_file():
-        what = "file not found" if path.suffix == ".json" else "unknown prior"
+    if not os.path.isfile(spec):  # (False for a name too long to be a path)
+        what = "file not found" if os.fspath(spec).endswith(".json") else "unknown prior"
         raise ZooConfigError(
-            f"hyperparameter 'prior': {what}: {os.fspath(spec)!r}. Give 'oracle', 'discover', the path of a "
+            f"hyperparameter 'prior': {what}: {echo(spec)}. Give 'oracle', 'discover', the path of a "
             "prior.json (written by `crl-sb3 discover`), or a list of 18 action indices (0-5, -1 = none)"
         )
-    return path
+    return Path(spec)
 
 
 def zoo_prior(spec: Any, persona: str, seed: int | None) -> Any:
@@ -93,7 +125,7 @@ def zoo_prior(spec: Any, persona: str, seed: int | None) -> Any:
     try:
         return resolve_prior(named, persona=persona, seed=0 if seed is None else seed)
     except ValueError as error:
-        raise ZooConfigError(f"hyperparameter 'prior' {os.fspath(spec)!r}: {error}") from error
+        raise ZooConfigError(f"hyperparameter 'prior' {echo(spec)}: {one_line(error)}") from error
 
 
 def zoo_rule(spec: Any) -> Any:
@@ -114,7 +146,8 @@ def zoo_rule(spec: Any) -> Any:
             raise ZooConfigError(f"hyperparameter 'rule': {error}") from error
     if isinstance(spec, str) and spec != AUTO:
         raise ZooConfigError(
-            f"hyperparameter 'rule' must be 'default', 'auto', null (no rule) or {{k_neg: 2, k_conf: 2}}, got {spec!r}"
+            "hyperparameter 'rule' must be 'default', 'auto', null (no rule) or {k_neg: 2, k_conf: 2}, "
+            f"got {echo(spec)}"
         )
     return spec  # "auto", None or a rule object: the constructor checks it
 
@@ -122,19 +155,9 @@ def zoo_rule(spec: Any) -> Any:
 def check_method(method: Any) -> None:
     """Refuse an unknown ``method`` before the env is wrapped and the networks are built."""
     if method is not None and method not in METHODS:
-        raise ZooConfigError(f"hyperparameter 'method': unknown method {method!r}; known methods are {list(METHODS)}")
-
-
-def check_crl_hyperparameters(entry: Mapping[str, Any]) -> None:
-    """Check the CRL keys of a hyperparameter entry without building anything (no prior is computed).
-
-    :param entry: the entry of a hyperparameter file, with the command line's ``-params`` applied.
-    :raises ZooConfigError: for an unknown method, rule or prior name, or a missing prior file.
-    """
-    check_method(entry.get("method"))
-    zoo_rule(entry.get("rule"))
-    if isinstance(entry.get("prior"), (str, os.PathLike)):
-        check_prior_spec(entry["prior"])
+        raise ZooConfigError(
+            f"hyperparameter 'method': unknown method {echo(method)}; known methods are {list(METHODS)}"
+        )
 
 
 def _is_yaml_value(value: Any) -> bool:
