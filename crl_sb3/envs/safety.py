@@ -6,6 +6,11 @@ after every executed step, and asked, for the current observation, which actions
 Write one by subclassing [`SafetyRule`][] and overriding what you need -- a clinician's "never
 two DifficultPrompts in a row" is::
 
+    import numpy as np
+
+    from crl_sb3 import Action, SafetyRule
+
+
     class NoTwoDifficultPrompts(SafetyRule):
         def reset(self, obs, info):
             self.last = None
@@ -25,6 +30,11 @@ Three forms come with the package:
 * [`EnvMaskRule`][] -- the env's own mask: its ``action_masks()`` method (sb3-contrib's
   ``MaskablePPO`` convention) or an ``action_mask`` entry in ``info`` (Gymnasium's Taxi);
 * any [`SafetyRule`][] subclass of the user's.
+
+On ``ReminiscenceTherapy-v0`` a user's rules *add* to the paper's GiveChoice rule:
+``rule=NoTwoDifficultPrompts()`` is ``[GiveChoiceRule(), NoTwoDifficultPrompts()]`` (see
+[`with_give_choice`][]; ``GiveChoiceRule.off()`` in the list removes it, ``None`` is no rule).
+The same rules guard the env itself behind a [`Shield`][crl_sb3.envs.shield.Shield].
 
 Several rules combine ([`RuleSet`][]): the masks intersect, a forced action wins, and a
 conflict (two different forced actions, a forced action another rule masks, no action left)
