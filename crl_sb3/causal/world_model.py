@@ -203,12 +203,21 @@ def check_acyclic(parents: Parents, children: Sequence[str] = CHILDREN, what: st
 
 
 def topological(parents: Parents, children: Sequence[str] = CHILDREN) -> tuple[str, ...]:
-    """``children`` (the t+1 variables) in an order where each comes after its t+1 parents (acyclic)."""
+    """``children`` (the t+1 variables) in an order where each comes after its t+1 parents.
+
+    :raises WorldModelError: a cycle among ``children`` (named, as [`check_acyclic`][] does), or a child
+        without an entry in ``parents``; never a loop without end.
+    """
+    missing = [child for child in children if child not in parents]
+    if missing:
+        raise WorldModelError(f"no parents given for {missing}: every t+1 variable needs an entry (maybe empty)")
     out: list[str] = []
     while len(out) < len(children):
-        for child in children:
-            if child not in out and all(p in out for p in parents[child] if p in children):
-                out.append(child)
+        ready = [c for c in children if c not in out and all(p in out for p in parents[c] if p in children)]
+        if not ready:  # what is left waits on itself: a cycle
+            check_acyclic(parents, children, "t+1 variables")
+            raise WorldModelError(f"the graph has a cycle among {[c for c in children if c not in out]}")
+        out.extend(ready[:1])  # one at a time, in ``children`` order: the same order as before
     return tuple(out)
 
 
@@ -350,6 +359,131 @@ def check_tables(tables: Mapping[str, np.ndarray]) -> None:
             raise ValueError(f"tables_[{child!r}] must hold finite, non-negative probabilities")
         if np.abs(table.sum(axis=1) - 1.0).max() > 1e-9:
             raise ValueError(f"every row of tables_[{child!r}] must sum to 1")
+
+
+#: the keys of a saved model's file ([`CausalWorldModel.to_json_dict`][]; ``overrides`` may be absent)
+_FILE_KEYS = (
+    "graph", "alpha", "min_count", "reward", "n_rows", "parents", "tables", "counts", "transitions",
+    "give_choice", "give_choice_counts", "ambiguous_give_choice", "backoffs",
+)  # fmt: skip
+#: how far a file's table rows may be from summing to 1 ([`check_tables`][]'s tolerance)
+_ROW_TOLERANCE = 1e-9
+#: how far a file's tables, compiled, may be from its ``transitions`` (rounding; they are renormalised)
+_FILE_TOLERANCE = 1e-6
+
+
+def _keys(names: Sequence[str]) -> str:
+    return (
+        ("the key " if len(names) == 1 else "the keys ")
+        + ", ".join(repr(n) for n in names)
+        + (" is" if len(names) == 1 else " are")
+    )
+
+
+def _checked_alpha(value: Any) -> float:
+    """A file's ``alpha``: a positive, finite number (as the constructor's check, before any fit)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+        raise WorldModelError(f"'alpha' must be a positive number of pseudo-counts, got {value!r}")
+    return float(value)
+
+
+def _checked_count(doc: Mapping[str, Any], key: str) -> int:
+    """A file's whole number ``doc[key]`` >= 0 (``min_count``, ``n_rows``, ...)."""
+    value = doc[key]
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise WorldModelError(f"{key!r} must be a whole number >= 0, got {value!r}")
+    return value
+
+
+def _checked_graph(doc: Mapping[str, Any]) -> tuple[Mapping[str, tuple[str, ...]] | str, Parents]:
+    """A file's ``graph`` and ``parents``: valid (acyclic, a cycle named), and the same graph."""
+    graph, stored = doc["graph"], doc["parents"]
+    if not isinstance(stored, Mapping) or not all(isinstance(v, list) for v in stored.values()):
+        raise WorldModelError(f"'parents' must map each variable to a list of its parents, got {stored!r}")
+    if graph == UNFACTORED:
+        unfactored: Parents = {"s_t1": ("A_t", "s_t")}
+        if {k: tuple(v) for k, v in stored.items()} != unfactored:
+            raise WorldModelError(f"'parents' of an unfactored model must be {unfactored}, got {stored!r}")
+        return UNFACTORED, unfactored
+    if not isinstance(graph, Mapping) or not all(isinstance(v, list) for v in graph.values()):
+        raise WorldModelError(f"'graph' must be {UNFACTORED!r} or map each t+1 variable to its parents, got {graph!r}")
+    checked = []
+    for key, mapping in (("graph", graph), ("parents", stored)):
+        try:
+            checked.append(graph_parents(mapping))
+        except WorldModelError as exc:
+            raise WorldModelError(f"{key!r}: {exc}") from None
+    from_graph, parents = checked
+    if from_graph != parents:
+        raise WorldModelError(f"'parents' {dict(stored)} are not the parents of 'graph' {dict(graph)}")
+    return {k: tuple(v) for k, v in graph.items()}, parents
+
+
+def _row_name(parents: Sequence[str], sizes: Sequence[int], row: int) -> str:
+    """``A_t=Explain, C_t=1``: the parent values of a table's row (its mixed-radix index)."""
+    from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
+
+    if not parents:
+        return "the only row"
+    codes = np.unravel_index(row, tuple(sizes))
+    shown = []
+    for p, c in zip(parents, codes):
+        value = ACTION_NAMES[int(c)] if p == "A_t" else STATE_LABELS[int(c)] if p == "s_t" else int(c) + VALUES[p][0]
+        shown.append(f"{p}={value}")
+    return ", ".join(shown)
+
+
+def _checked_tables(
+    doc: Mapping[str, Any], key: str, parents: Parents, *, distributions: bool
+) -> dict[str, np.ndarray]:
+    """A file's ``tables`` (``distributions``: each row one probability distribution)
+    or ``counts`` (finite, non-negative): one per variable of ``parents``, of the shape they give."""
+    raw = doc[key]
+    if not isinstance(raw, Mapping) or set(raw) != set(parents):
+        shown = sorted(raw) if isinstance(raw, Mapping) else type(raw).__name__
+        raise WorldModelError(f"{key!r} must hold one table per variable {list(parents)}, got {shown}")
+    out = {}
+    for child, ps in parents.items():
+        sizes = [N_STATES if p == "s_t" else len(VALUES[p]) for p in ps]
+        n_values = N_STATES if child == "s_t1" else len(VALUES[child])
+        shape = (int(np.prod(sizes)), n_values)
+        try:
+            table = np.asarray(raw[child], dtype=float)
+        except (TypeError, ValueError):
+            table = np.zeros(0)
+        where = f"{key}[{child!r}]"
+        if table.shape != shape:
+            raise WorldModelError(
+                f"{where} must be {shape[0]} rows (one per value of {list(ps) or 'no parents'}) of {n_values} "
+                f"numbers (one per value of {child}), got shape {table.shape}"
+            )
+        for row in range(shape[0]):
+            values = table[row]
+            problem = None
+            if not np.all(np.isfinite(values)) or (values < 0).any():
+                problem = (
+                    "holds a negative or non-finite number" if distributions else "holds a negative or non-finite count"
+                )
+            elif distributions and abs(values.sum() - 1.0) > _ROW_TOLERANCE:
+                problem = f"sums to {values.sum():.6g}, not 1"
+            if problem is not None:
+                raise WorldModelError(
+                    f"{where} row {row} ({_row_name(ps, sizes, row)}) {values.tolist()} {problem}"
+                    + (f": each row is one probability distribution over {child}'s values" if distributions else "")
+                )
+        out[child] = table
+    return out
+
+
+def _checked_counts(doc: Mapping[str, Any], key: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A file's array of counts ``doc[key]``: of ``shape``, finite and non-negative."""
+    try:
+        counts = np.asarray(doc[key], dtype=float)
+    except (TypeError, ValueError):
+        counts = np.zeros(0)
+    if counts.shape != shape or not np.all(np.isfinite(counts)) or (counts < 0).any():
+        raise WorldModelError(f"{key!r} must be non-negative counts of shape {shape}, got shape {counts.shape}")
+    return counts
 
 
 class CausalWorldModel:
@@ -640,24 +774,33 @@ class CausalWorldModel:
         name or index), ``p`` one probability per value of the variable in order (``C``: No, Yes;
         ``RP``: NR, IR, RR; ``E``: Neg, Neu, Pos).
 
+        A ``when`` given twice for one variable (by action name or index alike) is refused: nothing is
+        applied, rather than one entry silently replacing the other. Applying a later file that names a
+        situation again replaces it (both are recorded in ``overrides_``, in order).
+
         :raises ValueError: an override for an unknown variable, a ``when`` that does not name exactly
-            the parents or names an impossible value, or ``p`` that is not a distribution over the values.
+            the parents or names an impossible value, the same ``when`` twice, or ``p`` that is not a
+            distribution over the values (nothing is applied then).
         """
         from crl_sb3.envs.spaces import ACTION_NAMES
 
         self._check_fitted()
         doc: Any = overrides
+        source = ""  # the file's name, in front of every message about it
         if not isinstance(overrides, Mapping):
             doc = read_json_file(Path(overrides), "world-model overrides (.json)")
+            source = f"{overrides}: "
         if not isinstance(doc, Mapping):
             raise ValueError("overrides must map a t+1 variable to a list of {'when': ..., 'p': [...]} entries")
         applied = []
+        tables = {k: v.copy() for k, v in self.tables_.items()}  # the model changes only if every entry is good
+        seen: dict[tuple[str, int], str] = {}  # (variable, parent configuration) -> the entry that set it
         for child, entries in doc.items():
             if child not in self.tables_ or child not in VALUES:
                 raise ValueError(f"override for {child!r}: the model's conditionals are {list(self.tables_)}")
             parents = self.parents_[child]
             for k, entry in enumerate(entries if isinstance(entries, list) else [entries]):
-                where = f"override {child}[{k}]"
+                where = f"{source}override {child}[{k}]"
                 if not isinstance(entry, Mapping) or set(entry) != {"when", "p"}:
                     raise ValueError(f"{where}: expected {{'when': {{...}}, 'p': [...]}}, got {entry!r}")
                 when = dict(entry["when"])
@@ -679,8 +822,16 @@ class CausalWorldModel:
                 if abs(probs.sum() - 1.0) > 1e-6:
                     raise ValueError(f"{where}: 'p' sums to {probs.sum():g}, not 1")
                 u = int(_config_index([np.array([c]) for c in codes], [len(VALUES[p]) for p in parents], 1)[0])
-                self.tables_[child][u] = probs / probs.sum()
+                if (child, u) in seen:
+                    raise ValueError(
+                        f"{where}: the same 'when' as {seen[child, u].removeprefix(source)} ({when}); give each "
+                        "situation once (which of the two should win is for the clinician to say)"
+                    )
+                seen[child, u] = where
+                tables[child][u] = probs / probs.sum()
                 applied.append({"variable": child, "when": when, "p": probs.tolist()})
+        check_tables(tables)
+        self.tables_ = tables
         self.overrides_: list[dict[str, Any]] = [*getattr(self, "overrides_", []), *applied]
         return self.recompile()
 
@@ -751,32 +902,61 @@ class CausalWorldModel:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> CausalWorldModel:
-        """Read a model [`save`][] wrote (validated: the format, the shapes, the distributions).
+        """Read a model [`save`][] wrote, validated before anything uses it: the format; every key
+        present; ``alpha`` and ``min_count`` as the constructor takes them; ``graph`` and ``parents``
+        valid and acyclic (a cycle is named) and the same; every conditional table of the shape its
+        parents give, each row one probability distribution (a bad row is named with its parent
+        values); the tables compiling to the stored ``transitions`` (a table edited by hand, not
+        through [`apply_overrides`][], would otherwise be ignored by every planner); the compiled arrays
+        distributions.
 
-        :raises ValueError: a file that is not a saved world model, or a damaged one.
+        :raises WorldModelError: (a ``ValueError``) naming the file, the key and, for a table, the row.
         """
         doc = read_json_file(Path(path), "a causal world model (.json)")
         if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT or doc.get("version") != MODEL_VERSION:
-            raise ValueError(f"{path}: not a {MODEL_FORMAT!r} version {MODEL_VERSION} file")
+            raise WorldModelError(f"{path}: not a {MODEL_FORMAT!r} version {MODEL_VERSION} file")
+        missing = [key for key in _FILE_KEYS if key not in doc]
+        if missing:
+            raise WorldModelError(
+                f"{path}: a damaged world-model file: {_keys(missing)} missing (a saved model holds {list(_FILE_KEYS)})"
+            )
         try:
-            graph = doc["graph"]
-            model = cls(graph if graph == UNFACTORED else {k: tuple(v) for k, v in graph.items()},
-                        alpha=doc["alpha"], min_count=doc["min_count"], reward=doc["reward"])  # fmt: skip
-            model.parents_ = {k: tuple(v) for k, v in doc["parents"].items()}
-            model.order_ = ("s_t1",) if graph == UNFACTORED else topological(model.parents_)
-            model.tables_ = {k: np.asarray(v, dtype=float) for k, v in doc["tables"].items()}
-            model.counts_ = {k: np.asarray(v, dtype=float) for k, v in doc["counts"].items()}
-            patient = PatientModel(doc["transitions"], doc["give_choice"])  # validates the distributions
+            graph, parents = _checked_graph(doc)
+            model = cls(graph, alpha=_checked_alpha(doc["alpha"]), min_count=_checked_count(doc, "min_count"),
+                        reward=doc["reward"])  # fmt: skip
+            RewardConfig.from_any(model.reward)
+            model.parents_ = parents
+            model.order_ = ("s_t1",) if graph == UNFACTORED else topological(parents)
+            model.tables_ = _checked_tables(doc, "tables", parents, distributions=True)
+            model.counts_ = _checked_tables(doc, "counts", parents, distributions=False)
+            try:
+                patient = PatientModel(doc["transitions"], doc["give_choice"])  # validates the distributions
+            except (TypeError, ValueError) as exc:
+                raise WorldModelError(f"a damaged world-model file ({exc})") from None
             model.transitions_, model.give_choice_ = patient.transitions, patient.give_choice
-            model.give_choice_counts_ = np.asarray(doc["give_choice_counts"], dtype=float)
-            model.ambiguous_give_choice_ = int(doc["ambiguous_give_choice"])
-            model.n_rows_ = int(doc["n_rows"])
+            model.give_choice_counts_ = _checked_counts(doc, "give_choice_counts", (N_STATES, 3))
+            model.ambiguous_give_choice_ = _checked_count(doc, "ambiguous_give_choice")
+            model.n_rows_ = _checked_count(doc, "n_rows")
             model.overrides_ = list(doc.get("overrides", []))
             model.backoffs_ = [
                 Backoff(b["child"], b["config"], b["count"], tuple(b["used"]), b["used_count"]) for b in doc["backoffs"]
             ]
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: a damaged world-model file ({exc})") from None
-        if not isinstance(model.graph, str):
-            graph_parents(model.graph)  # the stored graph is still a valid one
+            compiled = model._compiled_transitions()
+            gap = float(np.abs(compiled - model.transitions_).max())
+            if gap > _FILE_TOLERANCE:
+                raise WorldModelError(
+                    f"'tables' and 'transitions' disagree (by up to {gap:.3g}): a table was edited by hand; change a "
+                    "conditional with `crl-sb3 override --world-model` (CausalWorldModel.apply_overrides), which "
+                    "recompiles the transitions"
+                )
+        except WorldModelError as exc:
+            raise WorldModelError(f"{path}: {exc}") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise WorldModelError(f"{path}: a damaged world-model file ({type(exc).__name__}: {exc})") from None
         return model
+
+    def _compiled_transitions(self) -> np.ndarray:
+        """``P[s, a, s']`` compiled from ``tables_`` (either kind of model)."""
+        if self.order_ == ("s_t1",):
+            return self.tables_["s_t1"].reshape(N_ROBOT_ACTIONS, N_STATES, N_STATES).transpose(1, 0, 2)
+        return self._compile()

@@ -2,7 +2,12 @@
 
 import itertools
 import json
+import os
+import sys
 import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -11,7 +16,14 @@ from scipy import special
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions, state_index
 from crl_sb3.causal.graph import CausalGraph, Edge
-from crl_sb3.causal.world_model import CHILDREN, VALUES, CausalWorldModel, WorldModelError, graph_parents
+from crl_sb3.causal.world_model import (
+    CHILDREN,
+    VALUES,
+    CausalWorldModel,
+    WorldModelError,
+    graph_parents,
+    topological,
+)
 from crl_sb3.envs.patient import default_params, factor_tables, make_patient
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C
@@ -349,3 +361,147 @@ def test_world_model_files_are_told_apart_from_priors(truth, data, tmp_path, cat
     assert isinstance(loaded, CausalWorldModel)
     assert np.array_equal(loaded.as_array(), model.as_array())
     assert type(resolve_prior(tmp_path / "prior.json")).__name__ == "CausalPrior"
+
+
+# -- issue 25: bad world-model files are refused at load; an override's situation given twice --------
+
+
+@pytest.fixture(scope="module")
+def saved_doc(truth, data, tmp_path_factory):
+    """A fitted model's file content (the true graph), to damage one key at a time."""
+    path = _fit(truth, data).save(tmp_path_factory.mktemp("wm") / "world_model.json")
+    return json.loads(path.read_text())
+
+
+def _write(tmp_path: Path, doc: dict[str, Any], name: str = "world_model.json") -> Path:
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _within(seconds: float, fn: Callable[[], int]) -> int | None:
+    """``fn()`` in a forked copy of this process (everything already imported, so it starts at once):
+    its return value as the exit status, or None when it was still running after ``seconds`` (then
+    killed) -- a test of a hang fails instead of hanging."""
+    import multiprocessing
+
+    def run() -> None:
+        code = 1
+        try:
+            code = fn()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+
+    process = multiprocessing.get_context("fork").Process(target=run)
+    process.start()
+    process.join(seconds)
+    if process.is_alive():
+        process.kill()
+        process.join()
+        return None
+    return process.exitcode
+
+
+def _cli_within(args: list[str], seconds: float) -> int | None:
+    """``crl-sb3 args`` run by [`_within`][]: its exit status, or None when it hung."""
+    import crl_sb3.common.callbacks  # noqa: F401 -- what ``train`` imports first (torch): once, not per fork
+    from crl_sb3.cli import main
+
+    return _within(seconds, lambda: main(args))
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["override", "--world-model", "{model}", "--overrides", "{overrides}", "--out", "{out}"],
+        ["train", "--method", "dyna", "--world-model", "{model}", "--epochs", "1"],
+        ["train", "--method", "crl_model", "--prior", "{model}", "--epochs", "1"],
+    ],
+    ids=["override", "train-dyna", "train-crl_model"],
+)
+def test_a_world_model_with_a_cycle_is_refused_at_load_naming_the_cycle(
+    saved_doc, tmp_path, capfd, command: list[str]
+) -> None:
+    """A ``graph`` and ``parents`` edited into a cycle (C_t1 <- E_t1 <- C_t1) hung every command in
+    ``topological``; now the load refuses the file, naming the cycle, before any work."""
+    doc = json.loads(json.dumps(saved_doc))
+    for key in ("graph", "parents"):
+        doc[key]["C_t1"] = [*doc[key]["C_t1"], "E_t1"]
+    model = _write(tmp_path, doc)
+    overrides = tmp_path / "overrides.json"
+    overrides.write_text(json.dumps({"C_t1": []}))
+    paths = {"model": str(model), "overrides": str(overrides), "out": str(tmp_path / "out.json")}
+    code = _cli_within([arg.format(**paths) for arg in command], seconds=60)
+    err = capfd.readouterr().err
+    assert code is not None, "the command hung on a world model with a cycle"
+    assert code == 2, err
+    assert f"{model}: 'graph': the graph has a cycle among the t+1 variables: C_t1 -> RP_t1 -> E_t1 -> C_t1" in err
+    assert "Traceback" not in err and not (tmp_path / "out.json").exists()
+
+
+def test_topological_names_a_cycle_instead_of_looping(capfd) -> None:
+    parents = {"C_t1": ("E_t1",), "RP_t1": (), "E_t1": ("C_t1",)}
+
+    def order() -> int:
+        try:
+            topological(parents)
+        except WorldModelError as exc:
+            print(exc, file=sys.stderr)
+            return 3
+        return 0
+
+    assert _within(30, order) == 3, "topological loops on a cycle"
+    assert capfd.readouterr().err == "the graph has a cycle among the t+1 variables: C_t1 -> E_t1 -> C_t1\n"
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (lambda d: d.update(alpha=-1), "'alpha' must be a positive number of pseudo-counts, got -1"),
+        (
+            lambda d: d["tables"]["C_t1"].__setitem__(0, [0.7, 0.7]),
+            "tables['C_t1'] row 0 (A_t=EasyPrompt, C_t=0) [0.7, 0.7] sums to 1.4, not 1: "
+            "each row is one probability distribution over C_t1's values",
+        ),
+        (lambda d: d.pop("tables"), "a damaged world-model file: the key 'tables' is missing"),
+        (lambda d: d.update(min_count=-3), "'min_count' must be a whole number >= 0, got -3"),
+        (lambda d: d["tables"]["E_t1"].pop(), "tables['E_t1'] must be 108 rows"),
+        (
+            lambda d: d["tables"]["C_t1"].__setitem__(0, d["tables"]["C_t1"][0][::-1]),
+            "'tables' and 'transitions' disagree",
+        ),
+    ],
+    ids=["alpha-negative", "row-sums-to-1.4", "tables-missing", "min_count-negative", "table-short", "hand-edited"],
+)
+def test_a_damaged_world_model_file_is_refused_naming_the_file_the_key_and_the_row(
+    saved_doc, tmp_path, damage, message: str
+) -> None:
+    doc = json.loads(json.dumps(saved_doc))
+    damage(doc)
+    path = _write(tmp_path, doc)
+    with pytest.raises(WorldModelError) as info:
+        CausalWorldModel.load(path)
+    assert str(info.value).startswith(f"{path}: ") and message in str(info.value), str(info.value)
+
+
+def test_the_same_override_situation_twice_is_refused_and_nothing_is_applied(truth, data, tmp_path) -> None:
+    """The same ``when`` twice (by action name and by index alike) was applied twice (two overrides
+    counted, the second silently winning); now the file is refused, the model untouched."""
+    model = _fit(truth, data)
+    before = {k: v.copy() for k, v in model.tables_.items()}
+    path = tmp_path / "overrides.json"
+    path.write_text(json.dumps({"C_t1": [
+        {"when": {"C_t": 1, "A_t": "Explain"}, "p": [0.9, 0.1]},
+        {"when": {"C_t": 0, "A_t": "Explain"}, "p": [0.5, 0.5]},
+        {"when": {"A_t": 4, "C_t": 1}, "p": [0.8, 0.2]},
+    ]}))  # fmt: skip
+    with pytest.raises(ValueError) as info:
+        model.apply_overrides(path)
+    assert str(info.value) == (
+        f"{path}: override C_t1[2]: the same 'when' as override C_t1[0] ({{'A_t': 4, 'C_t': 1}}); give each "
+        "situation once (which of the two should win is for the clinician to say)"
+    )
+    assert all(np.array_equal(model.tables_[k], before[k]) for k in before)
+    assert not getattr(model, "overrides_", [])
