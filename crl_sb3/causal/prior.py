@@ -122,6 +122,7 @@ class CausalPrior:
                 f"unknown {_listed(tuple(map(str, extra)))}"
             )
         self.estimated = {s: _action(a, f"suggestion for {s}", names) for s, a in self.estimated.items()}
+        self.effects = _checked_effects(self.effects)
         self.overrides = {
             _state(s, "override", labels): _action(a, f"override for {s}", names) for s, a in self.overrides.items()
         }
@@ -229,8 +230,16 @@ class CausalPrior:
         return copied
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the prior as JSON, atomically."""
-        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1, sort_keys=False) + "\n")
+        """Write the prior as JSON, atomically: standard JSON, so a non-finite number anywhere (which
+        Python would write as a bare ``NaN``/``Infinity`` that other JSON readers reject) is refused.
+
+        :raises CausalPriorError: naming the field that holds a non-finite number; nothing is written.
+        """
+        doc = self.to_json_dict()
+        where = _non_finite(doc)
+        if where is not None:
+            raise CausalPriorError(f"cannot write {path}: {where} is not a finite number (JSON has no NaN or infinity)")
+        atomic_write_text(path, json.dumps(doc, indent=1, sort_keys=False, allow_nan=False) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> CausalPrior:
@@ -271,6 +280,45 @@ class CausalPrior:
         if "suggestions" in doc and doc["suggestions"] != prior.suggestions:
             raise CausalPriorError(f"{path}: 'suggestions' disagree with 'estimated' + 'overrides' (edited by hand?)")
         return prior
+
+
+def _checked_effects(effects: Any) -> dict[str, dict[str, float | None]]:
+    """The effects behind the suggestions: per state, per action a finite number or ``None`` (no
+    estimate). A NaN or an infinity -- a hand edit, or a file Python wrote as bare ``NaN`` -- is refused
+    by name: saved, it would be JSON no other reader accepts, and it is no effect a clinician can weigh."""
+    if not isinstance(effects, dict) or not all(isinstance(v, dict) for v in effects.values()):
+        raise CausalPriorError(f"'effects' must map each state to {{action: effect or null}}, got {effects!r}")
+    out: dict[str, dict[str, float | None]] = {}
+    for state, row in effects.items():
+        out[state] = {}
+        for action, value in row.items():
+            if value is not None:
+                number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+                if not number or not np.isfinite(value):
+                    raise CausalPriorError(
+                        f"effect of {action} in {state} is {value!r}: an effect must be a finite number, "
+                        "or null where there is no estimate"
+                    )
+                value = float(value)
+            out[state][action] = value
+    return out
+
+
+def _non_finite(doc: Any, where: str = "") -> str | None:
+    """The path (``provenance.alpha``) of the first non-finite number in a JSON-able ``doc``, or None."""
+    if isinstance(doc, float) and not np.isfinite(doc):
+        return where or "the document"
+    if isinstance(doc, dict):
+        items: Any = doc.items()
+    elif isinstance(doc, list):
+        items = enumerate(doc)
+    else:
+        return None
+    for key, value in items:
+        found = _non_finite(value, f"{where}.{key}" if where else str(key))
+        if found is not None:
+            return found
+    return None
 
 
 def load_overrides(

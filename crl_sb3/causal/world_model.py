@@ -897,7 +897,7 @@ class CausalWorldModel:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the fitted model as JSON, atomically."""
         path = Path(path)
-        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1))
+        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=1, allow_nan=False))  # standard JSON only
         return path
 
     @classmethod

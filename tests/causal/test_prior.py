@@ -1,4 +1,6 @@
 import json
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -148,3 +150,42 @@ def test_unusable_overrides_files_get_one_line_errors(tmp_path, make, message):
 def test_a_missing_prior_names_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"nowhere\.json: not found \(expected a causal prior \.json file\)"):
         CausalPrior.load(tmp_path / "nowhere.json")
+
+
+# -- issue 25: non-finite numbers are refused, never written as bare NaN ---------------------------------
+
+
+def _plain_prior(**kwargs: Any) -> CausalPrior:
+    """A prior suggesting EasyPrompt everywhere, with one effect behind one state's suggestion."""
+    effects = {"NR_Neg_Yes": {"EasyPrompt": 0.0, "Comfort": 1.5}}
+    return CausalPrior(dict.fromkeys(STATE_LABELS, "EasyPrompt"), effects=effects, **kwargs)
+
+
+@pytest.mark.parametrize("value", ["NaN", "Infinity", "-Infinity"])
+def test_a_non_finite_effect_is_refused_not_written_as_bare_nan(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    """A prior file whose effects hold ``NaN`` (Python's json reads it) went through ``crl-sb3 override``
+    and came out with a bare ``NaN``, which is not JSON; now it is refused by name, and nothing is written."""
+    from crl_sb3.cli import main
+
+    path = tmp_path / "prior.json"
+    _plain_prior().save(path)
+    path.write_text(path.read_text().replace('"Comfort": 1.5', f'"Comfort": {value}'))
+    before = path.read_text()
+    overrides = tmp_path / "overrides.json"
+    overrides.write_text(json.dumps({"NR_Neg_Yes": "Comfort"}))
+    for out in ([], ["--out", str(tmp_path / "reviewed.json")]):
+        assert main(["override", "--prior", str(path), "--overrides", str(overrides), *out]) == 2
+        err = capsys.readouterr().err
+        number = {"NaN": "nan", "Infinity": "inf", "-Infinity": "-inf"}[value]
+        assert err.strip() == (
+            f"crl-sb3: error: {path}: effect of Comfort in NR_Neg_Yes is {number}: an effect must be a finite "
+            "number, or null where there is no estimate"
+        )
+    assert path.read_text() == before and not (tmp_path / "reviewed.json").exists()
+    with pytest.raises(CausalPriorError, match="effect of Comfort in NR_Neg_Yes is nan"):
+        CausalPrior(dict.fromkeys(STATE_LABELS), effects={"NR_Neg_Yes": {"Comfort": float("nan")}})
+    with pytest.raises(CausalPriorError, match=r"provenance\.alpha is not a finite number \(JSON has no NaN"):
+        _plain_prior(provenance={"alpha": float("nan")}).save(tmp_path / "new.json")
+    assert not (tmp_path / "new.json").exists()
