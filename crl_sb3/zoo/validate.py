@@ -345,18 +345,18 @@ def read_yaml_conf(conf: str) -> dict[Any, Any]:
         )
     if not isinstance(content, dict):
         raise ZooConfigError(
-            f"{name} holds a {_yaml_kind(content)}, not a mapping of env ids to hyperparameters "
+            f"{name} holds {_yaml_kind(content)}, not a mapping of env ids to hyperparameters "
             "(ReminiscenceTherapy-v0: {policy: MlpPolicy, n_timesteps: 20000, ...})"
         )
     return content
 
 
 def _yaml_kind(value: Any) -> str:
-    if isinstance(value, list):
-        return "list"
-    if isinstance(value, str):
-        return "string"
-    return type(value).__name__
+    """``a list``, ``a string``, ``an int``, ...: what a YAML value is."""
+    name = {list: "list", str: "string", bool: "boolean", int: "integer", float: "number"}.get(
+        type(value), type(value).__name__
+    )
+    return f"an {name}" if name[0] in "aeiou" else f"a {name}"
 
 
 def read_module_conf(conf: str) -> dict[Any, Any]:
@@ -427,7 +427,7 @@ def select_entry(content: Mapping[Any, Any], env_id: str, conf: str) -> tuple[st
     entry = content[name]
     if not isinstance(entry, dict):
         raise ZooConfigError(
-            f"--conf-file {echo(conf)}: entry {echo(name)} is a {_yaml_kind(entry)} ({echo(entry)}), not a mapping of "
+            f"--conf-file {echo(conf)}: entry {echo(name)} is {_yaml_kind(entry)} ({echo(entry)}), not a mapping of "
             "hyperparameters"
         )
     for key in entry:
@@ -860,15 +860,15 @@ def saved_policy_module(option: str, path: str) -> str | None:
     try:
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
-            if "data" not in names or "policy.pth" not in names:
-                raise ZooConfigError(
-                    f"{option} {echo(path)} is a zip but not a saved SB3 model (it has no 'data' and 'policy.pth')"
-                )
-            data = json.loads(archive.read("data"))
+            data = json.loads(archive.read("data")) if "data" in names and "policy.pth" in names else None
     except zipfile.BadZipFile:
         raise ZooConfigError(f"{option} {echo(path)} is not a zip file (corrupt or truncated?)") from None
     except (OSError, ValueError, RuntimeError, EOFError) as error:  # unreadable, bad JSON, bad compression
         raise ZooConfigError(f"{option} {echo(path)} cannot be read as a saved model ({one_line(error)})") from None
+    if data is None:
+        raise ZooConfigError(
+            f"{option} {echo(path)} is a zip but not a saved SB3 model (it has no 'data' and 'policy.pth')"
+        )
     policy = data.get("policy_class") if isinstance(data, dict) else None
     module = policy.get("__module__") if isinstance(policy, dict) else None
     return module if isinstance(module, str) else None

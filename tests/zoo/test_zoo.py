@@ -19,9 +19,10 @@ from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import GIVE_CHOICE
 from crl_sb3.harness import oracle_prior
 from crl_sb3.zoo import ZOO_ALGOS, ZooConfigError
-from crl_sb3.zoo.algos import ZooCRLDQN, check_crl_hyperparameters, zoo_rule
+from crl_sb3.zoo.algos import ZooCRLDQN, zoo_rule
 from crl_sb3.zoo.conf import HYPERPARAMS, yaml_entry
 from crl_sb3.zoo.entry import main, prepare_train
+from crl_sb3.zoo.validate import validate_train
 from tests.zoo.recorder import STEP_LOG
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -141,14 +142,17 @@ def test_a_wrong_algorithm_name_lists_the_names(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("param", "message"),
     [
-        ("prior:'orcale'", "unknown prior: 'orcale'. Give 'oracle', 'discover', the path of a prior.json"),
-        ("prior:'missing/prior.json'", "file not found: 'missing/prior.json'"),
+        ("prior:'orcale'", "unknown prior: 'orcale'. Did you mean 'oracle'? Give one of oracle, discover, the path"),
+        ("prior:'missing/prior.json'", "no such file: 'missing/prior.json'"),
         (
             "method:'crl'",
-            "unknown method 'crl'; known methods are ['rl', 'dag', 'crl_static', 'crl_dynamic', 'model', 'crl_model', "
-            "'dyna']",
+            "unknown method 'crl'. Did you mean 'rl'? Known methods: rl, dag, crl_static, crl_dynamic, model, "
+            "crl_model, dyna",
         ),
-        ("rule:'off'", "'rule' must be 'default', 'auto', null (no rule) or {k_neg: 2, k_conf: 2}"),
+        (
+            "rule:'off'",
+            "'rule' (-params) must be 'default', 'auto', null (no rule) or {k_neg: 2, k_conf: 2}, got 'off'",
+        ),
     ],
 )
 def test_a_bad_crl_hyperparameter_is_named(tmp_path, capsys, param, message):
@@ -249,8 +253,15 @@ def test_each_packaged_file_has_the_env(algo):
     entry = yaml_entry(HYPERPARAMS / f"{algo}.yml", ENV)
     assert entry is not None
     assert entry["n_timesteps"] > 0 and entry["policy"]
+    assert validate_train(["--algo", algo, "--env", ENV]) == [
+        "--algo",
+        algo,
+        "--env",
+        ENV,
+        "--conf-file",
+        str(HYPERPARAMS / f"{algo}.yml"),
+    ]
     if algo in ZOO_ALGOS:
-        check_crl_hyperparameters(entry)
         assert entry["method"] == "crl_dynamic" and entry["prior"] == "oracle"
 
 
