@@ -21,8 +21,8 @@ import pandas as pd
 from crl_sb3._io import atomic_write, read_text_file
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rollout import rollout
-from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
+from crl_sb3.envs.spaces import ACTION_NAMES, GIVE_CHOICE, N_ROBOT_ACTIONS, STATE_C, STATE_E, STATE_RP, encode_array
 
 STATE_COLUMNS_T = ("RP_t", "E_t", "C_t")
 STATE_COLUMNS_T1 = ("RP_t1", "E_t1", "C_t1")
@@ -51,6 +51,11 @@ REWARD_LIMIT = 1e6
 #: Columns that count (episodes, steps within one) or hold a bitmask (the factored datasets'
 #: ``allowed`` actions): whole numbers >= 0.
 COUNT_COLUMNS = ("episode", "step", "allowed")
+
+
+#: The fewest rows where the GiveChoice rule must fire that [`check_forced`][] reads a contradiction
+#: from: on fewer, a policy free to choose GiveChoice may have chosen it there by itself.
+MIN_RULE_ROWS = 5
 
 
 class DatasetError(ValueError):
@@ -184,6 +189,74 @@ def _check_numbers(col: str, x: np.ndarray) -> None:
                 f"column {col!r} has {len(rows)} {what} value(s) in {len(x)} rows "
                 f"(first at row {int(rows[0])}: {float(x[rows[0]])!r})"
             )
+
+
+def rule_must_fire(df: pd.DataFrame, rule: GiveChoiceRule = DEFAULT_RULE) -> np.ndarray:
+    """Where ``rule`` must fire, per row of a transition record: its streaks replayed along each episode
+    as the collector counts them (from 0 at an episode's start; a turn counts on the state shown after
+    a robot action; GiveChoice resets them). A row whose predecessor in its episode is missing (a gap
+    in ``step``) starts the count afresh, so a row is marked only where the record itself shows the
+    streak.
+
+    :param df: a validated record (``episode``, ``step``, ``A_t`` and the t+1 state).
+    :param rule: the rule to replay (the default: two Neg or two confused turns in a row).
+    :return: a boolean array, one entry per row of ``df`` in its order.
+    """
+    order = np.lexsort((df["step"].to_numpy(), df["episode"].to_numpy()))
+    episode, step = df["episode"].to_numpy()[order], df["step"].to_numpy()[order]
+    action, reached = df["A_t"].to_numpy()[order], state_index(df, "t1")[order]
+    fires = np.zeros(len(df), dtype=bool)
+    neg = conf = 0
+    for i in range(len(order)):
+        if i == 0 or episode[i] != episode[i - 1] or step[i] != step[i - 1] + 1:
+            neg = conf = 0
+        fires[i] = rule.fires(neg, conf)
+        neg, conf = next_streaks(neg, conf, int(action[i]), int(reached[i]))
+    out = np.zeros(len(df), dtype=bool)
+    out[order] = fires
+    return out
+
+
+def check_forced(df: pd.DataFrame) -> None:
+    """Refuse an RT record whose ``forced`` column contradicts the GiveChoice rule.
+
+    ``forced`` tells discovery and the effects which rows to leave out: the rule's steps, whose action
+    was not randomised. Two contradictions are refused, each naming its first row:
+
+    * a row marked forced whose action is not GiveChoice (the rule only ever forces GiveChoice);
+    * data logged with the rule on but without its marks: at every one of the (at least
+      [`MIN_RULE_ROWS`][]) rows where the default rule must fire -- after two Neg or two confused turns
+      in a row, replayed along each episode ([`rule_must_fire`][]) -- the action is GiveChoice, and
+      none of them is marked forced. (Data logged with the rule off has random actions there; data
+      logged with another rule, ``k = 3`` say, marks its own steps: neither is refused.)
+
+    :param df: a validated record ([`validate_dataset`][]).
+    :raises DatasetError: naming the contradiction, its first row (episode, step) and the fix.
+    """
+    forced = df["forced"].to_numpy(dtype=bool)
+    action = df["A_t"].to_numpy()
+
+    def at(rows: np.ndarray) -> str:
+        r = int(rows[0])
+        return f"row {r} (episode {int(df['episode'].iloc[r])}, step {int(df['step'].iloc[r])})"
+
+    wrong = np.flatnonzero(forced & (action != GIVE_CHOICE))
+    if len(wrong):
+        raise DatasetError(
+            f"{len(wrong)} row(s) are marked forced but their action is not GiveChoice (first: {at(wrong)}, "
+            f"{ACTION_NAMES[int(action[wrong[0]])]}): 'forced' marks the steps where the GiveChoice rule chose "
+            "the action, and it only ever chooses GiveChoice"
+        )
+    must = rule_must_fire(df)
+    rows = np.flatnonzero(must)
+    if len(rows) >= MIN_RULE_ROWS and (action[rows] == GIVE_CHOICE).all() and not forced[rows].any():
+        raise DatasetError(
+            f"the 'forced' column contradicts the GiveChoice rule: at all {len(rows)} rows where the rule must "
+            f"fire (two Neg or two confused turns in a row; first: {at(rows)}) the action is GiveChoice, yet "
+            "none is marked forced. The data was logged with the rule on without its marks, so the rule's steps "
+            "would be read as randomised actions: set forced = True on the rule's steps (the rows where it "
+            "fires; collect_transitions marks them) and run again"
+        )
 
 
 def state_index(df: pd.DataFrame, suffix: str = "t") -> np.ndarray:

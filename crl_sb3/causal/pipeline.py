@@ -20,7 +20,15 @@ from tqdm import tqdm
 from crl_sb3._io import clean_leftovers, move_into_place, staging_folder
 from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3._workers import joblib_workers_die_with_parent
-from crl_sb3.causal.dataset import collect_transitions, dataset_hash, load_dataset, save_dataset, validate_dataset
+from crl_sb3.causal.dataset import (
+    DatasetError,
+    check_forced,
+    collect_transitions,
+    dataset_hash,
+    load_dataset,
+    save_dataset,
+    validate_dataset,
+)
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
 from crl_sb3.causal.effects import MIN_COUNT, CateResult, estimate_cate, estimate_factored_cate
 from crl_sb3.causal.factored import (
@@ -205,7 +213,9 @@ def run_discovery(
     :param persona: the env persona that generates the data (ignored with ``data``).
     :param steps: transitions to collect.
     :param seed: seeds collection, LiNGAM, cross-fitting and refuters.
-    :param data: an existing dataset (``.parquet`` / ``.csv``) to use instead of collecting.
+    :param data: an existing dataset (``.parquet`` / ``.csv``) to use instead of collecting; one whose
+        ``forced`` column contradicts the GiveChoice rule is refused
+        ([`check_forced`][crl_sb3.causal.dataset.check_forced]).
     :param alpha: PC's significance level.
     :param min_count: smallest cell of the CATE table that gets an estimate.
     :param refute_simulations: simulations per refuter and action.
@@ -252,11 +262,14 @@ def run_discovery(
 
     try:
         t = stage("collect")
-        df = (
-            validate_dataset(load_dataset(data))
-            if data is not None
-            else collect_transitions(steps, seed, persona=persona)
-        )
+        if data is not None:
+            df = validate_dataset(load_dataset(data))
+            try:
+                check_forced(df)  # a 'forced' column that contradicts the rule: refused before any work
+            except DatasetError as exc:
+                raise DatasetError(f"{data}: {exc}") from None
+        else:
+            df = collect_transitions(steps, seed, persona=persona)
         done("collect", t)
         t = stage("pc")
         graphs = {"pc": discover_pc(df, alpha=alpha)}

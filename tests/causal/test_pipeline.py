@@ -104,3 +104,37 @@ def test_cli_discover_and_override(tmp_path, capsys):
     (tmp_path / "bad.json").write_text('{"RR_Neu_No": "Sing"}')
     assert main(["override", "--prior", str(out / "prior.json"), "--overrides", str(tmp_path / "bad.json")]) == 2
     assert "'Sing' is not a robot action" in capsys.readouterr().err
+
+
+# -- issue 25: a 'forced' column that contradicts the GiveChoice rule -------------------------------------
+
+
+def test_data_whose_forced_column_contradicts_the_rule_is_refused(tmp_path, capsys):
+    """Logged with the rule on, saved with every ``forced`` False: the same prior came out as from the
+    correct data, the contradiction unflagged. Now ``discover --data`` refuses it before any work, naming
+    the first row; the correct data, and data logged with the rule off, pass the check."""
+    df = collect_transitions(3000, seed=4)
+    unmarked = df.assign(forced=False)
+    save_dataset(unmarked, tmp_path / "unmarked.csv")
+    out = tmp_path / "review"
+    assert main(["discover", "--data", str(tmp_path / "unmarked.csv"), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    first = int(df.index[df["forced"]][0])
+    n = int(df["forced"].sum())
+    assert err.startswith(
+        f"crl-sb3: error: {tmp_path / 'unmarked.csv'}: the 'forced' column contradicts the GiveChoice rule: at all "
+        f"{n} rows where the rule must fire (two Neg or two confused turns in a row; first: row {first} (episode "
+        f"{int(df['episode'][first])}, step {int(df['step'][first])})) the action is GiveChoice, yet none is marked "
+        "forced."
+    ), err
+    assert "set forced = True on the rule's steps" in err
+    assert not out.exists() or not [p for p in out.iterdir() if not p.name.startswith(".")]
+    from crl_sb3.causal.dataset import check_forced, rule_must_fire
+
+    assert (rule_must_fire(df) == df["forced"].to_numpy()).all()  # the replay is the collector's rule
+    check_forced(df)
+    check_forced(collect_transitions(3000, seed=4, rule=None))  # the rule off: random actions where it would fire
+    wrong = df.copy()
+    wrong.loc[0, "forced"] = True  # the first step is never forced, and its action is a robot action
+    with pytest.raises(DatasetError, match=r"marked forced but their action is not GiveChoice \(first: row 0 "):
+        check_forced(wrong)
