@@ -329,7 +329,9 @@ class OpenAIChatBackend:
 
     # -- internals ------------------------------------------------------------------------------------
     def _redact(self, text: str) -> str:
-        return redact(text, [self._secret] if self._secret else [])
+        """Server text for an error message: redacted, and without control codes (the message is
+        printed on the terminal and written to the transcript)."""
+        return clean_reply(text, [self._secret] if self._secret else [])
 
     def _send(self, wire: list[ChatCompletionMessageParam], *, json_mode: bool) -> str | _Failure:
         """One logical request: up to ``max_retries + 1`` attempts; the reply text or the last failure."""

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import socket
 import time
 import traceback
 from collections.abc import Callable
+from typing import Any
 
 import pytest
 
@@ -441,3 +443,24 @@ def test_a_key_json_escaped_in_a_quoted_body_is_redacted(chat_server: ChatServer
         make(chat_server).complete(MESSAGES)
     message = str(info.value)
     assert "[REDACTED]" in message and "\\u0053\\u0045\\u0043" not in message.upper(), message
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        {"error": {"message": "overloaded \u001b[2J\u001b]0;pwned\u0007 try later", "type": "server_error"}},
+        "overloaded \x1b[2J\x1b]0;pwned\x07 try later",
+    ],
+    ids=["json-escaped-message", "raw-text-body"],
+)
+def test_control_codes_in_a_servers_error_body_never_reach_the_message(
+    chat_server: ChatServer, key: str, body: dict[str, Any] | str
+) -> None:
+    """The error message quotes the server's body and is printed on the terminal (``crl-sb3: error:``)
+    and written to the transcript: escape sequences and BEL in it, raw or JSON-escaped, are removed."""
+    chat_server.script(status(400, body))
+    with pytest.raises(BackendError) as info:
+        make(chat_server, max_retries=0).complete(MESSAGES)
+    message = str(info.value)
+    assert message.endswith(": overloaded try later"), message
+    assert not re.search(r"[\x00-\x1f\x7f-\x9f]|\[2J|pwned", message), repr(message)
