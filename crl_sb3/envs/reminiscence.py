@@ -79,9 +79,11 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     emotion or of confusion) forces it. The env publishes the rule as an action mask in
     sb3-contrib's convention ([`action_masks`][crl_sb3.envs.reminiscence.ReminiscenceTherapyEnv.action_masks]:
     the six robot actions while the rule is quiet, GiveChoice alone when it fires), for
-    ``MaskablePPO`` or any masked agent. The mask is the agent's guide, not enforced: the env
-    executes any valid action it is given (the CRL router applies the rule itself) and
-    reports the streaks in ``info``.
+    ``MaskablePPO`` or any masked agent. This class executes any valid action it is given
+    (the CRL router applies the rule itself) and reports the streaks in ``info``;
+    ``gym.make("ReminiscenceTherapy-v0")`` puts it behind a
+    [`Shield`][crl_sb3.envs.shield.Shield] that enforces the rule for every policy
+    (``shield=False``: this class bare).
 
     ## Observation Space
     ``Discrete(18)`` with index ``6*RP + 2*(E+1) + C`` (RP: 0 NR, 1 IR, 2 RR; E: -1 Neg,
@@ -137,6 +139,8 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
     * v0: initial version.
     * v0 (same id, same dynamics and rewards): ``action_masks()`` and ``info["action_mask"]``
       added, with the ``rule`` argument.
+    * v0 (same id, same dynamics and rewards): ``gym.make`` shields the env by its rule
+      (``shield=False``: the bare env).
     """
 
     metadata = {"render_modes": ["ansi", "human", "rgb_array"], "render_fps": 4}  # noqa: RUF012  (Gymnasium's convention)

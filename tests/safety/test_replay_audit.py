@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from stable_baselines3 import DQN
 
-from crl_sb3 import CRLDQN, QLearning, StoreExecutedActions
+from crl_sb3 import CRLDQN, Action, QLearning, SafetyRule, StoreExecutedActions
 from crl_sb3.dqn.crl_qrdqn import CRLQRDQN
 from crl_sb3.dyna import DynaQ
 from crl_sb3.envs.shield import shield_of
-from tests.safety.helpers import NoTwoDifficultPrompts, recorded_make, recorder_of
+from tests.safety.helpers import recorded_make, recorder_of
 
 STEPS = 1000
 NET = {"net_arch": [16]}
@@ -63,12 +63,21 @@ def test_every_crl_learner_stores_what_ran_and_the_shield_stays_idle(name, prior
     assert shield_of(env).n_shielded == 0  # the learner chose the forced action itself
 
 
+class NoModeratePrompt(SafetyRule):
+    """A rule the learner is not told of; it masks the prior's favourite action, ModeratePrompt."""
+
+    def action_mask(self, obs, info):
+        mask = np.ones(7, dtype=bool)
+        mask[Action.ModeratePrompt] = False
+        return mask
+
+
 @pytest.mark.parametrize("name", ["qlearning", "crl_dqn"])
 def test_a_shield_rule_the_learner_does_not_know_still_leaves_the_buffer_true(name, prior):
-    env = recorded_make(shield=[NoTwoDifficultPrompts()])
+    env = recorded_make(shield=[NoModeratePrompt()])
     model = _learner(name, env, prior)
     model.learn(STEPS)
-    assert shield_of(env).shielded_by["NoTwoDifficultPrompts"] > 0
+    assert shield_of(env).shielded_by["NoModeratePrompt"] > 0
     assert stored_actions(model) == recorder_of(env).actions
 
 

@@ -117,7 +117,7 @@ def test_rule_none_enforces_no_give_choice():
 
 
 def test_on_another_env_the_shield_applies_the_envs_own_mask():
-    env = Shield(gym.make("Taxi-v3"))
+    env = Shield(gym.make("Taxi-v4"))
     assert env.rules == [EnvMaskRule()]
     obs, info = env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -134,7 +134,7 @@ def test_on_another_env_the_shield_applies_the_envs_own_mask():
 
 def test_bad_shields_are_refused_by_name():
     with pytest.raises(ValueError, match="GiveChoiceRule is defined on ReminiscenceTherapy-v0"):
-        Shield(gym.make("Taxi-v3"), GiveChoiceRule())
+        Shield(gym.make("Taxi-v4"), GiveChoiceRule())
     with pytest.raises(TypeError, match="Discrete action space"):
         Shield(gym.make("Pendulum-v1"))
     with pytest.raises(TypeError, match="rule must be"):
