@@ -96,6 +96,12 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
     :param own: the policy-module prefix of the kind ``cls`` loads (one of ``_SAVED_KINDS``).
     :raises ValueError: when the file holds another known kind of model.
     """
+    if isinstance(path, (str, os.PathLike)):
+        target = os.fspath(path)
+        if not os.path.exists(target) and not os.path.exists(target + ".zip"):
+            # SB3 would name ``<path>.zip.zip`` (it tries the suffix on a name that has one)
+            also = "" if target.endswith(".zip") else f" (nor {target}.zip)"
+            raise FileNotFoundError(f"no saved model at {target}{also}")
     data = read_saved_model_data(path)
     policy = data.get("policy_class") if data is not None else None
     module = policy.get("__module__") if isinstance(policy, dict) else None
@@ -109,6 +115,34 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
             raise ValueError(
                 f"{name} holds {holds}{routed}, which {cls.__name__}.load cannot read: load it with {loader}"
             )
+    algorithm = _other_algorithm(data, module)
+    if algorithm is not None:
+        raise ValueError(
+            f"{name} holds {algorithm} model, which {cls.__name__}.load cannot read (it loads a Q-network or "
+            f"Q-table model): load it with stable_baselines3's (or sb3_contrib's) own class"
+        )
+
+
+#: an SB3 algorithm's saved attributes that tell it apart (SB3 does not save the class name)
+_ALGORITHM_KEYS: tuple[tuple[str, str], ...] = (
+    ("clip_range", "a PPO"),
+    ("use_rms_prop", "an A2C"),
+    ("normalize_advantage", "an A2C"),
+    ("policy_delay", "a TD3"),
+    ("target_entropy", "a SAC"),
+)
+
+
+def _other_algorithm(data: dict[str, Any] | None, module: str) -> str | None:
+    """What another SB3 algorithm's file holds ("a PPO"), where its attributes tell, else ``None``."""
+    if data is None or not module.startswith(("stable_baselines3", "sb3_contrib")):
+        return None
+    for key, name in _ALGORITHM_KEYS:
+        if key in data:
+            return name
+    if module.startswith("stable_baselines3.common.policies"):
+        return "an actor-critic (on-policy)"
+    return None
 
 
 class UnsupportedSpaceError(ValueError, AssertionError):

@@ -74,8 +74,11 @@ def test_save_load_keeps_predictions_prior_rule_and_schedule(tmp_path, prior, ba
     np.testing.assert_array_equal(loaded.crl_prior, prior)
     assert loaded.crl_rule == model.crl_rule and loaded.crl_schedule == model.crl_schedule
     assert loaded.crl_method == "crl_dynamic"
-    if backend == "dqn":  # the weights load into a plain DQN
-        plain = DQN.load(path)
+    if backend == "dqn":  # plain DQN.load would drop the rule: it refuses; the weights go in explicitly
+        with pytest.raises(ValueError, match=r"Load it with crl_sb3\.CRLDQN\.load"):
+            DQN.load(path)
+        plain = DQN("MlpPolicy", model.env, policy_kwargs=model.policy_kwargs)
+        plain.set_parameters(str(path))
         for a, b in zip(plain.policy.state_dict().values(), model.policy.state_dict().values()):
             assert th.equal(a, b)
     else:
