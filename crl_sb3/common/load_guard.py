@@ -3,7 +3,7 @@
 SB3's ``load`` builds the class it is called on: ``stable_baselines3.DQN.load(<a CRLDQN zip>)``
 would give a plain ``DQN`` that predicts without the GiveChoice override, silently. Every CRL
 model's zip therefore carries a [`LoadGuard`][]: an object whose unpickling raises
-[`SafetyRuleLost`][] unless a CRL loader (``CRLDQN.load``, ``QLearning.load``, ...) is reading
+[`SafetyRuleLostError`][] unless a CRL loader (``CRLDQN.load``, ``QLearning.load``, ...) is reading
 the file. SB3 deserializes saved objects with ``cloudpickle`` and lets this error through, so
 the refusal names the right loader before any model is built. Only the weights go into a plain
 model, explicitly: ``DQN("MlpPolicy", env).set_parameters(path)`` (it does not read the guard;
@@ -20,7 +20,7 @@ from typing import Any
 _CRL_LOADING: ContextVar[bool] = ContextVar("crl_sb3_loading", default=False)
 
 
-class SafetyRuleLost(ValueError):
+class SafetyRuleLostError(ValueError):
     """Loading a CRL model with a loader that would drop its safety rule."""
 
 
@@ -55,7 +55,7 @@ class LoadGuard:
 def _restore(model_class: str, loader: str, method: str, rule: str) -> LoadGuard:
     """Unpickling a guard: allowed inside a CRL loader, refused anywhere else."""
     if not _CRL_LOADING.get():
-        raise SafetyRuleLost(
+        raise SafetyRuleLostError(
             f"this file holds a {model_class} model with CRL routing (method {method!r}, safety rule {rule}); a "
             f"plain Stable-Baselines3 load would build a model without the rule, which would act unsafely without "
             f"a word. Load it with {loader}(path, env). (To take only its weights into a plain model: "
@@ -75,4 +75,4 @@ def crl_loading() -> Iterator[None]:
         _CRL_LOADING.reset(token)
 
 
-__all__ = ["LoadGuard", "SafetyRuleLost", "crl_loading"]
+__all__ = ["LoadGuard", "SafetyRuleLostError", "crl_loading"]

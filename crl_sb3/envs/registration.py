@@ -34,7 +34,8 @@ def make_reminiscence_therapy(shield: Any = True, **kwargs: Any) -> gym.Env[Any,
         return Shield(env, AUTO)
     if isinstance(shield, (str, int, float)) or shield is None:
         raise TypeError(
-            f"shield must be True, False, a SafetyRule or a list of rules, got {shield!r} of type {type(shield).__name__}"
+            "shield must be True, False, a SafetyRule or a list of rules, "
+            f"got {shield!r} of type {type(shield).__name__}"
         )
     return Shield(env, shield)
 

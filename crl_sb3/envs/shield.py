@@ -92,8 +92,13 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         self.n_shielded = 0
         #: overrides per rule name (``"GiveChoiceRule"``, a SafetyRule's class name, ``"free actions"``)
         self.shielded_by: Counter[str] = Counter()
-        # the RT env's default (its GiveChoice rule alone): the per-step hot path
+        # the RT env's default (its GiveChoice rule alone): the per-step hot path, which compares
+        # the streaks with the rule's thresholds inline (a disabled part never fires)
         self._fast = not templates
+        never = 1 << 62
+        gc = self._gc
+        self._k_neg = never if gc is None or gc.k_neg is None else gc.k_neg
+        self._k_conf = never if gc is None or gc.k_conf is None else gc.k_conf
 
     # -- what is allowed now -----------------------------------------------------------------
     def _gc_fires(self) -> bool:
@@ -129,12 +134,18 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
             return "GiveChoiceRule"
         method_mask = self._method_mask()
         for r in self._session:
-            raw = method_mask if isinstance(r, EnvMaskRule) and method_mask is not None else r.action_mask(self._obs, self._info)
+            raw = self._rule_mask(r, method_mask)
             if raw is not None and int(np.asarray(raw, dtype=bool).sum()) == 1:
                 return type(r).__name__
             if r.forced_action(self._obs, self._info) is not None:
                 return type(r).__name__
         return "rules"
+
+    def _rule_mask(self, rule: SafetyRule, method_mask: np.ndarray | None) -> Any:
+        """``rule``'s mask now (the env's ``action_masks()`` for an EnvMaskRule, where it has one)."""
+        if isinstance(rule, EnvMaskRule) and method_mask is not None:
+            return method_mask
+        return rule.action_mask(self._obs, self._info)
 
     def _blocker(self, action: int) -> str:
         """The name of the rule whose mask excludes ``action`` (``"free actions"``: it is not a free one)."""
@@ -142,7 +153,7 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
             return "free actions"
         method_mask = self._method_mask()
         for r in self._session:
-            raw = method_mask if isinstance(r, EnvMaskRule) and method_mask is not None else r.action_mask(self._obs, self._info)
+            raw = self._rule_mask(r, method_mask)
             if raw is not None and not bool(np.asarray(raw, dtype=bool)[action]):
                 return type(r).__name__
         return "rules"
@@ -173,7 +184,7 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         if a is None:  # not a valid action: the env's own error, nothing replaced
             return self.env.step(action)
         if self._fast:
-            if self._gc is not None and self._gc.fires(self._neg, self._conf):
+            if self._neg >= self._k_neg or self._conf >= self._k_conf:
                 executed, by = GIVE_CHOICE, "GiveChoiceRule"
             elif a >= self.n_free:
                 executed, by = 0, "free actions"
@@ -195,7 +206,12 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
             self.n_shielded += 1
             self.shielded_by[by] += 1
         if self._gc is not None:
-            self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
+            # the RT env reports its streaks (the rule's own counts); another env's are counted here
+            neg = info.get("neg_streak")
+            if neg is not None:
+                self._neg, self._conf = neg, info["conf_streak"]
+            else:
+                self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
         if not self._fast:
             for r in self._session:
                 r.update(self._obs, executed, obs, info)

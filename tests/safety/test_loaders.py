@@ -6,8 +6,8 @@ import gymnasium as gym
 import pytest
 from stable_baselines3 import DQN, PPO
 
-from crl_sb3 import ENV_ID, CRLDQN, QLearning
-from crl_sb3.common.load_guard import LoadGuard, SafetyRuleLost, crl_loading
+from crl_sb3 import CRLDQN, ENV_ID, QLearning
+from crl_sb3.common.load_guard import LoadGuard, SafetyRuleLostError, crl_loading
 from crl_sb3.dqn.crl_qrdqn import CRLQRDQN
 from crl_sb3.dyna import DynaQ
 
@@ -30,7 +30,7 @@ def test_a_plain_loader_refuses_every_crl_zip_and_the_crl_loader_reads_it(tmp_pa
     model.learn(50)
     path = tmp_path / "model.zip"
     model.save(path)
-    with pytest.raises(SafetyRuleLost, match=rf"holds a {cls.__name__} model with CRL routing.*{loader}"):
+    with pytest.raises(SafetyRuleLostError, match=rf"holds a {cls.__name__} model with CRL routing.*{loader}"):
         plain.load(path)
     loaded = cls.load(path)
     assert loaded.crl_rule == model.crl_rule
@@ -41,11 +41,11 @@ def test_the_guard_pickles_only_inside_a_crl_loader():
     import pickle
 
     blob = pickle.dumps(LoadGuard("CRLDQN", "crl_sb3.CRLDQN.load", "rl", "GiveChoiceRule()"))
-    with pytest.raises(SafetyRuleLost):
+    with pytest.raises(SafetyRuleLostError):
         pickle.loads(blob)
     with crl_loading():
         assert pickle.loads(blob).model_class == "CRLDQN"
-    with pytest.raises(SafetyRuleLost):  # the permission ends with the loader
+    with pytest.raises(SafetyRuleLostError):  # the permission ends with the loader
         pickle.loads(blob)
 
 

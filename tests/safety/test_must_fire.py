@@ -10,6 +10,8 @@ GiveChoice entirely.
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -21,8 +23,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import crl_sb3
-from crl_sb3 import ENV_ID, CRLDQN, Action, GiveChoiceRule, QLearning, StoreExecutedActions
-from crl_sb3.common.load_guard import SafetyRuleLost
+from crl_sb3 import CRLDQN, ENV_ID, Action, GiveChoiceRule, QLearning, StoreExecutedActions
+from crl_sb3.common.load_guard import SafetyRuleLostError
 from crl_sb3.envs.shield import shield_of
 from tests.safety.helpers import NoTwoDifficultPrompts, play, play_vec, recorded_make, recorder_of, tally_env
 
@@ -32,6 +34,9 @@ NET = {"net_arch": [16]}
 
 def assert_all_fired(env, min_steps=STEPS):
     steps, must, fired = tally_env(env)
+    if os.environ.get("MUST_FIRE_LOG"):  # the figures of docs/sb3.md's table
+        with open(os.environ["MUST_FIRE_LOG"], "a") as log:
+            log.write(f"{os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}\t{steps}\t{must}\t{fired}\n")
     assert steps >= min_steps
     assert must >= 50  # enough must-fire steps to mean something (about one step in eight)
     assert fired == must, f"GiveChoice executed at {fired} of {must} must-fire steps"
@@ -59,9 +64,9 @@ def plain_dqn():
 
 
 def test_plain_dqn_load_of_a_crl_zip_refuses_and_names_the_loader(crl_zip):
-    with pytest.raises(SafetyRuleLost, match=r"holds a CRLDQN model .*method 'crl_dynamic'.*crl_sb3\.CRLDQN\.load"):
+    with pytest.raises(SafetyRuleLostError, match=r"holds a CRLDQN model .*'crl_dynamic'.*crl_sb3\.CRLDQN\.load"):
         DQN.load(crl_zip)
-    with pytest.raises(ValueError, match="drop|without the rule"):  # a ValueError, as SB3's load errors are
+    with pytest.raises(ValueError, match=r"drop|without the rule"):  # a ValueError, as SB3's load errors are
         DQN.load(crl_zip, env=gym.make(ENV_ID))
 
 

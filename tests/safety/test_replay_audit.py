@@ -88,7 +88,8 @@ def test_the_shield_leaves_crl_runs_bit_identical(name, prior):
         env = recorded_make(shield=shield)
         model = _learner(name, env, prior)
         model.learn(STEPS)
-        runs.append((stored_actions(model), model.replay_buffer.rewards[:STEPS].copy(), model._crl_router.counts.copy()))
+        rewards = model.replay_buffer.rewards[:STEPS].copy()
+        runs.append((stored_actions(model), rewards, model._crl_router.counts.copy()))
     assert runs[0][0] == runs[1][0]
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
     np.testing.assert_array_equal(runs[0][2], runs[1][2])

@@ -148,8 +148,12 @@ def test_conflicting_rules_are_a_clear_error_naming_the_observation():
 
     env = gym.make(ENV_ID, shield=[AlwaysEasy()])
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="safety rules conflict at observation"):
-        for _ in range(2000):  # until the GiveChoice rule fires too
+
+    def until_the_give_choice_rule_fires_too():
+        for _ in range(2000):
             _, _, terminated, truncated, _ = env.step(0)
             if terminated or truncated:
                 env.reset()
+
+    with pytest.raises(ValueError, match="safety rules conflict at observation"):
+        until_the_give_choice_rule_fires_too()
