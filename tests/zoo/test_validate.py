@@ -15,7 +15,7 @@ pytest.importorskip("rl_zoo3", reason="the RL Zoo is in the zoo extra")
 
 import crl_sb3
 from crl_sb3.zoo.entry import INTERRUPTED, main, what_was_kept
-from crl_sb3.zoo.validate import MAX_BATCH_SIZE, MAX_BUFFER_SIZE, MAX_TIMESTEPS, validate_train
+from crl_sb3.zoo.validate import MAX_BATCH_SIZE, MAX_BUFFER_SIZE, MAX_TIMESTEPS
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = "ReminiscenceTherapy-v0"
@@ -44,6 +44,8 @@ CARTPOLE = """CartPole-v1:
   prior: oracle
 """
 HUGE = "a" * 5_000_000
+#: stops a run after two episodes (without the checks, a run of 10**12 steps would start and not end)
+STOP = "callback: [{stable_baselines3.common.callbacks.StopTrainingOnMaxEpisodes: {max_episodes: 2}}]"
 
 
 def edited(old: str, new: str) -> str:
@@ -140,7 +142,7 @@ BAD_ENTRIES = [
     ),
     (
         "n_timesteps_10_to_12",
-        edited("n_timesteps: 200", "n_timesteps: 1000000000000"),
+        edited("n_timesteps: 200", "n_timesteps: 1000000000000") + f"  {STOP}\n",
         [],
         f"hyperparameter 'n_timesteps' {WHERE} must be a whole number from 1 to {MAX_TIMESTEPS:,}, got 1000000000000",
     ),
@@ -173,7 +175,7 @@ BAD_ENTRIES = [
     ),
     (
         "n_10_to_12",
-        BASE,
+        added(STOP),
         ["-n", str(10**12)],
         f"-n 1,000,000,000,000: at most {MAX_TIMESTEPS:,} timesteps (see docs/zoo.md)",
     ),
@@ -415,12 +417,6 @@ def test_enjoy_of_a_corrupt_or_foreign_model(workdir, capsys, qlearning_zip):
     status, err = run_main(capsys, "enjoy", "--algo", "crl_qrdqn", "--env", ENV, "-f", "logs", "--no-render")
     assert_one_line_error(status, err, "-f 'logs' has no --algo crl_qrdqn runs: no folder 'logs/crl_qrdqn' (it holds "
                           "runs of: crl_dqn)")  # fmt: skip
-
-
-def test_the_packaged_entries_pass():
-    for algo in ("crl_dqn", "crl_qrdqn", "qlearning", "dqn", "qrdqn"):
-        assert validate_train(["--algo", algo, "--env", ENV])[-2] == "--conf-file"
-    assert validate_train(["--algo", "crl_dqn", "--env", "CartPole-v1"])[-2] == "--conf-file"
 
 
 # -- in a process of its own ------------------------------------------------------------------

@@ -206,6 +206,7 @@ def test_the_packaged_file_is_the_default_conf_file():
     packaged = str(HYPERPARAMS / "crl_dqn.yml")
     args = ["--algo", "crl_dqn", "--env", ENV]
     assert prepare_train(args) == [*args, "--conf-file", packaged]
+    assert prepare_train(["--algo", "crl_dqn", "--env", "CartPole-v1"])[-1] == packaged  # its CartPole entry
     assert prepare_train(["--algo", "dqn", "--env", ENV])[-1] == str(HYPERPARAMS / "dqn.yml")
     # the packaged dqn.yml has no CartPole entry: the zoo's own file
     assert prepare_train(["--algo", "dqn", "--env", "CartPole-v1"]) == ["--algo", "dqn", "--env", "CartPole-v1"]
