@@ -180,26 +180,22 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         """Execute ``action``, or the action the rules put in its place."""
-        a = _as_action(action, self.n_actions)
+        a = action if type(action) is int and 0 <= action < self.n_actions else _as_action(action, self.n_actions)
         if a is None:  # not a valid action: the env's own error, nothing replaced
             return self.env.step(action)
-        if self._fast:
-            if self._neg >= self._k_neg or self._conf >= self._k_conf:
-                executed, by = GIVE_CHOICE, "GiveChoiceRule"
-            elif a >= self.n_free:
-                executed, by = 0, "free actions"
-            else:
-                executed, by = a, None
+        if not self._fast:
+            return self._step_with_rules(a)
+        # the hot path (the RT env's GiveChoice rule alone), inline: its cost is measured in
+        # benchmarks/env_step_speed.py
+        by: str | None = None
+        if self._neg >= self._k_neg or self._conf >= self._k_conf:
+            executed = GIVE_CHOICE
+            if a != GIVE_CHOICE:
+                by = "GiveChoiceRule"
+        elif a >= self.n_free:
+            executed, by = 0, "free actions"
         else:
-            forced, allowed, forcer = self.constraints()
-            if forced >= 0:
-                executed, by = forced, forcer
-            elif allowed[a]:
-                executed, by = a, None
-            else:
-                executed, by = int(np.flatnonzero(allowed)[0]), self._blocker(a)
-        if executed == a:
-            by = None
+            executed = a
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self.n_steps += 1
         if by is not None:
@@ -212,15 +208,43 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
                 self._neg, self._conf = neg, info["conf_streak"]
             else:
                 self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
-        if not self._fast:
-            for r in self._session:
-                r.update(self._obs, executed, obs, info)
+        info["sent_action"] = a
+        info["executed_action"] = executed
+        info["shielded"] = by is not None
+        info["shield_rule"] = by
+        return obs, reward, terminated, truncated, info
+
+    def _step_with_rules(self, a: int) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        """A step under the user's rules (each rule's session, masks, conflicts checked)."""
+        forced, allowed, forcer = self.constraints()
+        by: str | None = None
+        if forced >= 0:
+            executed = forced
+            if executed != a:
+                by = forcer
+        elif allowed[a]:
+            executed = a
+        else:
+            executed, by = int(np.flatnonzero(allowed)[0]), self._blocker(a)
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        self.n_steps += 1
+        if by is not None:
+            self.n_shielded += 1
+            self.shielded_by[by] += 1
+        if self._gc is not None:
+            neg = info.get("neg_streak")
+            if neg is not None:
+                self._neg, self._conf = neg, info["conf_streak"]
+            else:
+                self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
+        for r in self._session:
+            r.update(self._obs, executed, obs, info)
         self._obs, self._info = obs, info
         info["sent_action"] = a
         info["executed_action"] = executed
         info["shielded"] = by is not None
         info["shield_rule"] = by
-        if not self._fast and "action_mask" in info and not (terminated or truncated):
+        if "action_mask" in info and not (terminated or truncated):
             info["action_mask"] = tuple(bool(x) for x in self.constraints()[1])
         return obs, reward, terminated, truncated, info
 

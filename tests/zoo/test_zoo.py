@@ -113,7 +113,8 @@ def test_crl_qrdqn_trains_and_enjoys(tmp_path):
 
 @pytest.mark.slow
 def test_plain_zoo_dqn_ignores_the_rule(tmp_path):
-    """What docs/zoo.md says of ``--algo dqn``: SB3's DQN has no rule, so enjoy misses must-fire steps."""
+    """What docs/zoo.md says of ``--algo dqn``: SB3's DQN has no rule, so the actions enjoy *sends* miss
+    must-fire steps (the StepLog is outside the shield; what the env executed: tests/safety/test_zoo_enjoy.py)."""
     out = zoo(tmp_path, "train", "--algo", "dqn", *TINY, "-n", "600", "-f", str(tmp_path), "-params", WRAPPER)
     assert out.returncode == 0, out.stderr[-3000:]
     log = tmp_path / "steps.json"
