@@ -25,7 +25,8 @@ class TorchQValues:
         In eval mode, as SB3's ``predict``: dropout off, batch norm on its running statistics (and not updating them).
         """
         policy = self.policy  # type: ignore[attr-defined]
-        policy.set_training_mode(False)
+        if policy.training:  # SB3's train() left it in training mode (a walk over the modules: only when needed)
+            policy.set_training_mode(False)
         obs_tensor, _ = policy.obs_to_tensor(observation)
         net = policy.q_net if hasattr(policy, "q_net") else policy.quantile_net
         with th.no_grad():
