@@ -28,7 +28,8 @@ from crl_sb3.qlearning import QLearning
 
 
 def plain_loop(steps: int, seed: int = 0) -> float:
-    env = gym.make("ReminiscenceTherapy-v0")
+    # the bare env: this loop applies the rule itself (the shield's wrapper layer would only slow the baseline)
+    env = gym.make("ReminiscenceTherapy-v0", shield=False)
     rng = np.random.default_rng([seed, 1])
     q = np.zeros((18, 7))
     obs, info = env.reset(seed=seed)
