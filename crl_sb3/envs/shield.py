@@ -197,6 +197,11 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         else:
             executed = a
         obs, reward, terminated, truncated, info = self.env.step(executed)
+        self._record(a, executed, by, obs, info)
+        return obs, reward, terminated, truncated, info
+
+    def _record(self, sent: int, executed: int, by: str | None, obs: Any, info: dict[str, Any]) -> None:
+        """Count the step, advance the GiveChoice streaks and report what ran in ``info``."""
         self.n_steps += 1
         if by is not None:
             self.n_shielded += 1
@@ -208,11 +213,10 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
                 self._neg, self._conf = neg, info["conf_streak"]
             else:
                 self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
-        info["sent_action"] = a
+        info["sent_action"] = sent
         info["executed_action"] = executed
         info["shielded"] = by is not None
         info["shield_rule"] = by
-        return obs, reward, terminated, truncated, info
 
     def _step_with_rules(self, a: int) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         """A step under the user's rules (each rule's session, masks, conflicts checked)."""
@@ -227,23 +231,10 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         else:
             executed, by = int(np.flatnonzero(allowed)[0]), self._blocker(a)
         obs, reward, terminated, truncated, info = self.env.step(executed)
-        self.n_steps += 1
-        if by is not None:
-            self.n_shielded += 1
-            self.shielded_by[by] += 1
-        if self._gc is not None:
-            neg = info.get("neg_streak")
-            if neg is not None:
-                self._neg, self._conf = neg, info["conf_streak"]
-            else:
-                self._neg, self._conf = next_streaks(self._neg, self._conf, executed, observation_state(obs))
         for r in self._session:
             r.update(self._obs, executed, obs, info)
         self._obs, self._info = obs, info
-        info["sent_action"] = a
-        info["executed_action"] = executed
-        info["shielded"] = by is not None
-        info["shield_rule"] = by
+        self._record(a, executed, by, obs, info)
         if "action_mask" in info and not (terminated or truncated):
             info["action_mask"] = tuple(bool(x) for x in self.constraints()[1])
         return obs, reward, terminated, truncated, info

@@ -310,11 +310,7 @@ def read_yaml_conf(conf: str) -> dict[Any, Any]:
     :raises ZooConfigError: for a missing file, a folder, an unreadable or binary file, text that
         is not UTF-8 or not YAML, a key given twice, and content that is not a mapping.
     """
-    name = f"--conf-file {echo(conf)}"
-    if os.path.isdir(conf):
-        raise ZooConfigError(f"{name} is a folder, not a hyperparameter file")
-    if not os.path.isfile(conf):
-        raise ZooConfigError(f"{name}: no such file")
+    name = _conf_file_name(conf)
     try:
         raw = Path(conf).read_bytes()
     except OSError as error:
@@ -385,13 +381,19 @@ def read_module_conf(conf: str) -> dict[Any, Any]:
     return content
 
 
-def check_py_conf(conf: str) -> None:
-    """A ``.py`` ``--conf-file`` (the zoo ``exec``-s it, so it is not run here): a file of UTF-8 Python."""
+def _conf_file_name(conf: str) -> str:
+    """``--conf-file <conf>`` as messages show it, once the file is known to exist and not be a folder."""
     name = f"--conf-file {echo(conf)}"
     if os.path.isdir(conf):
         raise ZooConfigError(f"{name} is a folder, not a hyperparameter file")
     if not os.path.isfile(conf):
         raise ZooConfigError(f"{name}: no such file")
+    return name
+
+
+def check_py_conf(conf: str) -> None:
+    """A ``.py`` ``--conf-file`` (the zoo ``exec``-s it, so it is not run here): a file of UTF-8 Python."""
+    name = _conf_file_name(conf)
     try:
         compile(Path(conf).read_bytes().decode("utf-8"), conf, "exec")
     except UnicodeDecodeError:
