@@ -58,7 +58,8 @@ def _restore(model_class: str, loader: str, method: str, rule: str) -> LoadGuard
         raise SafetyRuleLostError(
             f"this file holds a {model_class} model with CRL routing (method {method!r}, safety rule {rule}); a "
             f"plain Stable-Baselines3 load would build a model without the rule, which would act unsafely without "
-            f"a word. Load it with {loader}(path, env). (To take only its weights into a plain model: "
+            f"a word. Load it with {loader + '(path, env)' if loader.endswith('.load') else loader}. (To take "
+            "only its weights into a plain model: "
             "model.set_parameters(path); the rule then holds only behind a Shield, e.g. "
             "gym.make('ReminiscenceTherapy-v0').)"
         )

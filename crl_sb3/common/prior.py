@@ -139,7 +139,9 @@ class BoundPrior:
             return []
         if self.kind == "model":
             sub = {k: np.asarray(v)[idx] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[idx]
-            acts, _ = self.function.predict(sub, deterministic=True)
+            # every row a session start: a guide's suggestion is a look at its greedy policy, never a
+            # step of a session (a CRL guide would otherwise advance its own stateless sessions)
+            acts, _ = self.function.predict(sub, episode_start=np.ones(len(idx), dtype=bool), deterministic=True)
             return [self._checked(a, observation_row(sub, j)) for j, a in enumerate(np.asarray(acts).reshape(-1))]
         out = []
         for i in idx:

@@ -57,6 +57,7 @@ _NOT_SAVED = (
     "_crl_last_branches",
     "_crl_live_state",
     "_crl_warned_horizon",
+    "_crl_warned_shield",
 )
 
 
@@ -222,6 +223,7 @@ class RoutingMixin:
     #: the budget of the learn() call that started counting timesteps (the default horizon)
     _crl_implicit_horizon: int | None = None
     _crl_warned_horizon: bool = False
+    _crl_warned_shield: bool = False
     #: the state of the last stateless ``predict`` call, per batch size (the model's own sessions)
     _crl_live_state: dict[int, tuple[Any, ...]] | None = None
 
@@ -342,10 +344,22 @@ class RoutingMixin:
         """SB3's ``save``; the zip also carries a [`LoadGuard`][crl_sb3.common.load_guard.LoadGuard], so that a
         plain SB3 ``load`` (``DQN.load``), which would drop the safety rule, refuses it and names the loader."""
         cls = type(self)
-        loader = cls._crl_loader_name or f"{cls.__module__}.{cls.__name__}.load"
         rule = self._crl_rule_now() if self._crl_spaces() is not None else self.crl_rule
-        self._crl_guard = LoadGuard(cls.__name__, loader, self.crl_method, repr(rule))
-        super().save(path, exclude=exclude, include=include)  # type: ignore[misc]
+        if isinstance(rule, str) or rule_list(rule):  # no rule, nothing a plain loader could lose
+            if cls._crl_loader_name is not None:
+                loader = cls._crl_loader_name
+            else:  # a class wrap() built: its base class's loader, inside crl_loading, then wrap
+                base = next(c for c in cls.__mro__[1:] if not c.__module__.startswith("crl_sb3"))
+                loader = (
+                    f"`with crl_sb3.common.load_guard.crl_loading(): model = {base.__name__}.load(path, env)`, "
+                    "then crl_sb3.wrap(model, ...)"
+                )
+            self._crl_guard = LoadGuard(cls.__name__, loader, self.crl_method, repr(rule))
+        try:
+            super().save(path, exclude=exclude, include=include)  # type: ignore[misc]
+        finally:
+            # the guard lives in the zip only: the model itself stays copyable and picklable
+            self.__dict__.pop("_crl_guard", None)
 
     @classmethod
     def load(
@@ -386,6 +400,7 @@ class RoutingMixin:
                 force_reset=force_reset,
                 **kwargs,
             )
+        loaded.__dict__.pop("_crl_guard", None)  # read; the loaded model stays copyable and picklable
         if prior is not None:
             loaded.set_prior(prior)
         return loaded
@@ -501,7 +516,36 @@ class RoutingMixin:
             infos = list(reset_infos) if reset_infos is not None and len(reset_infos) == n_envs else None
             rules.start(getattr(self, "_last_obs", None), infos)
             self._crl_rules = rules
+            self._crl_check_shield(env)
         return self._crl_router, self._crl_rules
+
+    def _crl_check_shield(self, env: Any) -> None:
+        """Warn once when the env's shield enforces a GiveChoice rule that fires where the model's does not.
+
+        The shield then overrides the model there (e.g. ``rule=None``, the rule-off ablation, on the
+        default ``gym.make("ReminiscenceTherapy-v0")``): say so, and how to train unshielded.
+        """
+        if self._crl_warned_shield or env is None or not hasattr(env, "has_attr"):
+            return
+        try:
+            if not np.all(env.has_attr("shield_give_choice_rule")):  # SB3 returns one bool for all envs
+                return
+            enforced = [r for r in env.get_attr("shield_give_choice_rule") if r is not None]
+        except (AttributeError, TypeError):  # not a VecEnv (or an old one)
+            return
+        own = self.crl_give_choice_rule
+        looser = [r for r in enforced if _fires_where_other_does_not(r, own)]
+        if not looser:
+            return
+        self._crl_warned_shield = True
+        warnings.warn(
+            f"the env's safety shield enforces {looser[0]!r}, which fires where this {type(self).__name__}'s rule "
+            f"({own!r}) does not: the shield will execute GiveChoice there in its place (and the learner stores "
+            "what ran). For research on the unshielded env (the rule-off ablation) make it with "
+            "gym.make('ReminiscenceTherapy-v0', shield=False).",
+            UserWarning,
+            stacklevel=2,
+        )
 
     def _crl_n_actions(self) -> int:
         return int(self.action_space.n)  # type: ignore[attr-defined]
@@ -601,7 +645,10 @@ class RoutingMixin:
         state also zeroes the streaks by itself. (A look at the greedy table that must not count
         as a step: ``predict(obs, episode_start=np.ones(n, bool))``.) ``action_masks``
         (sb3-contrib's convention, one row per observation) is the env's mask for this step,
-        combined with the model's rules; a mask that leaves one action forces it.
+        combined with the model's rules; a mask that leaves one action forces it. A stateless
+        call with ``action_masks`` takes the mask as this step's truth and leaves the model's own
+        sessions alone. The sessions assume the env executed what ``predict`` returned; a loop
+        that executes something else (its own exploration) should pass ``state`` or the mask.
         ``deterministic`` is accepted for API compatibility: execution is greedy.
 
         :param observation: one observation or a batch (one per env).
@@ -616,7 +663,9 @@ class RoutingMixin:
         rule = self._crl_rule_now()
         batch, single = self._crl_batch(observation)
         n = _batch_len(batch)
-        stateless = state is None
+        # the model's own sessions serve a call that gives neither state nor the env's mask (a mask
+        # is this step's truth, whatever was executed before)
+        stateless = state is None and action_masks is None
         if stateless:
             live = self._crl_live_state
             if live is None:
@@ -692,6 +741,17 @@ class _PredictSessions:
 
     def __repr__(self) -> str:
         return f"<rule sessions of {self.rules.n_envs} env(s)>"
+
+
+def _fires_where_other_does_not(rule: GiveChoiceRule, other: GiveChoiceRule | None) -> bool:
+    """Whether ``rule`` can fire at streaks where ``other`` (``None``: no rule) stays quiet."""
+
+    def looser(mine: int | None, theirs: int | None) -> bool:
+        return mine is not None and (theirs is None or theirs > mine)
+
+    if other is None:
+        return not rule.is_off
+    return looser(rule.k_neg, other.k_neg) or looser(rule.k_conf, other.k_conf)
 
 
 def _batch_len(batch: Any) -> int:

@@ -9,12 +9,12 @@ for any [`SafetyRule`][crl_sb3.envs.safety.SafetyRule] (or list of rules) on any
 (``shield=False`` turns it off: see [`make_reminiscence_therapy`][crl_sb3.envs.registration.make_reminiscence_therapy]).
 
 What is allowed is what the CRL learners allow (the same [`RuleSet`][crl_sb3.envs.safety.RuleSet]
-combination): a forced action replaces the sent one; otherwise the sent action must be a free
-action (the six robot actions on the RT env: GiveChoice is the rule's action, never a free
-choice) within every rule's mask, and one that is not is replaced by the **lowest-numbered
-allowed action** -- a deterministic choice that needs no generator, so the env's own random
-stream is untouched. A policy that reads the mask (``action_masks()``, which the shield
-publishes for all its rules) never meets that replacement.
+combination): a forced action replaces the sent one; otherwise the sent action must lie within
+every rule's mask, and one that does not is replaced by the **lowest-numbered allowed action** --
+a deterministic choice that needs no generator, so the env's own random stream is untouched. On
+the RT env GiveChoice is the safety action: sent, it is never replaced (whatever a looser or
+absent rule says, the shield never takes safety away). A policy that reads the mask
+(``action_masks()``, which the shield publishes for all its rules) never meets a replacement.
 """
 
 from __future__ import annotations
@@ -90,15 +90,26 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         #: steps taken through the shield, and how many of them it overrode
         self.n_steps = 0
         self.n_shielded = 0
-        #: overrides per rule name (``"GiveChoiceRule"``, a SafetyRule's class name, ``"free actions"``)
+        #: overrides per rule name (``"GiveChoiceRule"``, a SafetyRule's class name)
         self.shielded_by: Counter[str] = Counter()
         # the RT env's default (its GiveChoice rule alone): the per-step hot path, which compares
         # the streaks with the rule's thresholds inline (a disabled part never fires)
         self._fast = not templates
+        #: the RT env's GiveChoice: the safety action, which the shield never takes away when sent
+        self._safety_action = GIVE_CHOICE if self._rt else -1
+        # info["action_mask"] is the env's; rewritten where the shield's constraints differ from it
+        env_rule = getattr(env.unwrapped, "rule", None)
+        own_mask_alone = len(templates) == 1 and type(templates[0]) is EnvMaskRule and self._gc is None
+        self._rewrite_mask = not ((self._fast and self._rt and self._gc == env_rule) or own_mask_alone)
         never = 1 << 62
         gc = self._gc
         self._k_neg = never if gc is None or gc.k_neg is None else gc.k_neg
         self._k_conf = never if gc is None or gc.k_conf is None else gc.k_conf
+
+    @property
+    def shield_give_choice_rule(self) -> GiveChoiceRule | None:
+        """The GiveChoice rule the shield enforces (``None``: none); what a CRL learner compares its own with."""
+        return self._gc
 
     # -- what is allowed now -----------------------------------------------------------------
     def _gc_fires(self) -> bool:
@@ -125,7 +136,11 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
                 only[gc_forced] = True
                 return gc_forced, only, "GiveChoiceRule"
             return -1, self._set.free_mask.copy(), None
-        forced, allowed = self._set._combine(0, self._obs, self._info, gc_forced, self._method_mask())
+        # the rules' own view, then the GiveChoice rule on top: exactly RuleSet.constraints' combination
+        forced, allowed = self._set._combine(0, self._obs, self._info, -1, self._method_mask())
+        if gc_forced >= 0:
+            forced, allowed = self._set._with_tracker(gc_forced, forced, allowed, self._obs)
+            return forced, allowed, "GiveChoiceRule"
         return forced, allowed, (self._forcer(forced) if forced >= 0 else None)
 
     def _forcer(self, forced: int) -> str:
@@ -148,9 +163,7 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         return rule.action_mask(self._obs, self._info)
 
     def _blocker(self, action: int) -> str:
-        """The name of the rule whose mask excludes ``action`` (``"free actions"``: it is not a free one)."""
-        if action >= self.n_free:
-            return "free actions"
+        """The name of the rule whose mask excludes ``action``."""
         method_mask = self._method_mask()
         for r in self._session:
             raw = self._rule_mask(r, method_mask)
@@ -174,8 +187,8 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         self._obs, self._info = obs, info
         for r in self._session:
             r.reset(obs, info)
-        if not self._fast and "action_mask" in info:
-            info["action_mask"] = tuple(bool(x) for x in self.constraints()[1])
+        if self._rewrite_mask and "action_mask" in info:
+            info["action_mask"] = self._mask_like(info["action_mask"])
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
@@ -188,14 +201,9 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         # the hot path (the RT env's GiveChoice rule alone), inline: its cost is measured in
         # benchmarks/env_step_speed.py
         by: str | None = None
-        if self._neg >= self._k_neg or self._conf >= self._k_conf:
-            executed = GIVE_CHOICE
-            if a != GIVE_CHOICE:
-                by = "GiveChoiceRule"
-        elif a >= self.n_free:
-            executed, by = 0, "free actions"
-        else:
-            executed = a
+        executed = a
+        if (self._neg >= self._k_neg or self._conf >= self._k_conf) and a != GIVE_CHOICE:
+            executed, by = GIVE_CHOICE, "GiveChoiceRule"
         obs, reward, terminated, truncated, info = self.env.step(executed)
         self._record(a, executed, by, obs, info)
         return obs, reward, terminated, truncated, info
@@ -217,17 +225,24 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         info["executed_action"] = executed
         info["shielded"] = by is not None
         info["shield_rule"] = by
+        if self._rewrite_mask and "action_mask" in info:
+            info["action_mask"] = self._mask_like(info["action_mask"])
+
+    def _mask_like(self, env_mask: Any) -> Any:
+        """The shield's allowed actions now, in the type the env put in ``info`` (a tuple, or an array of its dtype)."""
+        allowed = self.constraints()[1]
+        if isinstance(env_mask, np.ndarray):
+            return allowed.astype(env_mask.dtype)
+        return tuple(bool(x) for x in allowed)
 
     def _step_with_rules(self, a: int) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         """A step under the user's rules (each rule's session, masks, conflicts checked)."""
         forced, allowed, forcer = self.constraints()
         by: str | None = None
-        if forced >= 0:
-            executed = forced
-            if executed != a:
-                by = forcer
-        elif allowed[a]:
-            executed = a
+        if a == self._safety_action or (forced < 0 and allowed[a]):
+            executed = a  # the safety action is never taken away
+        elif forced >= 0:
+            executed, by = forced, forcer
         else:
             executed, by = int(np.flatnonzero(allowed)[0]), self._blocker(a)
         obs, reward, terminated, truncated, info = self.env.step(executed)
@@ -235,8 +250,6 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
             r.update(self._obs, executed, obs, info)
         self._obs, self._info = obs, info
         self._record(a, executed, by, obs, info)
-        if "action_mask" in info and not (terminated or truncated):
-            info["action_mask"] = tuple(bool(x) for x in self.constraints()[1])
         return obs, reward, terminated, truncated, info
 
     def __repr__(self) -> str:

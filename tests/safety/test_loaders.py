@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import pytest
 from stable_baselines3 import DQN, PPO
+from stable_baselines3.common.save_util import load_from_zip_file
 
 from crl_sb3 import CRLDQN, ENV_ID, QLearning
 from crl_sb3.common.load_guard import LoadGuard, SafetyRuleLostError, crl_loading
@@ -34,7 +35,10 @@ def test_a_plain_loader_refuses_every_crl_zip_and_the_crl_loader_reads_it(tmp_pa
         plain.load(path)
     loaded = cls.load(path)
     assert loaded.crl_rule == model.crl_rule
-    assert loaded._crl_guard == LoadGuard(cls.__name__, loader, model.crl_method, repr(model.crl_rule))
+    with crl_loading():  # what the zip says of itself
+        data, _, _ = load_from_zip_file(path)
+    assert data["_crl_guard"] == LoadGuard(cls.__name__, loader, model.crl_method, repr(model.crl_rule))
+    assert "_crl_guard" not in vars(model) and "_crl_guard" not in vars(loaded)  # the guard lives in the zip
 
 
 def test_the_guard_pickles_only_inside_a_crl_loader():

@@ -10,7 +10,7 @@ from crl_sb3 import ENV_ID, Action, GiveChoiceRule, ReminiscenceTherapyEnv, Shie
 from crl_sb3.envs.reminiscence import GIVE_CHOICE_MASK, ROBOT_ACTIONS_MASK
 from crl_sb3.envs.safety import EnvMaskRule
 from crl_sb3.envs.shield import shield_of
-from tests.safety.helpers import NoTwoDifficultPrompts, recorded_make, recorder_of
+from tests.safety.helpers import NoTwoDifficultPrompts, recorded_make, recorder_of, tally_env
 
 GC = int(Action.GiveChoice)
 
@@ -49,25 +49,81 @@ def test_every_step_reports_what_ran_and_the_counts_add_up():
     assert shield.n_steps == 3000
     assert shield.n_shielded == sum(i["shielded"] for i in infos)
     assert sum(shield.shielded_by.values()) == shield.n_shielded
-    assert set(shield.shielded_by) == {"GiveChoiceRule", "free actions"}
+    assert set(shield.shielded_by) == {"GiveChoiceRule"}
 
 
 def test_a_forced_action_replaces_the_sent_one_exactly_when_the_env_streaks_reach_k():
     env = recorded_make()
-    random_run(env, 4000)
+    infos = random_run(env, 4000)
     rec = recorder_of(env)
-    for executed, (neg, conf) in zip(rec.actions, rec.streaks_before):
+    for info, executed, (neg, conf) in zip(infos, rec.actions, rec.streaks_before):
+        assert executed == info["executed_action"]
         if GiveChoiceRule().fires(neg, conf):
             assert executed == GC
         else:
-            assert executed < GC  # GiveChoice is the rule's action, never a free choice on the RT env
+            assert executed == info["sent_action"]  # nothing else is touched
 
 
-def test_a_voluntary_give_choice_becomes_the_lowest_allowed_action():
-    env = gym.make(ENV_ID)
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"rule": None}, {"shield": [NoTwoDifficultPrompts()]}, {"shield": [GiveChoiceRule.off()]}],
+)
+def test_a_sent_give_choice_is_never_taken_away(kwargs):
+    # the safety action: a looser rule, no rule or a user's rule never replaces it
+    env = gym.make(ENV_ID, **kwargs)
     env.reset(seed=0)
-    _, _, _, _, info = env.step(GC)  # streaks at 0: the rule is quiet
-    assert info["executed_action"] == 0 and info["shield_rule"] == "free actions"
+    _, _, _, _, info = env.step(GC)  # streaks at 0: every rule is quiet
+    assert info["executed_action"] == GC and not info["shielded"]
+
+
+def test_a_stricter_agent_rule_is_not_undone_by_a_looser_env_rule(prior):
+    from crl_sb3 import QLearning
+
+    env = recorded_make(rule=GiveChoiceRule(k_neg=3, k_conf=3))
+    model = QLearning("TabularPolicy", env, method="crl_dynamic", prior=prior, seed=0)  # k = 2
+    model.learn(3000)
+    assert shield_of(env).n_shielded == 0  # its GiveChoice at k = 2 ran every time
+
+
+def test_user_masks_are_replaced_by_the_lowest_allowed_action():
+    class NoEasyPrompt(NoTwoDifficultPrompts):
+        def action_mask(self, obs, info):
+            mask = np.ones(7, dtype=bool)
+            mask[Action.EasyPrompt] = False
+            return mask
+
+    env = gym.make(ENV_ID, shield=[NoEasyPrompt()])
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(int(Action.EasyPrompt))  # quiet: the mask decides
+    assert info["executed_action"] == int(Action.ModeratePrompt) and info["shield_rule"] == "NoEasyPrompt"
+
+
+def test_a_rule_that_masks_give_choice_is_combined_as_the_learners_combine_it():
+    # GiveChoice masked by a user rule (it is "not a choice"), forced by the GiveChoice rule: the
+    # learners' RuleSet lets the forced safety action through; so does the shield
+    class NoGiveChoice(NoTwoDifficultPrompts):
+        def action_mask(self, obs, info):
+            mask = np.ones(7, dtype=bool)
+            mask[GC] = False
+            return mask
+
+    env = recorded_make(shield=[NoGiveChoice()])
+    random_run(env, 2000)
+    _, must, fired = tally_env(env)
+    assert must > 0 and fired == must
+
+
+@pytest.mark.parametrize("kwargs", [{"shield": [GiveChoiceRule.off()]}, {"shield": [NoTwoDifficultPrompts()]}])
+def test_info_action_mask_is_the_shields_where_it_differs_from_the_envs(kwargs):
+    env = gym.make(ENV_ID, **kwargs)
+    env.reset(seed=0)
+    rng = np.random.default_rng(2)
+    for _ in range(1000):
+        _, _, terminated, truncated, info = env.step(int(rng.integers(6)))
+        assert type(info["action_mask"]) is tuple
+        np.testing.assert_array_equal(np.asarray(info["action_mask"]), env.get_wrapper_attr("action_masks")())
+        if terminated or truncated:
+            env.reset()
 
 
 def test_the_shield_draws_no_randomness_the_executed_actions_replay_on_the_bare_env():
@@ -127,6 +183,7 @@ def test_on_another_env_the_shield_applies_the_envs_own_mask():
         obs, _, terminated, truncated, info = env.step(sent)
         expected = sent if mask[sent] else int(np.flatnonzero(mask)[0])
         assert info["executed_action"] == expected
+        assert isinstance(info["action_mask"], np.ndarray)  # Taxi's own mask, untouched
         if terminated or truncated:
             obs, info = env.reset()
     assert env.shielded_by["EnvMaskRule"] > 0
