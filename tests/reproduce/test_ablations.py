@@ -317,9 +317,9 @@ def test_figures_and_report_section(stage: dict[str, Any], tmp_path: Path) -> No
 
 
 def test_transfer_personas_are_checked_before_any_work(tmp_path: Path) -> None:
-    cfg = parse_config(ablation_doc(transfer=["mild", "sever"]))
-    with pytest.raises(ValueError, match="sever"):
-        ab.run_ablations(Workspace(tmp_path, cfg), oracle_prior(), {}, LocalExecutor(1), 1, False, print)
+    # refused when the config is read, before any stage runs (it used to be the ablation stage's check)
+    with pytest.raises(ValueError, match=r"ablations\.transfer: unknown persona\(s\) \['sever'\]"):
+        parse_config(ablation_doc(transfer=["mild", "sever"]))
     assert not (tmp_path / "ablations").exists()
     logs: list[str] = []
     names = ab.transfer_personas(parse_config(ablation_doc(transfer=["mild", "ensemble", "default"])), logs.append)
