@@ -255,7 +255,8 @@ class RuleSet:
         if vec_env is None or not any(isinstance(r, EnvMaskRule) for r in self.templates):
             return
         try:
-            self._method_masks = bool(all(vec_env.has_attr("action_masks")))
+            # SB3 2.x's has_attr answers one bool for all envs (older ones a list): np.all takes both
+            self._method_masks = bool(np.all(vec_env.has_attr("action_masks")))
         except (AttributeError, TypeError):  # not a VecEnv (or an old one): read info
             self._method_masks = False
 
