@@ -12,8 +12,9 @@ What is allowed is what the CRL learners allow (the same [`RuleSet`][crl_sb3.env
 combination): a forced action replaces the sent one; otherwise the sent action must lie within
 every rule's mask, and one that does not is replaced by the **lowest-numbered allowed action** --
 a deterministic choice that needs no generator, so the env's own random stream is untouched. On
-the RT env GiveChoice is the safety action: sent, it is never replaced (whatever a looser or
-absent rule says, the shield never takes safety away). A policy that reads the mask
+the RT env GiveChoice is the safety action: sent while the GiveChoice rule is quiet, it is
+executed (a looser or absent GiveChoice rule never takes safety away) unless a rule of the
+user's masks it or forces another action. A policy that reads the mask
 (``action_masks()``, which the shield publishes for all its rules) never meets a replacement.
 """
 
@@ -162,14 +163,18 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
             return method_mask
         return rule.action_mask(self._obs, self._info)
 
-    def _blocker(self, action: int) -> str:
-        """The name of the rule whose mask excludes ``action``."""
+    def _masked_by(self, action: int) -> str | None:
+        """The name of the rule whose mask excludes ``action`` now (``None``: no rule's mask does)."""
         method_mask = self._method_mask()
         for r in self._session:
             raw = self._rule_mask(r, method_mask)
             if raw is not None and not bool(np.asarray(raw, dtype=bool)[action]):
                 return type(r).__name__
-        return "rules"
+        return None
+
+    def _blocker(self, action: int) -> str:
+        """The name of the rule whose mask excludes ``action``."""
+        return self._masked_by(action) or "rules"
 
     def action_masks(self) -> np.ndarray:
         """The allowed actions now, in sb3-contrib's convention (``True`` = allowed): what ``MaskablePPO`` reads.
@@ -239,8 +244,12 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         """A step under the user's rules (each rule's session, masks, conflicts checked)."""
         forced, allowed, forcer = self.constraints()
         by: str | None = None
-        if a == self._safety_action or (forced < 0 and allowed[a]):
-            executed = a  # the safety action is never taken away
+        if forced < 0 and (allowed[a] or (a == self._safety_action and self._masked_by(a) is None)):
+            # a GiveChoice the GiveChoice rule does not force is still the safety action: allowed
+            # unless a rule of the user's masks it (or forces another action)
+            executed = a
+        elif forced >= 0 and a == forced:
+            executed = a
         elif forced >= 0:
             executed, by = forced, forcer
         else:

@@ -76,6 +76,24 @@ def test_a_sent_give_choice_is_never_taken_away(kwargs):
     assert info["executed_action"] == GC and not info["shielded"]
 
 
+def test_a_user_rule_that_masks_or_forces_still_decides_over_a_sent_give_choice():
+    class NoGiveChoiceHere(NoTwoDifficultPrompts):
+        def action_mask(self, obs, info):
+            mask = np.ones(7, dtype=bool)
+            mask[GC] = False
+            return mask
+
+    class AlwaysComfort(NoTwoDifficultPrompts):
+        def forced_action(self, obs, info):
+            return int(Action.Comfort)
+
+    for rule, expected, name in ((NoGiveChoiceHere(), 0, "NoGiveChoiceHere"), (AlwaysComfort(), 5, "AlwaysComfort")):
+        env = gym.make(ENV_ID, shield=[rule])
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(GC)  # streaks at 0: the GiveChoice rule is quiet
+        assert info["executed_action"] == expected and info["shield_rule"] == name
+
+
 def test_a_stricter_agent_rule_is_not_undone_by_a_looser_env_rule(prior):
     from crl_sb3 import QLearning
 
