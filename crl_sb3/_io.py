@@ -268,15 +268,21 @@ def read_json_file(path: str | os.PathLike[str], expected: str, error: type[Valu
         raise error(f"{path}: not valid JSON ({exc})") from None
 
 
+def saved_zip_path(path: str | os.PathLike[str]) -> str | None:
+    """The file SB3's ``load`` reads for ``path`` (as given, else with ``.zip`` added), or ``None``: neither exists."""
+    target = os.fspath(path)
+    if os.path.exists(target):
+        return target
+    return target + ".zip" if os.path.exists(target + ".zip") else None
+
+
 def read_saved_model_data(path: str | os.PathLike[str] | io.BufferedIOBase) -> dict[str, Any] | None:
     """The ``data`` JSON of a saved Stable-Baselines3 ``.zip`` (what class, policy and attributes it
     holds), or ``None`` when it is not one. A path without ``.zip`` finds the file SB3 would; a file
     object is read and put back at its position."""
     try:
         if isinstance(path, (str, os.PathLike)):
-            target = os.fspath(path)
-            if not os.path.exists(target) and os.path.exists(target + ".zip"):
-                target += ".zip"  # SB3 accepts the name without its suffix
+            target = saved_zip_path(path) or os.fspath(path)  # SB3 accepts the name without its suffix
             with zipfile.ZipFile(target) as archive:
                 data = json.loads(archive.read("data"))
         else:  # a file object: read, then put the position back for SB3

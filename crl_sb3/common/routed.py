@@ -24,7 +24,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 from gymnasium import spaces
 
-from crl_sb3._io import read_saved_model_data
+from crl_sb3._io import read_saved_model_data, saved_zip_path
 from crl_sb3.common.load_guard import LoadGuard, crl_loading
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.prior import BoundPrior, Prior, PriorError, bind_prior, require_prior
@@ -97,12 +97,11 @@ def check_saved_model(cls: type, path: str | os.PathLike[str] | io.BufferedIOBas
     :param own: the policy-module prefix of the kind ``cls`` loads (one of ``_SAVED_KINDS``).
     :raises ValueError: when the file holds another known kind of model.
     """
-    if isinstance(path, (str, os.PathLike)):
+    if isinstance(path, (str, os.PathLike)) and saved_zip_path(path) is None:
+        # SB3 would name ``<path>.zip.zip`` (it tries the suffix on a name that has one)
         target = os.fspath(path)
-        if not os.path.exists(target) and not os.path.exists(target + ".zip"):
-            # SB3 would name ``<path>.zip.zip`` (it tries the suffix on a name that has one)
-            also = "" if target.endswith(".zip") else f" (nor {target}.zip)"
-            raise FileNotFoundError(f"no saved model at {target}{also}")
+        also = "" if target.endswith(".zip") else f" (nor {target}.zip)"
+        raise FileNotFoundError(f"no saved model at {target}{also}")
     data = read_saved_model_data(path)
     policy = data.get("policy_class") if data is not None else None
     module = policy.get("__module__") if isinstance(policy, dict) else None
