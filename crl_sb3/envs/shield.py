@@ -96,7 +96,7 @@ class Shield(gym.Wrapper[Any, Any, Any, Any]):
         # the RT env's default (its GiveChoice rule alone): the per-step hot path, which compares
         # the streaks with the rule's thresholds inline (a disabled part never fires)
         self._fast = not templates
-        #: the RT env's GiveChoice: the safety action, which the shield never takes away when sent
+        #: the RT env's GiveChoice: the safety action, which a looser GiveChoice rule never takes away when sent
         self._safety_action = GIVE_CHOICE if self._rt else -1
         # info["action_mask"] is the env's; rewritten where the shield's constraints differ from it
         env_rule = getattr(env.unwrapped, "rule", None)
