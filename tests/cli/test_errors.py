@@ -8,9 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from crl_sb3 import cli
 from crl_sb3.causal.prior import CausalPrior
-from crl_sb3.cli import main
+from crl_sb3.cli import calibration, chat, main
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.spaces import STATE_LABELS
 
@@ -234,7 +233,7 @@ def test_an_unexpected_os_error_is_one_line(capsys, monkeypatch):
     def refused(args: object) -> int:
         raise PermissionError(13, "Permission denied", "/results/locked")
 
-    monkeypatch.setattr(cli, "_calibration", refused)
+    monkeypatch.setattr(calibration, "handle", refused)
     assert _error(capsys, ["calibration"]) == "crl-sb3: error: Permission denied: /results/locked"
 
 
@@ -263,7 +262,7 @@ def test_the_backend_error_keeps_its_own_code(capsys, monkeypatch):
     def failing(args: object) -> int:
         raise BackendError("connection refused")
 
-    monkeypatch.setattr(cli, "_calibration", failing)
+    monkeypatch.setattr(calibration, "handle", failing)
     assert main(["calibration"]) == 3
     assert "the chat backend failed: connection refused" in capsys.readouterr().err
 
@@ -287,7 +286,7 @@ def test_refused_combinations_cost_no_work_first(tmp_path, capsys, monkeypatch, 
         raise AssertionError("work started before the arguments were checked")
 
     monkeypatch.setattr(harness, "learned_prior", no_work)
-    monkeypatch.setattr(cli, "_policy_table", no_work)
+    monkeypatch.setattr(chat, "policy_table", no_work)
     if argv[0] == "chat":
         argv = [*argv, "--out", str(tmp_path / "c")]
     assert message in _error(capsys, argv)

@@ -15,9 +15,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from crl_sb3 import cli
 from crl_sb3.causal.prior import CausalPrior
-from crl_sb3.cli import main
+from crl_sb3.cli import main, options, train
 from crl_sb3.envs.spaces import STATE_LABELS
 
 ROOT = Path(__file__).parents[2]
@@ -52,9 +51,10 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
 
     for name in ("learned_prior", "learned_world_model", "resolve_prior"):
         monkeypatch.setattr(harness, name, refuse)
-    monkeypatch.setattr(cli, "resolve_prior", refuse)
-    monkeypatch.setattr(cli, "make_model", refuse)
-    monkeypatch.setattr(cli, "run", refuse)
+    for module in (train, options):
+        monkeypatch.setattr(module, "resolve_prior", refuse)
+        monkeypatch.setattr(module, "run", refuse)
+    monkeypatch.setattr(train, "make_model", refuse)
 
 
 # --- silent before: now refused ---------------------------------------------------------------
