@@ -40,7 +40,7 @@ from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.linear_effects import LinearCateResult, estimate_linear_cate
 from crl_sb3.causal.paper_cate import cate_comparison, true_effects
 from crl_sb3.causal.prior import CausalPrior, load_overrides
-from crl_sb3.causal.report import write_report
+from crl_sb3.causal.review import write_report
 from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.safety import Rule

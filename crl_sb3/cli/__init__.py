@@ -22,6 +22,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+from crl_sb3._deprecated import moved
 from crl_sb3.cli.parser import build_parser
 from crl_sb3.deploy.types import BackendError
 
@@ -40,6 +41,16 @@ COMMAND_EXTRAS = {
 
 #: what Ctrl-C says before a command has said more (each command sets ``args.on_interrupt`` as it goes)
 INTERRUPTED = {"train": "nothing was saved: rerun the command (a training run does not resume)"}
+
+
+# the old cli.py's constants, now beside the commands that use them
+_TO_TRAIN = moved(__name__, "crl_sb3.cli.train", ["PRIOR_KEYWORDS", "WORLD_MODEL_KEYWORDS"])
+_TO_OPTIONS = moved(__name__, "crl_sb3.cli.options", ["FORCE_HELP"])
+
+
+def __getattr__(name: str) -> object:
+    """Forward the constants that moved to the command modules (deprecated)."""
+    return (_TO_OPTIONS if name == "FORCE_HELP" else _TO_TRAIN)(name)
 
 
 def _cut(message: str, limit: int = 2000) -> str:

@@ -65,7 +65,7 @@ def handle(args: argparse.Namespace) -> int:
         raise ValueError("--backend openai needs --base-url and --model")
     # the deploy extra (vaderSentiment, rapidfuzz, pydantic; the openai SDK for --backend openai)
     from crl_sb3.deploy.agent import DialogueAgent
-    from crl_sb3.deploy.session import interactive_session, simulate_session
+    from crl_sb3.deploy.conversation import interactive_session, simulate_session
 
     # --out is checked before any work (a folder crl-sb3 did not write is refused without --force), and
     # claimed (created, marked as a chat folder) only once the policy and backend are ready, so a bad

@@ -20,11 +20,11 @@ _OUT_OF_RANGE = re.compile(r"argument (--[\w-]+): (must be .*)", re.DOTALL)
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """argparse's help with each flag's default, where there is one to show (not ``None``, not an off
-    switch) and the help text does not already say it."""
+    """argparse's help with each flag's default, where there is one to show: not ``None`` (the flags
+    whose default is decided later say what it is in their help), not an off switch."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
-        if action.default is None or action.default is False or "default" in (action.help or ""):
+        if action.default is None or action.default is False:
             return action.help
         return super()._get_help_string(action)
 

@@ -13,7 +13,7 @@ from crl_sb3.deploy.offline import OfflineBackend
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 from crl_sb3.deploy.reader import OfflineStateReader
-from crl_sb3.deploy.session import simulate_session
+from crl_sb3.deploy.conversation import simulate_session
 from crl_sb3.deploy.types import BackendError
 from crl_sb3.envs.spaces import STATE_LABELS
 from tests.deploy.transcripts import assert_consistent, sessions
@@ -206,7 +206,7 @@ def _always(action: str, utterance: str, state: str = "IR_Neg_No"):
 
 
 def test_the_rule_overrides_the_llm_in_prompt_embedded_mode(tmp_path, chat_server, table, monkeypatch):
-    from crl_sb3.deploy.session import interactive_session
+    from crl_sb3.deploy.conversation import interactive_session
 
     chat_server.responder = _always("Comfort", "There, there.")
     agent = _http_agent(chat_server, table, "prompt_embedded", monkeypatch)
