@@ -18,6 +18,7 @@ from typing import Any, TypeAlias
 import numpy as np
 import pandas as pd
 
+from crl_sb3._checks import is_int
 from crl_sb3._io import atomic_write, read_text_file
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rollout import rollout
@@ -75,7 +76,7 @@ def collect_transitions(
     :param rule: the GiveChoice rule (``None``: never forced).
     :param env_kwargs: passed to [`ReminiscenceTherapyEnv`][] (persona, reward, ...).
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+    if not is_int(steps) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     env = ReminiscenceTherapyEnv(**env_kwargs)
     rng = np.random.default_rng([seed, 1])  # not the env's own stream

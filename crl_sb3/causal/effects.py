@@ -21,6 +21,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from crl_sb3._checks import is_int
 from crl_sb3._io import atomic_write, atomic_write_text
 from crl_sb3.causal.dataset import DatasetError, state_index, validate_dataset
 from crl_sb3.causal.factored import FactorSpec, allowed_matrix, factored_state_index, validate_factored_dataset
@@ -218,11 +219,9 @@ def estimate_cate(
     from sklearn.linear_model import LinearRegression
 
     _check_min_count(min_count)
-    if refute and (
-        isinstance(refute_simulations, bool) or not isinstance(refute_simulations, int) or refute_simulations < 1
-    ):
+    if refute and (not is_int(refute_simulations) or refute_simulations < 1):
         raise ValueError(f"refute_simulations must be an integer >= 1, got {refute_simulations!r}")
-    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0:
+    if not is_int(n_jobs) or n_jobs == 0:
         raise ValueError(f"n_jobs must be a non-zero integer (joblib's convention: -1 = every CPU), got {n_jobs!r}")
     data = effect_rows(df)
     s = state_index(data)
@@ -290,7 +289,7 @@ _DOWHY_COLUMNS = ("RP_t", "E_t", "C_t", "A_t", "RP_t1", "E_t1", "C_t1", "Reward"
 
 def _check_min_count(min_count: Any) -> None:
     """``min_count`` is an integer >= 2 (a cell's interval needs two rows)."""
-    if isinstance(min_count, bool) or not isinstance(min_count, int) or min_count < 2:
+    if not is_int(min_count) or min_count < 2:
         raise ValueError(f"min_count must be an integer >= 2, got {min_count!r}")
 
 
@@ -563,7 +562,7 @@ def estimate_factored_cate(
     """
     _check_min_count(min_count)
     names = factors.free_actions
-    if isinstance(reference, bool) or not isinstance(reference, (int, np.integer)) or not 0 <= reference < len(names):
+    if not is_int(reference) or not 0 <= reference < len(names):
         raise ValueError(f"reference must be a free action in [0, {len(names)}), got {reference!r}")
     data = factored_effect_rows(df, factors)
     shape = (factors.n_states, len(names))

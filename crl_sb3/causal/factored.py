@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 from gymnasium import spaces
 
+from crl_sb3._checks import is_int
 from crl_sb3.causal.dataset import DatasetError, validate_dataset
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
@@ -110,7 +111,7 @@ class FactorSpec:
                 raise FactorSpecError(f"action_names must be distinct non-empty strings, got {list(actions)}")
         n_free = self.n_free
         if n_free is not None:
-            if isinstance(n_free, bool) or not isinstance(n_free, (int, np.integer)) or n_free < 1:
+            if not is_int(n_free) or n_free < 1:
                 raise FactorSpecError(f"n_free must be a positive integer or None, got {n_free!r}")
             if actions is not None and n_free > len(actions):
                 raise FactorSpecError(f"n_free={n_free} but only {len(actions)} actions")
@@ -253,7 +254,7 @@ class FactorSpec:
             )
         out = []
         for name, v, lo, size in zip(self.names, values, self.low or (), self.sizes):
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+            if not is_int(v):
                 raise FactorSpecError(f"decode({state}) gave {v!r} for {name}: factor values are integers")
             if not lo <= int(v) < lo + size:
                 raise FactorSpecError(
@@ -358,7 +359,7 @@ def _int_tuple(values: Any, what: str, least: int | None) -> tuple[int, ...]:
     except TypeError:
         raise FactorSpecError(f"{what} must be a tuple of integers, got {values!r}") from None
     for v in items:
-        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or (least is not None and v < least):
+        if not is_int(v) or (least is not None and v < least):
             bound = "" if least is None else f" >= {least}"
             raise FactorSpecError(f"{what} must be integers{bound}, got {list(items)}")
     return tuple(int(v) for v in items)
@@ -549,7 +550,7 @@ def collect_factored_transitions(
     :param env_mask: respect the env's own mask (``info["action_mask"]`` or ``action_masks()``).
     :raises FactorSpecError: for factors that do not fit the env, or a non-``Discrete`` action space.
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+    if not is_int(steps) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if isinstance(env, str):
         import gymnasium as gym

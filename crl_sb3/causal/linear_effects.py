@@ -32,6 +32,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from crl_sb3._checks import is_int
 from crl_sb3.causal.dataset import DatasetError, state_index
 from crl_sb3.causal.effects import (
     _DOWHY_COLUMNS,
@@ -174,7 +175,7 @@ def estimate_linear_cate(
     from sklearn.preprocessing import FunctionTransformer
 
     _check_min_count(min_count)
-    if isinstance(cv, bool) or not isinstance(cv, int) or cv < 2:
+    if not is_int(cv) or cv < 2:
         raise ValueError(f"cv must be an integer >= 2, got {cv!r}")
     data = effect_rows(df)
     missing = [a for a in range(N_ROBOT_ACTIONS) if not (data["A_t"] == a).any()]

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 
+from crl_sb3._checks import is_int
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER, build_system_prompt, build_user_message
 from crl_sb3.deploy.reader import OfflineStateReader
@@ -259,7 +260,7 @@ def check_seed(seed: object) -> int:
 
     :param seed: the seed to check.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_int(seed) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     return int(seed)
 

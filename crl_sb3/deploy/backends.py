@@ -32,6 +32,7 @@ from urllib.parse import urlsplit
 import openai
 from openai.types.chat import ChatCompletionMessageParam
 
+from crl_sb3._checks import is_finite_number, is_int, is_number
 from crl_sb3.deploy.sanitize import clean_reply, redact, register_secret
 from crl_sb3.deploy.types import BackendConfigError, BackendError, ChatMessage
 
@@ -120,19 +121,14 @@ def _install_log_filter() -> None:
 # -- helpers ------------------------------------------------------------------------------------------
 
 
-def _is_number(value: object) -> bool:
-    """A real number that is not a bool (``True`` is an int to Python, not a number of seconds)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _finite_at_least(value: object, low: float) -> bool:
     """``value`` is a finite number ``>= low`` (NaN compares false to everything, so test it first)."""
-    return _is_number(value) and math.isfinite(cast(float, value)) and cast(float, value) >= low
+    return is_finite_number(value) and float(cast(float, value)) >= low
 
 
 def _shown(value: object) -> str:
     """A rejected argument as the error message shows it: ``0``, ``-1``, ``nan``, ``'5'``."""
-    return f"{value:g}" if _is_number(value) else repr(value)
+    return f"{value:g}" if is_number(value) else repr(value)
 
 
 def _display_url(url: str) -> str:
@@ -239,7 +235,7 @@ class OpenAIChatBackend:
             raise BackendConfigError("model must be a non-empty name")
         if not _finite_at_least(timeout, 0.0) or timeout == 0:
             raise BackendConfigError(f"timeout must be a positive, finite number of seconds, got {_shown(timeout)}")
-        if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+        if not is_int(max_retries) or max_retries < 0:
             raise BackendConfigError(f"max_retries must be an integer >= 0, got {_shown(max_retries)}")
         if not _finite_at_least(backoff, 0.0):
             raise BackendConfigError(f"backoff must be a finite number of seconds >= 0, got {_shown(backoff)}")

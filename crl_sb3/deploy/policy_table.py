@@ -37,6 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from crl_sb3._checks import is_int
 from crl_sb3._io import (
     DuplicateKeyError,
     atomic_write_text,
@@ -76,7 +77,7 @@ def _robot_action(value: Any, where: str) -> int:
             return ROBOT_ACTIONS.index(value)
         hint = " (GiveChoice is the safety rule's action, not the policy's)" if value == "GiveChoice" else ""
         raise ValueError(f"{where}: unknown robot action {value!r}{hint}; expected one of {list(ROBOT_ACTIONS)}")
-    if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+    if is_int(value):
         if 0 <= int(value) < N_ROBOT_ACTIONS:
             return int(value)
         raise ValueError(f"{where}: action index {int(value)} is not a robot action 0-{N_ROBOT_ACTIONS - 1}")
@@ -386,7 +387,7 @@ def _label(state: str | int) -> str:
         if state not in STATE_LABELS:
             raise ValueError(f"unknown state label {state!r}; expected one of {list(STATE_LABELS)}")
         return state
-    if isinstance(state, (int, np.integer)) and not isinstance(state, (bool, np.bool_)) and 0 <= int(state) < N_STATES:
+    if is_int(state) and 0 <= int(state) < N_STATES:
         return STATE_LABELS[int(state)]
     raise ValueError(f"a state must be a label such as 'NR_Neu_No' or an index 0-{N_STATES - 1}, got {state!r}")
 

@@ -29,6 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from crl_sb3._checks import is_finite_number
 from crl_sb3._io import atomic_save_npz, atomic_write_text, json_kind, read_json_file
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
@@ -131,7 +132,7 @@ class PatientParams:
         clean: dict[str, float] = {}
         for n in PARAM_NAMES:
             v = self.values[n]
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v):
+            if not is_finite_number(v):
                 raise ValueError(f"patient parameter {n!r} must be a finite number, got {v!r}")
             clean[n] = float(v)
         for n, v in clean.items():

@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from crl_sb3._checks import is_finite_number, is_int
 from crl_sb3.envs.patient import (
     NEW_TRIGGER,
     STOP,
@@ -159,13 +160,9 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         rule: GiveChoiceRule | None = DEFAULT_RULE,
     ) -> None:
         for name, value in (("n_triggers", n_triggers), ("max_rounds", max_rounds)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            if not is_int(value) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if (
-            isinstance(param_noise, bool)
-            or not isinstance(param_noise, (int, float, np.integer, np.floating))
-            or not (np.isfinite(param_noise) and param_noise >= 0)
-        ):
+        if not is_finite_number(param_noise) or param_noise < 0:
             raise ValueError(f"param_noise must be a finite number >= 0, got {param_noise!r}")
         if observation_mode not in ("discrete", "factored"):
             raise ValueError(f"observation_mode must be 'discrete' or 'factored', got {observation_mode!r}")

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from crl_sb3._checks import is_number
 from crl_sb3.envs.spaces import N_ACTIONS, N_STATES, STATE_C, STATE_E, STATE_RP, Action
 
 #: Largest magnitude of one reward term. The paper's largest is 200 (the early-stop penalty); a
@@ -65,7 +66,7 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+            if not is_number(value):
                 raise TypeError(f"reward term {field.name!r} must be a number, got {value!r}")
             if not math.isfinite(float(value)):
                 raise ValueError(f"reward term {field.name!r} must be finite, got {value!r}")

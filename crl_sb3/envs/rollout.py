@@ -15,8 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any, NamedTuple
 
-import numpy as np
-
+from crl_sb3._checks import is_int
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import GIVE_CHOICE, observation_state
 
@@ -83,7 +82,7 @@ def rollout(
     if (episodes is None) == (steps is None):
         raise ValueError("give exactly one of episodes= or steps=")
     budget = episodes if episodes is not None else steps
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
+    if not is_int(budget) or budget < 1:
         raise ValueError(
             f"{'episodes' if episodes is not None else 'steps'} must be a positive integer, got {budget!r}"
         )

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from crl_sb3._checks import is_int
 from crl_sb3.envs.spaces import GIVE_CHOICE, STATE_C, STATE_E
 
 #: Per state: Neg emotion, confused (the two streaks' conditions).
@@ -58,7 +59,7 @@ class GiveChoiceRule:
     def __post_init__(self) -> None:
         for name in ("k_neg", "k_conf"):
             k = getattr(self, name)
-            if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 1):
+            if k is not None and (not is_int(k) or k < 1):
                 raise ValueError(f"{name} must be a positive integer or None, got {k!r}")
 
     @classmethod

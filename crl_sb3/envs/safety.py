@@ -54,6 +54,7 @@ from typing import Any, TypeAlias
 
 import numpy as np
 
+from crl_sb3._checks import is_int
 from crl_sb3.envs.rule import GiveChoiceRule, SafetyTracker
 from crl_sb3.envs.spaces import is_rt_spaces, state_indices
 
@@ -196,7 +197,7 @@ def check_forced(action: Any, n_actions: int, where: str) -> int:
     """
     if isinstance(action, np.ndarray) and action.size == 1:
         action = action.reshape(()).item()
-    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+    if not is_int(action):
         raise ValueError(f"{where} forced {action!r}: a forced action must be an integer in [0, {n_actions}) or None")
     if not 0 <= int(action) < n_actions:
         raise ValueError(f"{where} forced action {int(action)}, outside the action space [0, {n_actions})")

@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from crl_sb3._checks import is_int
 from crl_sb3.envs.rule import GiveChoiceRule, next_streaks
 from crl_sb3.envs.safety import EnvMaskRule, RuleSet, SafetyRule, check_rules_for_env, with_give_choice
 from crl_sb3.envs.spaces import GIVE_CHOICE, free_action_count, is_rt_spaces, observation_state
@@ -273,7 +274,7 @@ def _as_action(action: Any, n: int) -> int | None:
         if action.size != 1 or not np.issubdtype(action.dtype, np.integer):
             return None
         action = action.reshape(()).item()
-    elif isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+    elif not is_int(action):
         return None
     value = int(action)
     return value if 0 <= value < n else None

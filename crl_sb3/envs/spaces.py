@@ -12,6 +12,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from crl_sb3._checks import is_int
+
 N_STATES = 18
 N_ACTIONS = 7
 #: Actions the robot chooses freely; GiveChoice (6) is the safety action.
@@ -193,7 +195,7 @@ def validate_action(action: object) -> int:
         if not np.issubdtype(value.dtype, np.integer):
             raise TypeError(f"action must be an integer in [0, {N_ACTIONS}), got an array of dtype {value.dtype}")
         value = int(value.reshape(()).item())
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if not is_int(value):
         raise TypeError(
             f"action must be an integer in [0, {N_ACTIONS}) "
             f"({', '.join(f'{a.value} {a.name}' for a in Action)}), got {action!r} "

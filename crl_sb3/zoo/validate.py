@@ -38,6 +38,7 @@ from typing import Any
 
 import yaml
 
+from crl_sb3._checks import is_finite_number, is_int, is_number
 from crl_sb3.zoo.algos import (
     PRIOR_NAMES,
     ZOO_ALGOS,
@@ -494,10 +495,6 @@ def _class_name(cls: type) -> str:
     return next((k.__name__ for k in cls.__mro__ if not k.__name__.startswith("Zoo")), cls.__name__)
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _is_plain(value: Any) -> bool:
     """Whether ``value`` is what a YAML file or a ``-params`` literal gives (not a Python object)."""
     return value is None or isinstance(value, (bool, int, float, str, list, tuple, dict))
@@ -543,8 +540,8 @@ def check_sizes_and_numbers(entry: Entry) -> None:
         if key not in values or not _is_plain(values[key]):
             continue
         value = values[key]
-        whole = isinstance(value, int) or (float_ok and isinstance(value, float) and value.is_integer())
-        if isinstance(value, bool) or not whole or not low <= value <= high:
+        whole = is_int(value) or (float_ok and isinstance(value, float) and value.is_integer())
+        if not whole or not low <= value <= high:
             kind = "a whole number" if float_ok else "an integer"
             raise entry.error(
                 key, f"must be {kind} from {low:,} to {high:,}, got {echo(value)}{_yaml_number_hint(value)}"
@@ -552,7 +549,7 @@ def check_sizes_and_numbers(entry: Entry) -> None:
     for key in UNIT_INTERVAL_KEYS:
         if key in values and _is_plain(values[key]):
             value = values[key]
-            if not _is_number(value) or not 0.0 <= value <= 1.0:
+            if not is_number(value) or not 0.0 <= value <= 1.0:
                 raise entry.error(key, f"must be a number in [0, 1], got {echo(value)}{_yaml_number_hint(value)}")
     for key in SCHEDULE_KEYS:
         if key in values and _is_plain(values[key]):
@@ -570,7 +567,7 @@ def check_schedule(entry: Entry, key: str, value: Any) -> None:
         if not math.isfinite(start):
             raise entry.error(key, f"must be a number or 'lin_<initial value>' (e.g. lin_0.001), got {echo(value)}")
         value = start
-    if not _is_number(value) or not math.isfinite(value) or (key == "learning_rate" and value <= 0):
+    if not is_finite_number(value) or (key == "learning_rate" and value <= 0):
         raise entry.error(key, f"must be a positive number or 'lin_<initial value>', got {echo(value)}")
     if key == "learning_rate" and entry.algo == "qlearning" and value > 1:
         raise entry.error(key, f"must be in (0, 1] for qlearning (the TD step size alpha), got {echo(value)}")
@@ -758,7 +755,7 @@ def check_crl_keys(entry: Entry, cls: type, observation_space: Any, action_space
     check_prior(entry, schedule.needs_prior, observation_space, action_space, persona, rt)
     if "rl_epsilon" in values:
         value = values["rl_epsilon"]
-        if not _is_number(value) or not 0.0 <= value <= 1.0:
+        if not is_number(value) or not 0.0 <= value <= 1.0:
             raise entry.error("rl_epsilon", f"must be a number in [0, 1], got {echo(value)}{_yaml_number_hint(value)}")
     unit = values.get("horizon_unit", "timesteps")
     if unit not in HORIZON_UNITS:
@@ -767,7 +764,7 @@ def check_crl_keys(entry: Entry, cls: type, observation_space: Any, action_space
             "horizon_unit", f"must be one of {', '.join(HORIZON_UNITS)}, got {echo(unit)}.{hint}".rstrip(".")
         )
     horizon = values.get("horizon")
-    if horizon is not None and (not isinstance(horizon, int) or isinstance(horizon, bool) or horizon < 1):
+    if horizon is not None and (not is_int(horizon) or horizon < 1):
         raise entry.error(
             "horizon", f"must be a positive integer ({unit}) or null (the run's length), got {echo(horizon)}"
         )
