@@ -14,8 +14,9 @@ its value can be computed with no sampling at all:
   [`BatchResult`][crl_sb3.engine.BatchResult], in the [`METRICS`][crl_sb3.envs.metrics.METRICS]
   layout of its Monte-Carlo evaluation.
 
-Most epochs repeat an earlier policy (the greedy table flips between a few near-ties), so values
-are cached per distinct policy.
+The compiled propagation is [`crl_sb3.mdp.compiled`][]; what is the engine's here is the policies
+of a run, their caching and the metrics layout. Most epochs repeat an earlier policy (the greedy
+table flips between a few near-ties), so values are cached per distinct policy.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from crl_sb3.envs.patient import PatientModel, make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
 from crl_sb3.envs.session import SessionModel, SessionRules
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
+from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE
 
 #: The metrics [`exact_curves`][] fills per epoch; the return shares are left NaN there (their
 #: exact distribution costs about a second per policy) and filled for final policies.
@@ -45,7 +46,7 @@ CURVE_METRICS: tuple[str, ...] = (
 SHARE_METRICS: tuple[str, ...] = ("share_return_gt_150", "share_return_lt_50")
 #: Lattice units tried for the rewards, coarsest first (the paper's rewards sit on 0.05).
 LATTICE_UNITS: tuple[float, ...] = (1.0, 0.5, 0.25, 0.05, 0.01, 0.005, 0.001)
-#: Largest error allowed for the shares' trigger-free shortcut (see ``exact_kernels``).
+#: Largest error allowed for the shares' trigger-free shortcut (see [`crl_sb3.mdp.compiled`][]).
 SHARE_TOLERANCE = 1e-9
 
 
@@ -157,7 +158,7 @@ class ExactEvaluator:
         :param policies: action probabilities per state; the rule overrides them where it fires.
         :param shares: also compute the shares of returns > 150 and < 50 (slow: ~1 s per policy).
         """
-        from crl_sb3.engine import exact_kernels as k  # numba: the engine extra
+        from crl_sb3.mdp import compiled as k  # numba: the engine extra
 
         pis = self._check(policies)
         keys = [p.tobytes() for p in pis]
@@ -179,6 +180,7 @@ class ExactEvaluator:
                 m.rules.n_triggers,
                 m.rules.max_rounds,
                 LONG_EPISODE,
+                START_STATE,
                 out,
                 visits,
             )
@@ -216,7 +218,7 @@ class ExactEvaluator:
         last one is at most [`SHARE_TOLERANCE`][], the trigger count is dropped (the bound is
         that probability); otherwise the count is kept and the bound is 0.
         """
-        from crl_sb3.engine import exact_kernels as k
+        from crl_sb3.mdp import compiled as k
 
         if self.unit is None:
             raise ValueError(
@@ -254,6 +256,7 @@ class ExactEvaluator:
                 count.astype(np.int64),
                 m.rules.max_rounds,
                 thresholds,
+                START_STATE,
                 out,
             )
             for key, row, c, i in zip(missing, out, count, idx):

@@ -7,7 +7,8 @@ Three reference policies, each with the GiveChoice rule on or off:
 * ``easy``: always EasyPrompt;
 * ``optimal``: the optimal policy of the augmented session state, by dynamic programming.
 
-[`reference_values`][] gives their exact expected return, length and stop probability;
+[`reference_values`][] gives their exact expected return, length and stop probability, and
+[`effect_vs_easy`][] the exact effect of each robot action on the immediate reward;
 [`simulate`][] runs any policy through the Gymnasium env and returns per-episode figures.
 [`oracle_prior`][] is the causal prior an infinite dataset would give, from the exact model.
 """
@@ -21,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.envs.calibration import effect_vs_easy, random_policy
 from crl_sb3.envs.metrics import paper_metrics
 from crl_sb3.envs.patient import PatientModel, PatientParams, make_patient
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
@@ -29,12 +29,25 @@ from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rollout import rollout
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.session import OptimalSolution, SessionModel, SessionRules
-from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_STATES, Action
+from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, Action
 
 REFERENCE_POLICIES: tuple[str, ...] = ("random", "easy", "optimal")
 
 #: ``policy(observation, info, rng) -> action``; ``info`` is the env's info dict.
 Policy = Callable[[int, Mapping[str, Any], np.random.Generator], int]
+
+
+def random_policy() -> np.ndarray:
+    """Uniform over the six robot actions 0-5 (GiveChoice comes only from the rule)."""
+    policy = np.zeros((N_STATES, N_ACTIONS))
+    policy[:, :N_ROBOT_ACTIONS] = 1.0 / N_ROBOT_ACTIONS
+    return policy
+
+
+def effect_vs_easy(patient: PatientModel, reward: RewardConfig | None = None) -> np.ndarray:
+    """Exact expected immediate reward of each robot action minus EasyPrompt's, ``(18, 6)``."""
+    model = SessionModel(patient, reward, SessionRules(rule=None))
+    return model.robot_reward - model.robot_reward[:, :1]
 
 
 def easy_policy() -> np.ndarray:
