@@ -11,10 +11,10 @@ Minimizes, over the 41 parameters of the factored patient model (box bounds from
   being the A_3 Count column;
 * squared hinge penalties for the effect signs vs EasyPrompt, the performance scale
   (optimal return, random return), the random-policy episode length and the plausibility
-  caps of :class:`~crl_sb3.envs.calibration.CalibrationTargets`;
+  caps of :class:`~crl_sb3.calibration.objective.CalibrationTargets`;
 * a small pull towards the clinically motivated starting point ``PRIOR``.
 
-The loss is :class:`~crl_sb3.envs.calibration.CalibrationObjective` (shared with
+The loss is :class:`~crl_sb3.calibration.objective.CalibrationObjective` (shared with
 ``experiments/calibrate_ensemble.py``), evaluated one model at a time through ``SessionModel``.
 
 Every quantity is computed exactly on the augmented session state, so the fit is
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from crl_sb3.envs.calibration import (
+from crl_sb3.calibration import (
     PRIOR,
     TARGET_VISITATION,
     CalibrationObjective,
@@ -45,7 +45,7 @@ from crl_sb3.envs.patient import PARAM_NAMES, PatientParams, compile_params
 
 TARGETS = CalibrationTargets()
 _PRIOR_VEC = np.array([PRIOR[n] for n in PARAM_NAMES])
-#: The penalized fitting loss at a parameter vector (``crl_sb3.envs.calibration``, shared with
+#: The penalized fitting loss at a parameter vector (``crl_sb3.calibration``, shared with
 #: the simulator ensemble's fit), against the A_3 counts, pulled towards ``PRIOR``.
 objective = CalibrationObjective(target=TARGET_VISITATION, targets=TARGETS, anchor=_PRIOR_VEC, anchor_weight=1e-3)
 

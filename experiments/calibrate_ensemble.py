@@ -4,8 +4,8 @@ Usage::
 
     python experiments/calibrate_ensemble.py [--out crl_sb3/envs/data/ensemble]
 
-Runs :func:`crl_sb3.envs.ensemble.build_ensemble` with the shipped
-:class:`~crl_sb3.envs.ensemble.EnsembleConfig`: the best fit to the pooled A_3 + A_4 + A_5
+Runs :func:`crl_sb3.calibration.simulator_ensemble.build_ensemble` with the shipped
+:class:`~crl_sb3.calibration.simulator_ensemble.EnsembleConfig`: the best fit to the pooled A_3 + A_4 + A_5
 counts, the noise floor of the counts at its prediction, the randomize-then-optimize
 candidates, their admission, and the pick of ``K`` diverse admissible fits. It writes
 ``fit-01.json`` ... (the format of ``default_persona.json``, registered as the personas of
@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from crl_sb3.envs.ensemble import (  # noqa: E402
+from crl_sb3.calibration.simulator_ensemble import (  # noqa: E402
     ADMISSION_TARGETS,
     BOUND_WIDTH,
     FIT_MARGIN,

@@ -7,16 +7,9 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from crl_sb3.envs.calibration import (
-    EXPECTED_SIGNS,
-    TARGET_VISITATION,
-    calibration_report,
-    effect_vs_easy,
-    random_policy,
-    total_variation,
-)
+from crl_sb3.calibration import EXPECTED_SIGNS, TARGET_VISITATION, calibration_report, total_variation
 from crl_sb3.envs.patient import make_patient
-from crl_sb3.envs.reference import dp_policy, session_model, simulate
+from crl_sb3.envs.reference import dp_policy, effect_vs_easy, random_policy, session_model, simulate
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs.spaces import Action

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from crl_sb3.envs.calibration import (
+from crl_sb3.calibration import (
     PAPER_A3_COUNTS,
     PAPER_POOLED_COUNTS,
     PAPER_POOLED_TOTAL,
@@ -22,9 +22,8 @@ from crl_sb3.envs.calibration import (
     expected_tv_normal,
     noise_floor,
     params_at_bounds,
-    random_policy,
 )
-from crl_sb3.envs.ensemble import (
+from crl_sb3.calibration.simulator_ensemble import (
     ADMISSION_TARGETS,
     BOUND_WIDTH,
     FIT_TARGETS,
@@ -51,6 +50,7 @@ from crl_sb3.envs.patient import (
     make_patient,
     persona_params,
 )
+from crl_sb3.envs.reference import random_policy
 from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs.session import SessionModel, SessionRules
 from crl_sb3.envs.spaces import STATE_LABELS

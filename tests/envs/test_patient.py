@@ -3,7 +3,6 @@ import json
 import numpy as np
 import pytest
 
-from crl_sb3.envs.calibration import random_policy
 from crl_sb3.envs.patient import (
     PARAM_NAMES,
     PARAM_SPECS,
@@ -17,6 +16,7 @@ from crl_sb3.envs.patient import (
     make_patient,
     perturbed,
 )
+from crl_sb3.envs.reference import random_policy
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.envs.spaces import STATE_C

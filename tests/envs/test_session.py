@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from crl_sb3.envs.calibration import random_policy
 from crl_sb3.envs.reference import (
     dp_policy,
     easy_policy,
+    random_policy,
     reference_values,
     session_model,
     simulate,
