@@ -108,7 +108,9 @@ nav:
       - Architecture: architecture.md
   - API reference:
       - api/index.md
+      - crl_sb3.mdp: api/mdp.md
       - crl_sb3.envs: api/envs.md
+      - crl_sb3.calibration: api/calibration.md
       - crl_sb3.causal: api/causal.md
       - crl_sb3.common: api/common.md
       - crl_sb3.qlearning: api/qlearning.md
