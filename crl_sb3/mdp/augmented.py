@@ -76,7 +76,7 @@ class AugmentedArrays:
     :param kernel: ``K[s, a, s']`` for every action, ``(S, A, S)`` (the choice's column is not read).
     :param table: the reward ``table[s', a]`` of landing in ``s'`` by action ``a``, ``(S, A)``.
     :param choice: the choice's outcome probabilities per state, ``(S, 3)`` (columns
-        [`STOP`][], [`NEW_LEVEL`][], [`CONTINUE`][]).
+        ``STOP``, ``NEW_LEVEL``, ``CONTINUE``).
     :param delta: the reward of a new level (added to ``table[start, choice]``).
     :param lambda_stop: the reward of a stop.
     :param lambda_goal: the reward of completing the episode.
