@@ -7,9 +7,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from crl_sb3.envs.calibration import TARGET_VISITATION, calibration_report, effect_vs_easy
+from crl_sb3.calibration import TARGET_VISITATION, calibration_report
 from crl_sb3.envs.patient import PERSONAS, make_patient
-from crl_sb3.envs.reference import dp_policy, reference_values, session_model, simulate, stationary_share
+from crl_sb3.envs.reference import (
+    dp_policy,
+    effect_vs_easy,
+    reference_values,
+    session_model,
+    simulate,
+    stationary_share,
+)
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_E, STATE_LABELS, STATE_RP, encode
 

@@ -99,8 +99,8 @@ def true_effects(persona: str = "default") -> np.ndarray:
     triggers the stop or new-picture events; the round-cap bonus does not depend on the action,
     so it cancels in the contrast.)
     """
-    from crl_sb3.envs.calibration import effect_vs_easy
     from crl_sb3.envs.patient import make_patient
+    from crl_sb3.envs.reference import effect_vs_easy
 
     return np.asarray(effect_vs_easy(make_patient(persona)), dtype=float)
 

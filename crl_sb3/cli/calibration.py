@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from crl_sb3.calibration import calibration_report
 from crl_sb3.cli.options import add_persona
-from crl_sb3.envs.calibration import calibration_report
 from crl_sb3.envs.patient import make_patient
 
 

@@ -9,11 +9,11 @@ import math
 
 from crl_sb3.cli import types
 from crl_sb3.cli.options import add_persona, add_seed
-from crl_sb3.envs.calibration import random_policy
 from crl_sb3.envs.reference import (
     REFERENCE_POLICIES,
     dp_policy,
     easy_policy,
+    random_policy,
     session_model,
     simulate,
     table_policy,

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from crl_sb3.calibration import PAPER_A3_COUNTS
 from crl_sb3.causal.dataset import DatasetError
 from crl_sb3.causal.effects import CateResult, difference_in_means
 from crl_sb3.causal.linear_effects import (
@@ -33,7 +34,6 @@ from crl_sb3.causal.paper_cate import (
 )
 from crl_sb3.causal.pipeline import run_discovery
 from crl_sb3.causal.review import linear_section
-from crl_sb3.envs.calibration import PAPER_A3_COUNTS
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_C, STATE_E, STATE_LABELS, STATE_RP
 
 SEED = 0

@@ -13,10 +13,9 @@ import pytest
 from crl_sb3.causal.effects import CateResult
 from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.engine.exact import ExactEvaluator, greedy_policies, strategy_policy
-from crl_sb3.envs.calibration import effect_vs_easy
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import make_patient
-from crl_sb3.envs.reference import oracle_prior
+from crl_sb3.envs.reference import effect_vs_easy, oracle_prior
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 from crl_sb3.envs.truth import NODES, ground_truth_graph
