@@ -1,13 +1,13 @@
 """The causal pipeline: transition data -> PC / LiNGAM graphs -> CATE table -> CausalPrior, on
 the RT env or on any env whose state is a tuple of named discrete factors
-([`FactorSpec`][crl_sb3.causal.factored.FactorSpec]); and the causal world model fitted along a
-graph ([`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel] on the RT env,
-[`FactoredWorldModel`][crl_sb3.causal.factored_world_model.FactoredWorldModel] on a factored one).
+([`FactorSpec`][crl_sb3.causal.factored.FactorSpec]). The world models fitted along a graph are
+[`crl_sb3.world_model`][] (their names here are deprecated).
 
 Needs the ``causal`` extra (``pip install "crl-sb3[causal]"``); ``import crl_sb3`` alone does
 not import it.
 """
 
+from crl_sb3._deprecated import moved
 from crl_sb3.causal.dataset import (
     COLUMNS,
     DatasetError,
@@ -18,7 +18,6 @@ from crl_sb3.causal.dataset import (
     validate_dataset,
 )
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
-from crl_sb3.causal.dyna_model import DynaModel
 from crl_sb3.causal.effects import CateResult, difference_in_means, estimate_cate, estimate_factored_cate
 from crl_sb3.causal.factored import (
     FactorSpec,
@@ -29,11 +28,17 @@ from crl_sb3.causal.factored import (
     taxi_factors,
     validate_factored_dataset,
 )
-from crl_sb3.causal.factored_world_model import FactoredWorldModel, taxi_graph, true_arrays
 from crl_sb3.causal.graph import CausalGraph, Edge, GraphScore
 from crl_sb3.causal.pipeline import FactoredDiscovery, discover_prior, run_discovery
 from crl_sb3.causal.prior import CausalPrior, CausalPriorError, load_overrides
-from crl_sb3.causal.world_model import CausalWorldModel, WorldModelError
+
+__getattr__ = moved(
+    __name__,
+    {
+        "crl_sb3.world_model": ["CausalWorldModel", "DynaModel", "FactoredWorldModel", "WorldModelError"],
+        "crl_sb3.reproduce.taxi": ["taxi_graph", "true_arrays"],
+    },
+)
 
 __all__ = [
     "COLUMNS",
@@ -41,16 +46,12 @@ __all__ = [
     "CausalGraph",
     "CausalPrior",
     "CausalPriorError",
-    "CausalWorldModel",
     "DatasetError",
-    "DynaModel",
     "Edge",
     "FactorSpec",
     "FactorSpecError",
     "FactoredDiscovery",
-    "FactoredWorldModel",
     "GraphScore",
-    "WorldModelError",
     "collect_factored_transitions",
     "collect_transitions",
     "dataset_hash",
@@ -67,8 +68,6 @@ __all__ = [
     "run_discovery",
     "save_dataset",
     "taxi_factors",
-    "taxi_graph",
-    "true_arrays",
     "validate_dataset",
     "validate_factored_dataset",
 ]

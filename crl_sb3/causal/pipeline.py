@@ -17,6 +17,7 @@ from typing import Any, Literal
 import pandas as pd
 from tqdm import tqdm
 
+from crl_sb3._deprecated import moved
 from crl_sb3._io import clean_leftovers, move_into_place, staging_folder
 from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3._workers import joblib_workers_die_with_parent
@@ -41,7 +42,6 @@ from crl_sb3.causal.linear_effects import LinearCateResult, estimate_linear_cate
 from crl_sb3.causal.paper_cate import cate_comparison, true_effects
 from crl_sb3.causal.prior import CausalPrior, load_overrides
 from crl_sb3.causal.report import write_report
-from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.safety import Rule
 from crl_sb3.envs.truth import ground_truth_graph
@@ -64,6 +64,9 @@ OUTPUTS = (
     *(f"graph_{g}.{ext}" for g in ("pc", "lingam", "truth") for ext in ("json", "dot", "png")),
 )
 
+#: ``learned_world_model`` moved to ``crl_sb3.world_model.learn`` (this path is deprecated)
+__getattr__ = moved(__name__, "crl_sb3.world_model.learn", ["learned_world_model"])
+
 
 def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:
     """A [`CausalPrior`][crl_sb3.causal.prior.CausalPrior] from the causal pipeline (no refuters).
@@ -74,20 +77,6 @@ def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) 
     """
     df = collect_transitions(steps, seed, persona=persona)
     return CausalPrior.from_cate(estimate_cate(df, discover_pc(df), random_state=seed, refute=False))
-
-
-def learned_world_model(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalWorldModel:
-    """A [`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel] fitted along PC's graph
-    on the same data as [`learned_prior`][]: as a prior it is the planned (multi-step) one.
-
-    :param persona: the env persona that generates the data.
-    :param steps: transitions to collect (random policy, the GiveChoice rule on).
-    :param seed: seeds collection.
-    """
-    df = collect_transitions(steps, seed, persona=persona)
-    with warnings.catch_warnings():  # a backoff is recorded in backoffs_
-        warnings.simplefilter("ignore", UserWarning)
-        return CausalWorldModel(discover_pc(df)).fit(df)
 
 
 @dataclass
@@ -387,7 +376,7 @@ def _write_review(
 
 def _world_model_review(tmp: Path, df: Any, graphs: dict[str, CausalGraph], summary: dict[str, Any]) -> list[str]:
     """The causal world model on the identification graph (``world_model.json``) and its report section."""
-    from crl_sb3.causal.world_model import WorldModelError
+    from crl_sb3.causal.world_model import CausalWorldModel, WorldModelError
     from crl_sb3.envs.patient import known_personas, persona_params
 
     graph = graphs[summary["identification_graph"]]

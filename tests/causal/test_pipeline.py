@@ -62,7 +62,7 @@ def test_review_folder_holds_everything(review):
     assert set(on_disk["timings_s"]) == {"collect", "pc", "lingam", "cate+refuters", "report"}
     assert on_disk["scores"]["pc"]["recall"] == summary["scores"]["pc"]["recall"]
     # the world model of the review: fitted on the folder's data along the identification graph
-    from crl_sb3.causal.world_model import CausalWorldModel
+    from crl_sb3.world_model import CausalWorldModel
 
     model = CausalWorldModel.load(out / "world_model.json")
     assert model.n_rows_ == 5000 and "### C_t1: given" in report

@@ -139,9 +139,9 @@ def _world_model_file(tmp_path):
 
     from crl_sb3.causal.dataset import collect_transitions
     from crl_sb3.causal.graph import CausalGraph
-    from crl_sb3.causal.world_model import CausalWorldModel
     from crl_sb3.envs.patient import make_patient
     from crl_sb3.envs.truth import ground_truth_graph
+    from crl_sb3.world_model import CausalWorldModel
 
     truth = CausalGraph.from_truth(ground_truth_graph(make_patient("default")))
     with warnings.catch_warnings():
@@ -151,7 +151,7 @@ def _world_model_file(tmp_path):
 
 
 def test_override_applies_a_clinicians_conditional_to_a_world_model(tmp_path, capsys):
-    from crl_sb3.causal.world_model import CausalWorldModel
+    from crl_sb3.world_model import CausalWorldModel
 
     _, path = _world_model_file(tmp_path)
     original = path.read_bytes()

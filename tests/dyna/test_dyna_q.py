@@ -6,9 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from crl_sb3.causal.dyna_model import DynaModel, give_choice_outcome
 from crl_sb3.causal.graph import CausalGraph
-from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.dqn import CRLDQN
 from crl_sb3.dyna import DynaQ
 from crl_sb3.engine.exact import ExactEvaluator, greedy_policies
@@ -18,6 +16,8 @@ from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.truth import ground_truth_graph
 from crl_sb3.harness import make_model, train
 from crl_sb3.qlearning import QLearning
+from crl_sb3.world_model import CausalWorldModel
+from crl_sb3.world_model.dyna_counts import DynaModel, give_choice_outcome
 from tests.recorder import Recorder
 
 TRUTH = CausalGraph.from_truth(ground_truth_graph(make_patient("default")))

@@ -5,15 +5,16 @@ import warnings
 import numpy as np
 import pytest
 
-from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE, DynaModel
 from crl_sb3.causal.graph import CausalGraph
-from crl_sb3.causal.world_model import CausalWorldModel, cell_codes
 from crl_sb3.engine import dyna_kernels as dk
 from crl_sb3.engine.engine import RunSpec, dyna_arrays, run
 from crl_sb3.engine.exact import ExactEvaluator, exact_curves, greedy_policies
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.truth import ground_truth_graph
+from crl_sb3.world_model import CausalWorldModel
+from crl_sb3.world_model.dyna_counts import UNIFORM_GIVE_CHOICE, DynaModel
+from crl_sb3.world_model.rt_record import cell_codes
 
 TRUTH = CausalGraph.from_truth(ground_truth_graph(make_patient("default")))
 #: A graph with a t+1 parent and thin cells, the empty graph, the unfactored model.

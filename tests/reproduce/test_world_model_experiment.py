@@ -7,10 +7,10 @@ import pandas as pd
 import pytest
 
 from crl_sb3.causal.dataset import collect_transitions
-from crl_sb3.causal.world_model import UNFACTORED, CausalWorldModel, graph_parents
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.reproduce import world_model as wm
+from crl_sb3.world_model import UNFACTORED, CausalWorldModel, graph_parents
 
 
 def test_the_experiments_graphs():

@@ -16,17 +16,12 @@ from scipy import special
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions, state_index
 from crl_sb3.causal.graph import CausalGraph, Edge
-from crl_sb3.causal.world_model import (
-    CHILDREN,
-    VALUES,
-    CausalWorldModel,
-    WorldModelError,
-    graph_parents,
-    topological,
-)
 from crl_sb3.envs.patient import default_params, factor_tables, make_patient
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.envs.spaces import N_ROBOT_ACTIONS, STATE_C
+from crl_sb3.world_model import CausalWorldModel, WorldModelError, graph_parents
+from crl_sb3.world_model.rt_record import CHILDREN, VALUES
+from crl_sb3.world_model.tables import topological
 
 
 def _fit(graph, df, **kwargs):
@@ -301,8 +296,8 @@ def test_the_review_section_lists_every_conditional(truth, data):
 # ------------------------------------------------------------------------ counts, priors, files
 def _counts(df):
     """The record's sufficient statistics, counted here independently of the model."""
-    from crl_sb3.causal.world_model import _give_choice_outcomes
     from crl_sb3.envs.reward import RewardConfig
+    from crl_sb3.world_model.session_head import _give_choice_outcomes
 
     robot = df[df["A_t"] < N_ROBOT_ACTIONS]
     t = np.zeros((18, N_ROBOT_ACTIONS, 18))
@@ -346,8 +341,8 @@ def test_a_fitted_model_is_a_prior_its_planned_policy(truth, data):
 
 def test_world_model_files_are_told_apart_from_priors(truth, data, tmp_path, cate):
     from crl_sb3.causal.prior import CausalPrior
-    from crl_sb3.causal.world_model import is_world_model_file
     from crl_sb3.harness import resolve_prior
+    from crl_sb3.world_model import is_world_model_file
 
     model = _fit(truth, data)
     path = model.save(tmp_path / "world_model.json")

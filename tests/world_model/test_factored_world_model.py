@@ -6,20 +6,11 @@ import pytest
 
 from crl_sb3.causal.dataset import DatasetError
 from crl_sb3.causal.factored import collect_factored_transitions, taxi_factors
-from crl_sb3.causal.factored_world_model import (
-    REWARD,
-    FactoredWorldModel,
-    factored_parents,
-    optimal_value,
-    random_value,
-    taxi_action_mask,
-    taxi_experiment,
-    taxi_graph,
-    true_arrays,
-    value_in,
-)
 from crl_sb3.causal.graph import CausalGraph, Edge
-from crl_sb3.causal.world_model import WorldModelError
+from crl_sb3.mdp import optimal_value, random_value, value_in
+from crl_sb3.reproduce.taxi import taxi_action_mask, taxi_experiment, taxi_graph, true_arrays
+from crl_sb3.world_model import WorldModelError
+from crl_sb3.world_model.factored_model import REWARD, FactoredWorldModel, factored_parents
 
 TAXI = "Taxi-v4"
 HORIZON = 200  # gym.make("Taxi-v4").spec.max_episode_steps
@@ -250,8 +241,9 @@ def test_on_the_rt_env_the_transitions_are_the_causal_world_models(mode):
     """The same estimator as CausalWorldModel: on the RT env's record (E coded -1..1, or 0..2 in
     the factored observation) the compiled transitions and the backoffs agree."""
     from crl_sb3.causal.factored import rt_factors
-    from crl_sb3.causal.world_model import _SIMULATOR_PARENTS, CausalWorldModel
     from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
+    from crl_sb3.world_model import CausalWorldModel
+    from crl_sb3.world_model.rt_record import SIMULATOR_PARENTS as _SIMULATOR_PARENTS
 
     rt = rt_factors(mode)
     df = collect_factored_transitions(ReminiscenceTherapyEnv(observation_mode=mode), rt, 1500, seed=0)

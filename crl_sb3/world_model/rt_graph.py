@@ -1,0 +1,65 @@
+"""The RT record's causal graph as the world model reads it: the parents of each t+1 variable.
+
+A [`CausalGraph`][crl_sb3.causal.graph.CausalGraph] over the RT record (discovery's, the truth's,
+an edited one) or a mapping ``child -> parents`` becomes [`graph_parents`][]: validated, acyclic,
+each variable's parents in keep order (the order backoff drops them in).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from crl_sb3.causal.graph import TIERS, CausalGraph
+from crl_sb3.world_model.rt_record import CHILDREN, VALUES
+from crl_sb3.world_model.tables import UNFACTORED, Parents, WorldModelError, check_acyclic, keep_order
+
+
+def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
+    """The parents of each t+1 variable in ``graph``, validated, in keep order.
+
+    :param graph: a [`CausalGraph`][crl_sb3.causal.graph.CausalGraph] over the RT record (PC's,
+        LiNGAM's, the truth's or an edited one: edges into ``Reward`` and into the t tier are not
+        part of the dynamics and are ignored; undirected edges among the t+1 variables are oriented
+        in the simulator's order [`CHILDREN`][]), or a mapping ``child -> parents``.
+    :raises WorldModelError: a graph over other variables, an edge back in time, a parent that is
+        not a record variable, or a cycle among the t+1 variables.
+    """
+    if isinstance(graph, CausalGraph):
+        unknown = sorted(set(graph.nodes) - set(TIERS))
+        if unknown or set(TIERS) - set(graph.nodes):
+            raise WorldModelError(
+                f"the graph is over {list(graph.nodes)}, not the RT record's variables {list(TIERS)}; "
+                "fit a factored env's model from its own FactorSpec"
+            )
+        raw: dict[str, list[str]] = {c: [] for c in CHILDREN}
+        for e in graph.edges:
+            if e.target in CHILDREN and e.source != "Reward":
+                source, target = e.source, e.target
+                if e.kind == "undirected" and source in CHILDREN:
+                    source, target = sorted((source, target), key=CHILDREN.index)
+                raw[target].append(source)
+        mapping: Mapping[str, Sequence[str]] = raw
+    elif isinstance(graph, Mapping):
+        mapping = graph
+    else:
+        raise TypeError(f"graph must be a CausalGraph, a mapping child -> parents or {UNFACTORED!r}, got {graph!r}")
+    back = sorted(set(mapping) & {n for n, tier in TIERS.items() if tier < 2})
+    if back:
+        raise WorldModelError(
+            f"edges into {back} point back in time: the model fits the t+1 variables {list(CHILDREN)} "
+            "given earlier ones"
+        )
+    extra = sorted(set(mapping) - set(CHILDREN))
+    if extra:
+        raise WorldModelError(f"the dynamics' variables are {list(CHILDREN)}; {extra} are not t+1 variables")
+    parents: Parents = {}
+    for child in CHILDREN:
+        given = list(dict.fromkeys(mapping.get(child, ())))
+        for p in given:
+            if p not in VALUES:
+                raise WorldModelError(f"{p!r} -> {child}: {p!r} is not a variable of the record {list(VALUES)}")
+            if p == child:
+                raise WorldModelError(f"{child} cannot be its own parent")
+        parents[child] = keep_order(child, given)
+    check_acyclic(parents)
+    return parents
