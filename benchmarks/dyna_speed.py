@@ -18,9 +18,7 @@ import gymnasium as gym
 import numpy as np
 from _timing import best_of  # benchmarks/_timing.py (run as python benchmarks/<name>.py)
 
-from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE
 from crl_sb3.causal.graph import CausalGraph
-from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.dyna import DynaQ
 from crl_sb3.engine import dyna_kernels as dk
 from crl_sb3.engine.engine import RunSpec, dyna_arrays, run
@@ -28,6 +26,8 @@ from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.truth import ground_truth_graph
 from crl_sb3.harness import train
 from crl_sb3.qlearning import QLearning
+from crl_sb3.world_model import CausalWorldModel
+from crl_sb3.world_model.dyna_counts import UNIFORM_GIVE_CHOICE
 
 
 def main() -> None:

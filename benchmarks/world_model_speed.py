@@ -20,10 +20,10 @@ from _timing import best_of  # benchmarks/_timing.py (run as python benchmarks/<
 
 from crl_sb3.causal.dataset import collect_transitions
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
-from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.reproduce.world_model import SIZES, TARGET, data_to_target, experiment_graphs, run_sweep
+from crl_sb3.world_model import CausalWorldModel
 
 
 def main() -> None:

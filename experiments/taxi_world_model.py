@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from crl_sb3.causal.factored_world_model import summarize_experiment, taxi_experiment
+from crl_sb3.reproduce.taxi import summarize_experiment, taxi_experiment
 
 SIZES = (2_000, 5_000, 10_000, 20_000, 50_000)
 ALPHAS = (1.0, 0.01)
