@@ -3,7 +3,7 @@
 [`taxi_graph`][] is Taxi's true factor graph, [`true_arrays`][] reads a toy-text env's true MDP
 from ``env.unwrapped.P``, and [`taxi_experiment`][] puts them together with
 [`FactoredWorldModel`][crl_sb3.world_model.factored_model.FactoredWorldModel] and
-[`crl_sb3.mdp`][]: how much of the optimum a plan on a model fitted from random-policy data
+``crl_sb3.mdp``: how much of the optimum a plan on a model fitted from random-policy data
 recovers, with the true factor graph and without one (``experiments/taxi_world_model.py`` prints
 the table of ``docs/world-model.md``).
 """
@@ -117,7 +117,7 @@ def taxi_experiment(
     For each seed, ``collect_factored_transitions(env, taxi_factors(env), steps=max(sizes),
     seed=seed, env_mask=env_mask)``; each size fits a [`FactoredWorldModel`][] on the first
     ``size`` rows per graph and alpha, plans over the time limit and scores the plan in the true
-    MDP ([`true_arrays`][], [`value_in`][crl_sb3.mdp.value_in]) from the env's initial distribution.
+    MDP ([`true_arrays`][], ``crl_sb3.mdp.value_in``) from the env's initial distribution.
 
     :param sizes: dataset sizes (rows, prefixes of one collection per seed).
     :param seeds: collection seeds.

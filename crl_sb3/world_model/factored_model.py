@@ -29,7 +29,7 @@ from the counts per (s, a) (backing off to ``P(s' | a)`` and to the pooled next 
 reward and the termination per (s, a, s') backing off to (s, a), to the action and to all rows.
 
 [`plan`][FactoredWorldModel.plan] solves the fitted arrays by finite-horizon undiscounted dynamic
-programming ([`crl_sb3.mdp`][]; the env's time limit is the horizon) into a non-stationary policy
+programming (``crl_sb3.mdp``; the env's time limit is the horizon) into a non-stationary policy
 ``(horizon, S)``. The Taxi experiment is [`crl_sb3.reproduce.taxi`][]. See ``docs/world-model.md``.
 """
 
@@ -429,13 +429,13 @@ class FactoredWorldModel:
             raise RuntimeError("this FactoredWorldModel is not fitted yet: call fit(df) first")
 
     def arrays(self) -> MDPArrays:
-        """The fitted model as an [`MDPArrays`][crl_sb3.mdp.MDPArrays]."""
+        """The fitted model as an ``crl_sb3.mdp.MDPArrays``."""
         self._check_fitted()
         return MDPArrays(self.transitions_, self.rewards_, self.terminal_, self.initial_)
 
     def plan(self, horizon: int, initial: np.ndarray | None = None, allowed: np.ndarray | None = None) -> FinitePlan:
         """The optimal non-stationary policy of the fitted model over ``horizon`` steps
-        (finite-horizon undiscounted dynamic programming, [`finite_horizon_dp`][crl_sb3.mdp.finite_horizon_dp]).
+        (finite-horizon undiscounted dynamic programming, ``crl_sb3.mdp.finite_horizon_dp``).
 
         :param horizon: the steps to plan for (the env's time limit: 200 on Taxi).
         :param initial: the initial state distribution the plan's ``value`` is taken from
