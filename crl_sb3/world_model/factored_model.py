@@ -52,7 +52,7 @@ from crl_sb3.world_model.tables import (
     broadcast_index,
     check_acyclic,
     check_tables,
-    keep_order,
+    checked_parents,
     smoothed_table,
     topological,
     unfactored_graph,
@@ -107,17 +107,7 @@ def factored_parents(factors: FactorSpec, graph: CausalGraph | Mapping[str, Sequ
             f"edges into {back} point back in time: the model fits the t+1 factors {list(factors.columns_t1)} "
             "and the Reward given earlier variables"
         )
-    parents: FactoredParents = {}
-    for child in children:
-        given = list(dict.fromkeys(mapping.get(child, ())))
-        for p in given:
-            if p not in tiers:
-                raise WorldModelError(f"{p!r} -> {child}: {p!r} is not a variable of the record {list(record)}")
-            if p == child:
-                raise WorldModelError(f"{child} cannot be its own parent")
-            if tiers[p] > tiers[child]:
-                raise WorldModelError(f"{p} -> {child} points back in time")
-        parents[child] = keep_order(child, given, record)
+    parents = checked_parents(mapping, children, record, tiers)
     check_acyclic(parents, factors.columns_t1, "t+1 factors")
     return parents
 

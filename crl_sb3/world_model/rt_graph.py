@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 
 from crl_sb3.causal.graph import TIERS, CausalGraph
 from crl_sb3.world_model.rt_record import CHILDREN, VALUES
-from crl_sb3.world_model.tables import UNFACTORED, Parents, WorldModelError, check_acyclic, keep_order
+from crl_sb3.world_model.tables import UNFACTORED, Parents, WorldModelError, check_acyclic, checked_parents
 
 
 def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
@@ -52,14 +52,6 @@ def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
     extra = sorted(set(mapping) - set(CHILDREN))
     if extra:
         raise WorldModelError(f"the dynamics' variables are {list(CHILDREN)}; {extra} are not t+1 variables")
-    parents: Parents = {}
-    for child in CHILDREN:
-        given = list(dict.fromkeys(mapping.get(child, ())))
-        for p in given:
-            if p not in VALUES:
-                raise WorldModelError(f"{p!r} -> {child}: {p!r} is not a variable of the record {list(VALUES)}")
-            if p == child:
-                raise WorldModelError(f"{child} cannot be its own parent")
-        parents[child] = keep_order(child, given)
+    parents = checked_parents(mapping, CHILDREN, tuple(VALUES))
     check_acyclic(parents)
     return parents

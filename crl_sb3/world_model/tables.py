@@ -78,6 +78,33 @@ def keep_order(child: str, parents: Sequence[str], record: Sequence[str] = tuple
     return tuple(sorted(parents, key=key))
 
 
+def checked_parents(
+    mapping: Mapping[str, Sequence[str]],
+    children: Sequence[str],
+    record: Sequence[str],
+    tiers: Mapping[str, int] | None = None,
+) -> Parents:
+    """Each child's parents in ``mapping`` (none when it is left out), once each, in keep order.
+
+    :param record: the variables a parent may be (the record's, in its order).
+    :param tiers: each variable's temporal tier, to refuse a parent later than its child (``None``: not checked).
+    :raises WorldModelError: a parent that is not a record variable, a child that is its own
+        parent, or a parent later than its child.
+    """
+    parents: Parents = {}
+    for child in children:
+        given = list(dict.fromkeys(mapping.get(child, ())))
+        for p in given:
+            if p not in record:
+                raise WorldModelError(f"{p!r} -> {child}: {p!r} is not a variable of the record {list(record)}")
+            if p == child:
+                raise WorldModelError(f"{child} cannot be its own parent")
+            if tiers is not None and tiers[p] > tiers[child]:
+                raise WorldModelError(f"{p} -> {child} points back in time")
+        parents[child] = keep_order(child, given, record)
+    return parents
+
+
 def check_acyclic(parents: Parents, children: Sequence[str] = CHILDREN, what: str = "t+1 variables") -> None:
     """Refuse a cycle among ``children`` (the t+1 variables) in ``parents``, naming it.
 
