@@ -75,7 +75,7 @@ def write_report(
     :param comparison: with ``linear``, the figures of
         ``crl_sb3.causal.paper_cate.cate_comparison``.
     :param world_model: the section of the causal world model
-        ([`review_markdown`][crl_sb3.causal.world_model.CausalWorldModel.review_markdown]).
+        ([`review_markdown`][crl_sb3.world_model.session_head.CausalWorldModel.review_markdown]).
     """
     used = summary["identification_graph"]
     out = [

@@ -52,7 +52,7 @@ def handle(args: argparse.Namespace) -> int:
 
 def _override_world_model(args: argparse.Namespace) -> int:
     """``override --world-model``: a clinician's conditional distributions into a ``world_model.json``."""
-    from crl_sb3.causal.world_model import CausalWorldModel
+    from crl_sb3.world_model import CausalWorldModel
 
     if args.out:
         check_output_file(args.out, _is_world_model, args.force)

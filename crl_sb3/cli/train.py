@@ -27,7 +27,7 @@ from crl_sb3.harness import make_model, resolve_prior, train
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
 
-    from crl_sb3.causal.world_model import CausalWorldModel
+    from crl_sb3.world_model import CausalWorldModel
 
 #: the named priors of ``train --prior`` (anything else is a file)
 PRIOR_KEYWORDS = ("discover", "world_model", "oracle")
@@ -228,7 +228,7 @@ def _dyna_world_model(args: argparse.Namespace) -> str | CausalWorldModel:
 
         print("learning the world model's graph (20,000 random-policy steps, PC) ...", file=sys.stderr)
         return learned_world_model(args.persona, seed=args.seed)
-    from crl_sb3.causal.world_model import CausalWorldModel
+    from crl_sb3.world_model import CausalWorldModel
 
     return CausalWorldModel.load(spec)
 
