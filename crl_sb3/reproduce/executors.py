@@ -15,11 +15,10 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
+from crl_sb3._deprecated import moved
 from crl_sb3._workers import die_with_parent
+from crl_sb3.reproduce.workspace import Task, TaskFn
 
-Task = tuple[str, Any]
-#: a task function: module-level (picklable), takes the task's payload, returns its result
-TaskFn = Callable[[Any], Any]
 
 
 def _init_worker() -> None:
@@ -157,32 +156,5 @@ def make_executor(kind: str, workers: int = 2, address: str | None = None) -> Lo
     raise ValueError(f"unknown executor {kind!r}; use 'local' or 'ray'")
 
 
-def saved_units(ws: Any, folder: str, fingerprint: str, tasks: Sequence[Task]) -> tuple[dict[str, Any], list[Task]]:
-    """Split ``tasks`` into the units already saved under ``folder/<key>.npz`` with the fingerprint
-    ``<fingerprint>:<key>`` (loaded) and the ones still to run (a missing, damaged or stale unit)."""
-    found: dict[str, Any] = {}
-    pending: list[Task] = []
-    for key, payload in tasks:
-        saved = ws.load_unit(ws.path(folder, f"{key}.npz"), f"{fingerprint}:{key}")
-        if saved is not None:
-            found[key] = saved
-        else:
-            pending.append((key, payload))
-    return found, pending
-
-
-def run_units(
-    ws: Any, folder: str, fingerprint: str, fn: TaskFn, pending: Sequence[Task], pool: Any, progress: bool, unit: str
-) -> Iterator[tuple[str, Any]]:
-    """Run ``pending`` on ``pool``, saving each result as its unit the moment it exists (see
-    [`saved_units`][]), with a progress bar; yields ``(key, result)``."""
-    import sys
-
-    from tqdm import tqdm
-
-    bar = tqdm(total=len(pending), disable=not progress, file=sys.stderr, desc=folder.replace("_", " "), unit=unit)
-    for key, result in pool.run(fn, pending):
-        ws.save_unit(ws.path(folder, f"{key}.npz"), f"{fingerprint}:{key}", result)
-        bar.update(1)
-        yield key, result
-    bar.close()
+# saved_units / run_units moved to the workspace they read and write
+__getattr__ = moved(__name__, "crl_sb3.reproduce.workspace", ["saved_units", "run_units"])

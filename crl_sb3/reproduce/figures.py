@@ -27,7 +27,7 @@ METRIC_FIGURES = {
 }
 
 
-def _plt() -> Any:
+def pyplot() -> Any:
     # imported here: the headless backend must be chosen before pyplot is imported
     import matplotlib
 
@@ -37,7 +37,7 @@ def _plt() -> Any:
     return plt
 
 
-def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
+def save_figure(fig: Any, folder: Path, stem: str) -> list[Path]:
     paths = []
     for ext in ("png", "svg"):
         path = folder / f"{stem}.{ext}"
@@ -47,7 +47,7 @@ def _save(fig: Any, folder: Path, stem: str) -> list[Path]:
 
         atomic_write(path, write)
         paths.append(path)
-    _plt().close(fig)
+    pyplot().close(fig)
     return paths
 
 
@@ -61,7 +61,7 @@ def curve_figure(
     analysis: Analysis, track: str, metric: str, mode: str, folder: Path, first: int | None = None
 ) -> list[Path]:
     """One metric's smoothed IQM curve per method with its 95% band; ``first`` zooms on the early epochs."""
-    plt = _plt()
+    plt = pyplot()
     df = analysis.curves
     stem, ylabel = METRIC_FIGURES[metric]
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
@@ -106,12 +106,12 @@ def curve_figure(
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     suffix = "_first" if first is not None else ""
-    return _save(fig, folder, f"{track}_{stem}_{mode}{suffix}")
+    return save_figure(fig, folder, f"{track}_{stem}_{mode}{suffix}")
 
 
 def sample_efficiency_figure(analysis: Analysis, track: str, folder: Path) -> list[Path]:
     """Jumpstart, early and overall AUC, final return and episodes to 90% of the optimum, RL-only execution."""
-    plt = _plt()
+    plt = pyplot()
     t = analysis.tracks[track]
     panels = [
         ("jumpstart", "jumpstart (first epochs)"),
@@ -145,12 +145,12 @@ def sample_efficiency_figure(analysis: Analysis, track: str, folder: Path) -> li
         f"Sample efficiency ({'tabular' if track == 'tabular' else 'DQN'}, RL-only return; IQM, 95% CI)", fontsize=10
     )
     fig.tight_layout()
-    return _save(fig, folder, f"{track}_sample_efficiency")
+    return save_figure(fig, folder, f"{track}_sample_efficiency")
 
 
 def improvement_figure(analysis: Analysis, track: str, folder: Path) -> list[Path]:
     """P(method > RL) on the return's sample-efficiency figures, both modes."""
-    plt = _plt()
+    plt = pyplot()
     table = analysis.improvement_table()
     table = table[(table.track == track) & (table.versus == "rl") & (table.metric == "mean_return")]
     shown = ("jumpstart", "auc_early", "auc_all", "final_eval", "early_window", "late_window")
@@ -169,12 +169,12 @@ def improvement_figure(analysis: Analysis, track: str, folder: Path) -> list[Pat
         ax.set_title(MODE_TEXT[mode], fontsize=9)
         ax.grid(alpha=0.3, axis="x")
     fig.tight_layout()
-    return _save(fig, folder, f"{track}_improvement")
+    return save_figure(fig, folder, f"{track}_improvement")
 
 
 def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
     """The CATE table (effect vs EasyPrompt on the reward, 95% CI) as a coloured grid."""
-    plt = _plt()
+    plt = pyplot()
     df = pd.read_csv(causal_dir / "cate.csv")
     states = list(dict.fromkeys(df.state))
     actions = list(dict.fromkeys(df.action))
@@ -198,7 +198,7 @@ def cate_figure(causal_dir: Path, folder: Path) -> list[Path]:
     ax.set_yticks(range(len(states)), states, fontsize=7)
     ax.set_title("CATE of each action vs EasyPrompt on the reward (95% CI; grey: too few samples)", fontsize=9)
     fig.tight_layout()
-    return _save(fig, folder, "cate_table")
+    return save_figure(fig, folder, "cate_table")
 
 
 def dag_figure(causal_dir: Path, graph: str, folder: Path) -> list[Path]:
@@ -219,7 +219,7 @@ def _dot(ax: Any, x: float, lo: float, hi: float, y: float, colour: str, label: 
 
 def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
     """Per setting: P(CRL > RL) on the early AUC (left) and each method's final RL-only return (right)."""
-    plt = _plt()
+    plt = pyplot()
     df = analysis.sweep
     assert df is not None
     variants = list(dict.fromkeys(df.variant))
@@ -247,7 +247,7 @@ def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
         ax.legend(fontsize=7, loc="lower right")
     fig.suptitle("Robustness sweep: one setting changed at a time", fontsize=10)
     fig.tight_layout()
-    return _save(fig, folder, "sweep")
+    return save_figure(fig, folder, "sweep")
 
 
 def draw_figures(analysis: Analysis, ws: Any, causal: dict[str, Any]) -> list[Path]:

@@ -1,0 +1,1 @@
+"""The prior: its type, binding, the named priors and the ablations' variants."""
