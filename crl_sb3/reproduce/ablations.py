@@ -1,13 +1,12 @@
 """Moved: the ablations stage is ``crl_sb3.reproduce.stages`` (its runs, transfer, tables, figures and
 report section) and its prior variants are [`crl_sb3.priors.variants`][]."""
 
-from crl_sb3._deprecated import moved
+from crl_sb3.reproduce._moved import moved_to
 
-_HOMES = (
-    moved(
-        __name__,
-        "crl_sb3.priors.variants",
-        [
+__getattr__ = moved_to(
+    __name__,
+    {
+        "crl_sb3.priors.variants": [
             "CENSUS_OUTCOMES",
             "CENSUS_PERMUTATIONS",
             "REPORTED_ACTIONS",
@@ -20,11 +19,7 @@ _HOMES = (
             "reported_prior",
             "state_permutation",
         ],
-    ),
-    moved(
-        __name__,
-        "crl_sb3.reproduce.stages.ablations",
-        [
+        "crl_sb3.reproduce.stages.ablations": [
             "MAIN",
             "PRIOR_METHODS",
             "RL_REFERENCE",
@@ -39,22 +34,15 @@ _HOMES = (
             "variants",
             "world_model_prior",
         ],
-    ),
-    moved(
-        __name__,
-        "crl_sb3.reproduce.stages.transfer",
-        ["ENSEMBLE", "final_policies", "transfer_names", "transfer_personas", "transfer_values"],
-    ),
-    moved(__name__, "crl_sb3.reproduce.stages.ablation_tables", ["ablation_tables", "save_ablation_tables"]),
-    moved(__name__, "crl_sb3.reproduce.stages.ablation_figures", ["ablation_figures"]),
-    moved(__name__, "crl_sb3.reproduce.stages.ablation_section", ["ablation_section"]),
+        "crl_sb3.reproduce.stages.transfer": [
+            "ENSEMBLE",
+            "final_policies",
+            "transfer_names",
+            "transfer_personas",
+            "transfer_values",
+        ],
+        "crl_sb3.reproduce.stages.ablation_tables": ["ablation_tables", "save_ablation_tables"],
+        "crl_sb3.reproduce.stages.ablation_figures": ["ablation_figures"],
+        "crl_sb3.reproduce.stages.ablation_section": ["ablation_section"],
+    },
 )
-
-
-def __getattr__(name: str) -> object:
-    for forward in _HOMES:
-        try:
-            return forward(name)
-        except AttributeError:
-            continue
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

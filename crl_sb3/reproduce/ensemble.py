@@ -1,128 +1,19 @@
-"""The simulator ensemble stage: every claim re-judged on each admissible fit of the simulator.
+"""Moved: the simulator ensemble stage is [`crl_sb3.reproduce.stages.simulator_fits`][]."""
 
-One fit is one guess at the patient (``docs/env.md``, "The simulator ensemble"). For each fit the
-stage collects its own random-policy data, learns its own prior with the causal pipeline (PC's
-graph, the per-state CATE; no refuters), trains the four methods at ``ensemble.seeds`` seeds on
-the engine with the exact evaluation, and judges the learning-curve claims on that fit under the
-new criteria. The report gives, per claim, "holds on k of K fits".
-"""
+from crl_sb3._deprecated import moved
 
-from __future__ import annotations
-
-from typing import Any
-
-import numpy as np
-
-from crl_sb3.reproduce.executors import run_units, saved_units
-from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
-
-ARRAYS = ("evaluation", "final", "exact", "occupancy", "final_exact", "final_occupancy", "greedy")
-
-
-def ensemble_personas(cfg: Any) -> list[str]:
-    """The fits to judge on: the config's list, or every shipped fit."""
-    if cfg.ensemble.personas is not None:
-        return list(cfg.ensemble.personas)
-    from crl_sb3.envs.patient import ENSEMBLE_PERSONAS
-
-    return list(ENSEMBLE_PERSONAS)
-
-
-def ensemble_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
-    """One fit: its data, its learned prior, and every method's runs (as ``tabular_task``)."""
-    from crl_sb3.causal.pipeline import learned_prior
-
-    prior = learned_prior(payload["persona"], steps=int(payload["steps"]), seed=int(payload["prior_seed"])).as_array()
-    payload = {**payload, "prior": prior.tolist()}
-    result = tabular_task(payload)
-    out = {k: result[k] for k in ARRAYS}
-    out["prior"] = prior
-    out["seconds"] = result["seconds"]
-    return out
-
-
-def run_ensemble(ws: Any, pool: Any, workers: int, progress: bool, log: Any) -> dict[str, dict[str, np.ndarray]]:
-    """Run (or resume) every fit; returns ``{fit: arrays}`` with arrays ``(methods, seeds, ...)``."""
-    cfg = ws.config
-    fp = cfg.unit_fingerprints()["ensemble"]
-    fits = ensemble_personas(cfg)
-    seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
-    tasks = fit_payloads(cfg, list(cfg.methods), workers, exact_shares=0)
-    found, pending = saved_units(ws, "ensemble", fp, tasks)
-    log(
-        f"ensemble: {len(fits)} fits x {len(cfg.methods)} methods x {len(seeds)} seeds x {cfg.tabular.epochs} epochs, "
-        f"each with its own data and prior ({len(found)} fits done earlier)"
-    )
-    found.update(run_units(ws, "ensemble", fp, ensemble_task, pending, pool, progress, "fit"))
-    return {fit: found[fit] for fit in fits}
-
-
-def fit_payloads(cfg: Any, methods: list[str], workers: int, **settings: Any) -> list[tuple[str, dict[str, Any]]]:
-    """One ``(fit, payload)`` task per ensemble fit: ``methods`` at the ensemble's seeds with the
-    tabular settings, the fit's persona, and the causal stage's data size and seed (each fit
-    collects its own data and learns its prior from it); ``settings`` override payload keys."""
-    seeds = run_seeds(cfg.seed, cfg.ensemble.seeds)
-    tasks = []
-    for fit in ensemble_personas(cfg):
-        payload = tabular_payload(
-            cfg, np.full(18, -1), methods, seeds, cfg.tabular.epochs, threads_per_task(workers), None
-        )
-        payload.update(persona=fit, steps=cfg.causal.steps, prior_seed=cfg.seed, **settings)
-        tasks.append((fit, payload))
-    return tasks
-
-
-def fit_runs(cfg: Any, arrays: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
-    """A fit's arrays split per method, as the analysis reads the tabular runs."""
-    return {m: {k: arrays[k][i] for k in ARRAYS if k in arrays} for i, m in enumerate(cfg.methods)}
-
-
-def fit_config(cfg: Any, fit: str) -> Any:
-    """The config a fit is analysed with: its persona (for the optimum), its seeds, no sub-tracks."""
-    return cfg.model_copy(
-        update={
-            "persona": fit,
-            "tabular": cfg.tabular.model_copy(update={"seeds": cfg.ensemble.seeds}),
-            "statistics": cfg.statistics.model_copy(update={"verdict_seeds": []}),
-        }
-    )
-
-
-def judge_ensemble(cfg: Any, ensemble: dict[str, dict[str, np.ndarray]]) -> dict[str, list[Any]]:
-    """``{fit: claims}``: the learning-curve claims (new criteria) and the missing ones, on each fit."""
-    from crl_sb3.reproduce.analysis import analyse
-    from crl_sb3.reproduce.claims import NEW, missing_claims, track_claims
-
-    out = {}
-    for fit, arrays in ensemble.items():
-        fcfg = fit_config(cfg, fit)
-        analysis = analyse(fcfg, fit_runs(cfg, arrays), curves=False)
-        out[fit] = track_claims(analysis, "tabular", NEW) + missing_claims(analysis, "tabular")
-    return out
-
-
-def holds_table(judged: dict[str, list[Any]]) -> list[dict[str, Any]]:
-    """Per claim: on how many fits it is reproduced / partly / not, and the verdict per fit."""
-    rows: dict[str, dict[str, Any]] = {}
-    for fit, claims in judged.items():
-        for c in claims:
-            row = rows.setdefault(c.key, {"key": c.key, "title": c.title, "per_fit": {}})
-            row["per_fit"][fit] = c.verdict
-    for row in rows.values():
-        verdicts = list(row["per_fit"].values())
-        row["fits"] = len(verdicts)
-        row["reproduced"] = verdicts.count("reproduced")
-        row["partly"] = verdicts.count("partly reproduced")
-        row["not"] = verdicts.count("not reproduced")
-    return list(rows.values())
-
-
-__all__ = [
-    "ensemble_personas",
-    "fit_config",
-    "fit_payloads",
-    "fit_runs",
-    "holds_table",
-    "judge_ensemble",
-    "run_ensemble",
-]
+__getattr__ = moved(
+    __name__,
+    "crl_sb3.reproduce.stages.simulator_fits",
+    [
+        "ARRAYS",
+        "ensemble_personas",
+        "ensemble_task",
+        "fit_config",
+        "fit_payloads",
+        "fit_runs",
+        "holds_table",
+        "judge_ensemble",
+        "run_ensemble",
+    ],
+)

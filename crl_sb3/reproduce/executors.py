@@ -11,14 +11,13 @@ import multiprocessing
 import os
 import signal
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from crl_sb3._deprecated import moved
 from crl_sb3._workers import die_with_parent
 from crl_sb3.reproduce.workspace import Task, TaskFn
-
 
 
 def _init_worker() -> None:

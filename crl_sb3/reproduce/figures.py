@@ -11,6 +11,7 @@ import pandas as pd
 from crl_sb3._io import atomic_write
 from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.reproduce.analysis import Analysis
+from crl_sb3.reproduce.workspace import Workspace
 
 COLOURS = {"rl": "#1f77b4", "dag": "#7f7f7f", "crl_static": "#2ca02c", "crl_dynamic": "#d62728"}
 NAMES = {"rl": "Model-Free RL", "dag": "DAG-Only", "crl_static": "CRL-Static", "crl_dynamic": "CRL-Dynamic"}
@@ -250,7 +251,7 @@ def sweep_figure(analysis: Analysis, folder: Path) -> list[Path]:
     return save_figure(fig, folder, "sweep")
 
 
-def draw_figures(analysis: Analysis, ws: Any, causal: dict[str, Any]) -> list[Path]:
+def draw_figures(analysis: Analysis, ws: Workspace, causal: dict[str, Any]) -> list[Path]:
     """Every figure into ``figures/``; returns the paths (PNG and SVG)."""
     folder = Path(ws.path("figures"))
     folder.mkdir(parents=True, exist_ok=True)

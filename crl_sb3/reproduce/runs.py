@@ -11,7 +11,7 @@ import os
 import shutil
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from crl_sb3.engine import RunSpec, run
 from crl_sb3.engine.exact import ExactEvaluator, exact_curves, exact_final, occupancy, policy_series
 from crl_sb3.engine.tensorboard import write_curves
 from crl_sb3.envs.reward import RewardConfig
+
+if TYPE_CHECKING:
+    from crl_sb3.reproduce.config import ReproduceConfig
 
 #: The random branch of the paper's presets (1 - w_RL - w_DAG).
 PAPER_EXPLORATION = PAPER_HYPERPARAMETERS["exploration"]
@@ -67,7 +70,7 @@ def run_seeds(base: int, n: int) -> list[int]:
 
 
 def tabular_payload(
-    cfg: Any,
+    cfg: ReproduceConfig,
     prior: np.ndarray,
     methods: list[str],
     seeds: list[int],

@@ -51,6 +51,7 @@ from crl_sb3.priors.variants import (
 )
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
+from crl_sb3.reproduce.stages.protocol import AblationsResult, Context, Results
 from crl_sb3.reproduce.stages.transfer import transfer_personas, transfer_values
 from crl_sb3.reproduce.workspace import Executor, Log, Workspace
 
@@ -115,10 +116,10 @@ def variants(cfg: ReproduceConfig) -> list[tuple[str, list[str], dict[str, Any]]
     ab = cfg.ablations
     if ab is None or not ab.enabled:
         return []
-    readers = [m for m in cfg.methods if m in PRIOR_METHODS]
+    readers: list[str] = [m for m in cfg.methods if m in PRIOR_METHODS]
     out: list[tuple[str, list[str], dict[str, Any]]] = []
     if ab.priors and readers:
-        out += [(name, readers, {}) for name in ab.priors]
+        out += [(str(name), readers, {}) for name in ab.priors]
         out.append((RL_REFERENCE, ["rl"], {}))
     if ab.rule_off:
         out.append((RULE_OFF, list(cfg.methods), {"rule": False}))
@@ -259,6 +260,20 @@ def _census_arrays(ws: Workspace, log: Log, n: int) -> dict[str, np.ndarray]:
     return {"census": np.array([counts[k] for k in CENSUS_OUTCOMES], dtype=np.int64)}
 
 
+class AblationsStage:
+    """The ablations (with an enabled ``ablations`` section); their tables and figures come with the figures."""
+
+    name = "ablations"
+
+    def enabled(self, cfg: ReproduceConfig) -> bool:
+        return cfg.ablations is not None and cfg.ablations.enabled
+
+    def run(self, ctx: Context, done: Results) -> AblationsResult:
+        assert done.causal is not None and done.tabular is not None
+        units = run_ablations(ctx.ws, done.causal.prior, done.tabular, ctx.pool, ctx.workers, ctx.progress, ctx.log)
+        return AblationsResult(units)
+
+
 __all__ = [
     "MAIN",
     "PRIOR_METHODS",
@@ -267,6 +282,7 @@ __all__ = [
     "UNIT_ARRAYS",
     "UNIT_LAYOUT",
     "WORLD_MODEL",
+    "AblationsStage",
     "ablation_task",
     "learned_effects",
     "prior_variants",

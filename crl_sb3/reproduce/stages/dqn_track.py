@@ -1,0 +1,92 @@
+"""The DQN track: every method at every seed, on the batched DQN engine or with CRLDQN through SB3."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from tqdm import tqdm
+
+from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.runs import dqn_batch_task, dqn_task, run_seeds, threads_per_task
+from crl_sb3.reproduce.stages.protocol import Context, Results, TrackRuns
+from crl_sb3.reproduce.workspace import Executor, Log, Workspace
+
+
+def dqn_runs(ws: Workspace, prior: np.ndarray, pool: Executor, n_workers: int, progress: bool, log: Log) -> TrackRuns:
+    """Every method's DQN runs, one unit per run (``runs/dqn/``), on the batched engine or through SB3."""
+    cfg = ws.config
+    assert cfg.dqn is not None
+    d = cfg.dqn
+    fp = cfg.unit_fingerprints()["dqn"]
+    seeds = run_seeds(cfg.seed, d.seeds)
+    done: dict[tuple[str, int], dict[str, np.ndarray]] = {}
+    todo: list[tuple[str, int]] = []
+    for m in cfg.methods:
+        for s in seeds:
+            saved = ws.load_unit(ws.path("runs", "dqn", f"{m}_seed{s}.npz"), fp)
+            if saved is not None:
+                done[(m, s)] = saved
+            else:
+                todo.append((m, s))
+    common = {
+        "prior": prior.tolist(),
+        "epochs": d.epochs,
+        "episodes_per_epoch": d.episodes_per_epoch,
+        "eval_episodes": d.eval_episodes,
+        "final_episodes": d.final_episodes,
+        "persona": cfg.persona,
+        "hyperparameters": d.hyperparameters,
+        "tensorboard": str(ws.path("tensorboard", "dqn")) if cfg.tensorboard else None,
+    }
+    engine = "the batched DQN engine" if d.engine == "batched" else "CRLDQN (SB3)"
+    log(
+        f"dqn: {len(cfg.methods)} methods x {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes "
+        f"on {engine} ({len(done)} runs done earlier)"
+    )
+    bar = tqdm(total=len(todo), disable=not progress, file=sys.stderr, desc="dqn", unit="run")
+
+    def save(key: str, result: dict[str, np.ndarray]) -> None:
+        ws.save_unit(ws.path("runs", "dqn", f"{key}.npz"), fp, result)
+        m, s = key.rsplit("_seed", 1)
+        done[(m, int(s))] = result
+        bar.update(1)
+
+    if d.engine == "batched":
+        # the runs in lockstep, one shard per worker (a shard's runs are saved when it ends)
+        shards = [todo[i::n_workers] for i in range(min(n_workers, len(todo)))]
+        threads = threads_per_task(min(n_workers, len(todo)))
+        tasks = [
+            (f"shard{i}", {**common, "runs": [list(r) for r in shard], "threads": threads})
+            for i, shard in enumerate(shards)
+        ]
+        for _, results in pool.run(dqn_batch_task, tasks):
+            for key, result in results.items():
+                save(key, result)
+    else:
+        tasks = [(f"{m}_seed{s}", {**common, "method": m, "seed": s}) for m, s in todo]
+        for key, result in pool.run(dqn_task, tasks):
+            save(key, result)
+    bar.close()
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for m in cfg.methods:
+        runs = [done[(m, s)] for s in seeds]
+        keys = [k for k in runs[0] if k not in ("branch_shares",)]
+        out[m] = {k: np.stack([r[k] for r in runs]) for k in keys}
+    return out
+
+
+class DQNStage:
+    """The DQN track (with an enabled ``dqn`` section)."""
+
+    name = "dqn"
+
+    def enabled(self, cfg: ReproduceConfig) -> bool:
+        return cfg.dqn is not None and cfg.dqn.enabled
+
+    def run(self, ctx: Context, done: Results) -> TrackRuns:
+        assert done.causal is not None
+        return dqn_runs(ctx.ws, done.causal.prior, ctx.pool, ctx.workers, ctx.progress, ctx.log)
+
+
+__all__ = ["DQNStage", "dqn_runs"]

@@ -1,0 +1,55 @@
+"""The tabular track: every method at every seed on the compiled engine, one unit per method."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from tqdm import tqdm
+
+from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task
+from crl_sb3.reproduce.stages.protocol import Context, Results, TrackRuns
+from crl_sb3.reproduce.workspace import Log, Workspace
+
+
+def tabular_runs(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -> TrackRuns:
+    """Every method's tabular runs on the compiled engine, one unit per method (``runs/tabular/``)."""
+    cfg = ws.config
+    tab = cfg.tabular
+    fp = cfg.unit_fingerprints()["tabular"]
+    out: dict[str, dict[str, np.ndarray]] = {}
+    todo = []
+    for m in cfg.methods:
+        saved = ws.load_unit(ws.path("runs", "tabular", f"{m}.npz"), fp)
+        if saved is not None:
+            out[m] = saved
+        else:
+            todo.append(m)
+    log(
+        f"tabular: {len(cfg.methods)} methods x {tab.seeds} seeds x {tab.epochs} epochs x {tab.episodes_per_epoch} "
+        f"episodes on the compiled engine ({len(cfg.methods) - len(todo)} methods done earlier)"
+    )
+    for m in tqdm(todo, disable=not progress, file=sys.stderr, desc="tabular", unit="method"):
+        tb = str(ws.path("tensorboard", "tabular")) if cfg.tensorboard else None
+        payload = tabular_payload(cfg, prior, [m], run_seeds(cfg.seed, tab.seeds), tab.epochs, None, tb)
+        result = {k: v if k == "seconds" else v[0] for k, v in tabular_task(payload).items()}  # one method
+        ws.save_unit(ws.path("runs", "tabular", f"{m}.npz"), fp, result)
+        out[m] = result
+    return {m: out[m] for m in cfg.methods}
+
+
+class TabularStage:
+    """The main tabular runs (always run)."""
+
+    name = "tabular"
+
+    def enabled(self, cfg: ReproduceConfig) -> bool:
+        return True
+
+    def run(self, ctx: Context, done: Results) -> TrackRuns:
+        assert done.causal is not None
+        return tabular_runs(ctx.ws, done.causal.prior, ctx.progress, ctx.log)
+
+
+__all__ = ["TabularStage", "tabular_runs"]
