@@ -3,7 +3,7 @@
 * fit: ``CausalWorldModel(graph).fit`` on 20,000 random-policy rows (the true graph and the
   unfactored model), then ``SessionModel.optimal`` on the fitted arrays and the exact value of
   that plan in the true simulator; the best of 5 repeats of each;
-* the experiment: 6 graphs x 8 sizes x 20 seeds (``crl_sb3.reproduce.world_model.run_sweep``)
+* the experiment: 6 graphs x 8 sizes x 20 seeds (``crl_sb3.reproduce.stages.planning_data.run_sweep``)
   on 2 worker processes, its wall time, and the figures it measures (the mean share of J* per
   graph and size, and the data each graph needs to reach 95% of J*).
 
@@ -23,7 +23,7 @@ from crl_sb3.causal.discovery import discover_lingam, discover_pc
 from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.session import SessionModel
-from crl_sb3.reproduce.world_model import SIZES, TARGET, data_to_target, experiment_graphs, run_sweep
+from crl_sb3.reproduce.stages.planning_data import SIZES, TARGET, data_to_target, experiment_graphs, run_sweep
 
 
 def main() -> None:

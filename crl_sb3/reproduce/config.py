@@ -35,6 +35,7 @@ from pydantic import (
 )
 from typing_extensions import TypedDict
 
+from crl_sb3._checks import is_number
 from crl_sb3._io import read_text_file
 from crl_sb3.envs.patient import PERSONAS, known_personas
 from crl_sb3.envs.reward import RewardConfig
@@ -280,11 +281,11 @@ class SweepSection(_Section):
 
 def _check_factor_value(name: str, v: Any) -> None:
     if name in ("dynamic_start", "dynamic_end"):
-        ok = isinstance(v, list) and len(v) == 2 and all(_is_number(x) and x >= 0 for x in v) and sum(v) <= 1
+        ok = isinstance(v, list) and len(v) == 2 and all(is_number(x) and x >= 0 for x in v) and sum(v) <= 1
         if not ok:
             raise ValueError(f"{name} values are [w_rl, w_dag] pairs, each >= 0, summing to <= 1; got {v!r}")
         return
-    if not _is_number(v):
+    if not is_number(v):
         raise ValueError(f"factor {name!r}: values must be numbers, got {v!r}")
     if name in RewardConfig.__dataclass_fields__:
         RewardConfig(**{name: v})  # its own range check, now rather than when the sweep reaches it
@@ -295,15 +296,11 @@ def _check_factor_value(name: str, v: Any) -> None:
             raise ValueError(f"factor {name!r}: {v!r} is outside ({lo}, {hi}]")
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 AblationPrior = Literal["reported", "random", "adversarial", "permuted_dag", "world_model"]
 
 
 class AblationSection(_Section):
-    """The ablations the paper never ran (``crl_sb3.reproduce.ablations``).
+    """The ablations the paper never ran (``crl_sb3.reproduce.stages.ablations``).
 
     ``priors``: the prior misspecified -- restricted to the actions the paper's CATE table
     reports, uniformly random, adversarial (the worst immediate action), or learned on a DAG
@@ -363,7 +360,7 @@ WORLD_MODEL_SIZES: tuple[int, ...] = (250, 500, 1_000, 2_000, 3_500, 5_000, 10_0
 
 
 class WorldModelSection(_Section):
-    """The causal world model's data-size experiment (``crl_sb3.reproduce.world_model``,
+    """The causal world model's data-size experiment (``crl_sb3.reproduce.stages.planning``,
     ``docs/world-model.md``): per seed, graph and data size, the exact value in the true simulator
     of the plan of a model fitted on that much random-policy data."""
 

@@ -25,6 +25,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 from crl_sb3 import ENV_ID, harness
+from crl_sb3._checks import is_int
 from crl_sb3.common.evaluation import EvalResult, evaluate
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.prior import Prior, require_prior
@@ -109,7 +110,7 @@ class _GreedyTable:
 
 
 def _check_int(name: str, value: Any, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+    if not is_int(value) or value < minimum:
         bound = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"{name} must be {bound}, got {value!r}")
 

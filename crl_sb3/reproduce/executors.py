@@ -15,6 +15,7 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
+from crl_sb3._checks import is_int
 from crl_sb3._deprecated import moved
 from crl_sb3._workers import die_with_parent
 from crl_sb3.reproduce.workspace import Task, TaskFn
@@ -68,7 +69,7 @@ class LocalExecutor:
     """
 
     def __init__(self, workers: int = 2) -> None:
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        if not is_int(workers) or workers < 1:
             raise ValueError(f"workers must be a positive integer, got {workers!r}")
         self.workers = workers
 

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from crl_sb3._checks import is_finite_number, is_int, is_number
+
 #: The paper's "sliding window = 30" (epochs) for its learning curves.
 SMOOTHING_WINDOW = 30
 #: Epochs that :func:`jumpstart` averages (see there why 10).
@@ -77,18 +79,17 @@ def _curves(curves: Any) -> np.ndarray:
 
 
 def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+    if not is_int(value) or value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
 
 
 def _check_bootstrap(reps: Any, confidence: Any, seed: Any) -> tuple[int, float, int]:
     reps = _positive_int(reps, "reps")
-    real = isinstance(confidence, (int, float, np.integer, np.floating)) and not isinstance(confidence, bool)
-    if not real or not 0.0 < confidence < 1.0:  # also rejects NaN
+    if not is_number(confidence) or not 0.0 < confidence < 1.0:  # also rejects NaN
         raise ValueError(f"confidence must be a number strictly between 0 and 1, got {confidence!r}")
     # [0, 2**32): the seeds the former, rliable-based version took (its legacy global generator), still the range
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**32:
+    if not is_int(seed) or not 0 <= seed < 2**32:
         raise ValueError(f"seed must be an integer in [0, 2**32), got {seed!r}")
     return reps, float(confidence), int(seed)
 
@@ -455,8 +456,7 @@ def episodes_to_threshold(
     :return: ``(seeds,)`` episodes, ``np.inf`` where the threshold is never reached.
     """
     x = _curves(curves)
-    is_real = isinstance(threshold, (int, float, np.integer, np.floating)) and not isinstance(threshold, bool)
-    if not is_real or not np.isfinite(threshold):
+    if not is_finite_number(threshold):
         raise ValueError(f"threshold must be a finite number, got {threshold!r}")
     episodes_per_epoch = _positive_int(episodes_per_epoch, "episodes_per_epoch")
     reached = smooth(x, window) >= threshold

@@ -20,12 +20,25 @@ from crl_sb3.envs.reference import oracle_prior
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 from crl_sb3.envs.truth import NODES, ground_truth_graph
-from crl_sb3.reproduce import ablations as ab
+from crl_sb3.priors.variants import (
+    CENSUS_OUTCOMES,
+    adversarial_prior,
+    permuted_dag_census,
+    permuted_graph,
+    permuted_prior,
+    random_prior,
+    reported_prior,
+)
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.config import parse_config
 from crl_sb3.reproduce.executors import LocalExecutor
-from crl_sb3.reproduce.pipeline import Workspace
 from crl_sb3.reproduce.runs import method_schedule, run_seeds, tabular_payload, tabular_task
+from crl_sb3.reproduce.stages.ablation_figures import ablation_figures
+from crl_sb3.reproduce.stages.ablation_section import ablation_section
+from crl_sb3.reproduce.stages.ablation_tables import ablation_tables, save_ablation_tables
+from crl_sb3.reproduce.stages.ablations import UNIT_LAYOUT, run_ablations
+from crl_sb3.reproduce.stages.transfer import transfer_personas
+from crl_sb3.reproduce.workspace import Workspace
 from tests.reproduce.conftest import quick_doc
 
 RETURN = METRICS.index("mean_return")
@@ -101,8 +114,8 @@ def stage(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     tabular = {m: {k: v if k == "seconds" else v[i] for k, v in result.items()} for i, m in enumerate(cfg.methods)}
     logs: list[str] = []
     spy = Spy()
-    out = ab.run_ablations(ws, prior, tabular, spy, 1, False, logs.append, census_permutations=20)
-    tables = ab.ablation_tables(cfg, out, float(SessionModel(make_patient(cfg.persona)).optimal().value))
+    out = run_ablations(ws, prior, tabular, spy, 1, False, logs.append, census_permutations=20)
+    tables = ablation_tables(cfg, out, float(SessionModel(make_patient(cfg.persona)).optimal().value))
     return {
         "cfg": cfg,
         "ws": ws,
@@ -126,14 +139,14 @@ def test_reported_prior_reads_only_easyprompt_and_the_reported_actions() -> None
     effects[7, 3] = np.nan  # a masked reported cell: no suggestion
     effects[8, 2] = np.nan  # a masked DifficultPrompt cell: no matter
     effects[9, [3, 4]] = 2.0  # a tie: the lower action, as CausalPrior.from_cate
-    got = ab.reported_prior(effects)
+    got = reported_prior(effects)
     assert set(got.tolist()) <= {-1, 0, 3, 4, 5}
     assert got[4] == 0 and got[7] == -1 and got[9] == 3
     cols = [0, 3, 4, 5]
     for s in set(range(N_STATES)) - {7}:
         assert got[s] == cols[int(np.nanargmax(effects[s, cols]))]
     # read from a cate.csv table, the same
-    assert np.array_equal(ab.reported_prior(CateResult(cate_frame(effects)).effects()), got)
+    assert np.array_equal(reported_prior(CateResult(cate_frame(effects)).effects()), got)
 
 
 def test_the_stage_reads_the_reported_prior_off_the_causal_cate_table(stage: dict[str, Any]) -> None:
@@ -147,42 +160,42 @@ def test_the_stage_reads_the_reported_prior_off_the_causal_cate_table(stage: dic
 
 
 def test_random_prior_is_reproducible_and_varies_with_the_seed() -> None:
-    a, b, c = ab.random_prior(0), ab.random_prior(0), ab.random_prior(1)
+    a, b, c = random_prior(0), random_prior(0), random_prior(1)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
     assert a.shape == (N_STATES,) and a.min() >= 0 and a.max() < N_ROBOT_ACTIONS
-    assert len(set(np.concatenate([ab.random_prior(s) for s in range(5)]).tolist())) == N_ROBOT_ACTIONS
+    assert len(set(np.concatenate([random_prior(s) for s in range(5)]).tolist())) == N_ROBOT_ACTIONS
 
 
 def test_adversarial_prior_is_the_worst_immediate_action() -> None:
     for persona in ("default", "severe"):
         reward = SessionModel(make_patient(persona)).robot_reward
-        got = ab.adversarial_prior(persona)
+        got = adversarial_prior(persona)
         assert np.array_equal(got, reward.argmin(axis=1))
         assert np.all(reward[np.arange(N_STATES), got] <= reward.min(axis=1))
-    assert not np.array_equal(ab.adversarial_prior(), oracle_prior())
+    assert not np.array_equal(adversarial_prior(), oracle_prior())
 
 
 def test_permuted_prior_reads_each_state_from_a_seeded_permutation() -> None:
     prior = oracle_prior()
-    got, perm = ab.permuted_prior(prior, 0)
+    got, perm = permuted_prior(prior, 0)
     assert sorted(perm.tolist()) == list(range(N_STATES))
     assert np.array_equal(got, prior[perm])
-    assert np.array_equal(ab.permuted_prior(prior, 0)[1], perm)
-    assert not np.array_equal(ab.permuted_prior(prior, 1)[1], perm)
+    assert np.array_equal(permuted_prior(prior, 0)[1], perm)
+    assert not np.array_equal(permuted_prior(prior, 1)[1], perm)
 
 
 def test_permuted_graph_relabels_within_the_tiers_and_the_census_counts_every_permutation() -> None:
     truth = CausalGraph.from_truth(ground_truth_graph(make_patient()))
-    same = ab.permuted_graph(truth, range(len(NODES)))
+    same = permuted_graph(truth, range(len(NODES)))
     assert sorted(same.directed()) == sorted(truth.directed())
     swap = list(range(len(NODES)))
     i, j = NODES.index("RP_t1"), NODES.index("E_t1")
     swap[i], swap[j] = j, i
-    swapped = ab.permuted_graph(truth, swap)
+    swapped = permuted_graph(truth, swap)
     assert ("A_t", "Reward") in swapped.directed() and ("E_t", "RP_t1") in swapped.directed()
-    counts = ab.permuted_dag_census(truth, 6, seed=0)
-    assert set(counts) == set(ab.CENSUS_OUTCOMES) and sum(counts.values()) == 6
-    assert counts == ab.permuted_dag_census(truth, 6, seed=0)
+    counts = permuted_dag_census(truth, 6, seed=0)
+    assert set(counts) == set(CENSUS_OUTCOMES) and sum(counts.values()) == 6
+    assert counts == permuted_dag_census(truth, 6, seed=0)
 
 
 # ------------------------------------------------------------------------------------------------ the stage
@@ -194,8 +207,8 @@ def test_every_variant_trains_its_methods_on_its_prior(stage: dict[str, Any]) ->
         assert unit["methods"].tolist() == ["dag", "crl_static", "crl_dynamic"]
         assert np.array_equal(unit["prior"], out["priors"][name])
         assert unit["exact"].shape == (3, 2, 12, len(MODES), len(METRICS))
-    assert np.array_equal(out["priors"]["random"], ab.random_prior(cfg.seed))
-    assert np.array_equal(out["priors"]["adversarial"], ab.adversarial_prior(cfg.persona))
+    assert np.array_equal(out["priors"]["random"], random_prior(cfg.seed))
+    assert np.array_equal(out["priors"]["adversarial"], adversarial_prior(cfg.persona))
     assert np.array_equal(out["priors"]["permuted_dag"], stage["prior"][out["permutation"]])
     assert sum(out["census"].values()) == 20
     # the DAG-only method follows its prior: the adversarial one does worse than the main runs' prior
@@ -245,7 +258,7 @@ def test_resuming_skips_finished_units(stage: dict[str, Any]) -> None:
     ws, prior, tabular = stage["ws"], stage["prior"], stage["tabular"]
     assert stage["spy"].keys == ["reported", "random", "adversarial", "permuted_dag", "rl_reference", "rule_off"]
     spy = Spy()
-    again = ab.run_ablations(ws, prior, tabular, spy, 1, False, lambda _: None)
+    again = run_ablations(ws, prior, tabular, spy, 1, False, lambda _: None)
     assert spy.keys == []
     for name, unit in stage["out"]["variants"].items():
         assert np.array_equal(again["variants"][name]["exact"], unit["exact"], equal_nan=True)
@@ -253,12 +266,12 @@ def test_resuming_skips_finished_units(stage: dict[str, Any]) -> None:
     # a lost unit, and a stale one (another fingerprint), are recomputed, and only they
     ws.path("ablations", "random.npz").unlink()
     unit = ws.load_unit(
-        ws.path("ablations", "rule_off.npz"), f"{ws.config.unit_fingerprints()['ablations']}:{ab.UNIT_LAYOUT}:rule_off"
+        ws.path("ablations", "rule_off.npz"), f"{ws.config.unit_fingerprints()['ablations']}:{UNIT_LAYOUT}:rule_off"
     )
     assert unit is not None
     ws.save_unit(ws.path("ablations", "rule_off.npz"), "stale", unit)
     spy = Spy()
-    ab.run_ablations(ws, prior, tabular, spy, 1, False, lambda _: None)
+    run_ablations(ws, prior, tabular, spy, 1, False, lambda _: None)
     assert sorted(spy.keys) == ["random", "rule_off"]
 
 
@@ -294,17 +307,17 @@ def test_the_tables_have_a_row_per_variant_method_and_mode(stage: dict[str, Any]
     occ = tables["occupancy"]
     assert len(occ) == len(returns) * 2  # early and final
     assert occ.neg.between(0, 1).all() and occ.confused.between(0, 1).all()
-    assert set(tables["census"].outcome) == set(ab.CENSUS_OUTCOMES)
+    assert set(tables["census"].outcome) == set(CENSUS_OUTCOMES)
 
 
 def test_figures_and_report_section(stage: dict[str, Any], tmp_path: Path) -> None:
-    figures = ab.ablation_figures(stage["tables"], tmp_path / "figures")
+    figures = ablation_figures(stage["tables"], tmp_path / "figures")
     stems = {p.stem for p in figures}
     assert stems == {"ablation_priors", "ablation_rule_off", "ablation_transfer", "ablation_occupancy"}
     for p in figures:
         head = p.read_bytes()[:8]
         assert head == b"\x89PNG\r\n\x1a\n" if p.suffix == ".png" else "<svg" in p.read_text()[:2000]
-    lines = ab.ablation_section(stage["tables"], figures, tmp_path)
+    lines = ablation_section(stage["tables"], figures, tmp_path)
     text = "\n".join(lines)
     assert lines[0] == "## Ablations"
     for title in ("The prior misspecified", "The safety rule off", "Transfer to other personas", "Occupancy"):
@@ -312,7 +325,7 @@ def test_figures_and_report_section(stage: dict[str, Any], tmp_path: Path) -> No
     for stem in stems:
         assert f"](figures/{stem}.png)" in text
     assert "71.5 vs 97.0" in text  # the issue's check, beside ours
-    saved = ab.save_ablation_tables(stage["tables"], tmp_path / "stats")
+    saved = save_ablation_tables(stage["tables"], tmp_path / "stats")
     assert {p.name for p in saved} >= {"ablations_returns.csv", "ablations_transfer.csv", "ablations_occupancy.csv"}
 
 
@@ -322,7 +335,7 @@ def test_transfer_personas_are_checked_before_any_work(tmp_path: Path) -> None:
         parse_config(ablation_doc(transfer=["mild", "sever"]))
     assert not (tmp_path / "ablations").exists()
     logs: list[str] = []
-    names = ab.transfer_personas(parse_config(ablation_doc(transfer=["mild", "ensemble", "default"])), logs.append)
+    names = transfer_personas(parse_config(ablation_doc(transfer=["mild", "ensemble", "default"])), logs.append)
     assert names[:2] == ["default", "mild"] and names.count("default") == 1
     try:
         from crl_sb3.envs.patient import ENSEMBLE_PERSONAS
@@ -336,6 +349,6 @@ def test_no_section_no_work(tmp_path: Path) -> None:
     doc = ablation_doc()
     doc["ablations"]["enabled"] = False
     cfg = parse_config(doc)
-    assert ab.run_ablations(Workspace(tmp_path, cfg), oracle_prior(), {}, LocalExecutor(1), 1, False, print) == {}
-    assert ab.ablation_tables(cfg, {}, 0.0) == {}
-    assert ab.ablation_figures({}, tmp_path) == [] and ab.ablation_section({}, [], tmp_path) == []
+    assert run_ablations(Workspace(tmp_path, cfg), oracle_prior(), {}, LocalExecutor(1), 1, False, print) == {}
+    assert ablation_tables(cfg, {}, 0.0) == {}
+    assert ablation_figures({}, tmp_path) == [] and ablation_section({}, [], tmp_path) == []

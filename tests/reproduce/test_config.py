@@ -456,7 +456,7 @@ def test_every_optional_section_may_be_absent(section):
 def test_without_an_ablations_section_the_transfer_uses_its_default_personas():
     # before: AttributeError: 'NoneType' object has no attribute 'transfer', after the statistics stage
     from crl_sb3.envs.patient import ENSEMBLE_PERSONAS
-    from crl_sb3.reproduce.ablations import transfer_personas
+    from crl_sb3.reproduce.stages.transfer import transfer_personas
 
     doc = copy.deepcopy(quick_doc())
     del doc["ablations"]

@@ -10,7 +10,7 @@ from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.reproduce.analysis import analyse
 from crl_sb3.reproduce.claims import NEW, NOT, OLD, REPRODUCED, generalization_claim, missing_claims, track_claims
 from crl_sb3.reproduce.config import parse_config
-from crl_sb3.reproduce.report import scorecard
+from crl_sb3.reproduce.paper_report import scorecard
 
 from .conftest import quick_doc
 
@@ -178,7 +178,7 @@ def test_scorecard_has_a_column_per_criteria_and_seed_count(judged):
 
 def test_scorecard_titles_lose_only_the_track_label():
     from crl_sb3.reproduce.claims import Claim
-    from crl_sb3.reproduce.report import _base
+    from crl_sb3.reproduce.paper_report import _base
 
     title = "CRL-Dynamic's superior early performance (strategy-consistent execution)"
     assert _base(Claim("k", title + " (10 seeds)", "", NOT, track="tabular@10")) == title

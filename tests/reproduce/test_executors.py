@@ -8,10 +8,10 @@ import pytest
 
 from crl_sb3.common.methods import get_method
 from crl_sb3.harness import oracle_prior
+from crl_sb3.reproduce.driver import reproduce
 from crl_sb3.reproduce.executors import LocalExecutor, RayExecutor, make_executor
-from crl_sb3.reproduce.pipeline import reproduce
 from crl_sb3.reproduce.runs import method_schedule
-from crl_sb3.reproduce.sweep import sweep_task, variant_name, variant_payload, variants
+from crl_sb3.reproduce.stages.sweep import sweep_task, variant_name, variant_payload, variants
 
 
 def _payload(**extra):

@@ -19,7 +19,7 @@ from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.reproduce.claims import NOT, PARTLY, REPRODUCED
 from crl_sb3.reproduce.config import load_config
 from crl_sb3.reproduce.figures import METRIC_FIGURES
-from crl_sb3.reproduce.sweep import variant_name
+from crl_sb3.reproduce.stages.sweep import variant_name
 
 #: every claim of the paper the report must name (docs/reproduction.md)
 CLAIM_KEYS = {
