@@ -10,6 +10,7 @@ from crl_sb3.causal.dataset import collect_transitions
 from crl_sb3.causal.world_model import UNFACTORED, CausalWorldModel, graph_parents
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.session import SessionModel
+from crl_sb3.reproduce.stages import planning
 from crl_sb3.reproduce.stages.planning import efficiency_rows, episodes_to_90, summary_table
 from crl_sb3.reproduce.stages.planning_data import (
     data_to_target,
@@ -78,7 +79,7 @@ def test_rows_to_target_needs_every_larger_size_to_stay_above():
     ],
 )
 def test_the_claims_verdict(need, verdict):
-    assert verdict(need)[0] == verdict
+    assert planning.verdict(need)[0] == verdict
 
 
 def test_the_summary_table_holds_intervals_around_the_iqm():
