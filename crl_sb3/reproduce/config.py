@@ -329,7 +329,7 @@ class AblationSection(_Section):
 
 
 class EnsembleSection(_Section):
-    """The simulator ensemble (``crl_sb3.calibration.simulator_ensemble``): every claim re-judged on each admissible fit.
+    """The simulator ensemble (``crl_sb3.calibration``): every claim re-judged on each admissible fit.
 
     Each fit gets its own random-policy data and its own prior (the per-state difference in
     means of the causal stage's data, which the random policy makes an unbiased CATE
