@@ -19,16 +19,17 @@ from crl_sb3.causal.dataset import (
 )
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
 from crl_sb3.causal.dyna_model import DynaModel
-from crl_sb3.causal.effects import CateResult, difference_in_means, estimate_cate, estimate_factored_cate
+from crl_sb3.causal.effects import CateResult, difference_in_means, estimate_cate
 from crl_sb3.causal.factored import (
     FactorSpec,
     FactorSpecError,
-    collect_factored_transitions,
     factored_schema,
     rt_factors,
     taxi_factors,
     validate_factored_dataset,
 )
+from crl_sb3.causal.factored_collection import collect_factored_transitions
+from crl_sb3.causal.factored_effects import estimate_factored_cate
 from crl_sb3.causal.factored_world_model import FactoredWorldModel, taxi_graph, true_arrays
 from crl_sb3.causal.graph import CausalGraph, Edge, GraphScore
 from crl_sb3.causal.pipeline import FactoredDiscovery, discover_prior, run_discovery

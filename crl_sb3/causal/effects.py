@@ -6,8 +6,8 @@ identified with DoWhy on the discovered graph (backdoor) and estimated with Econ
 t+1 variables are mediators of the action's effect and must not be adjusted for). Cells with
 fewer than ``min_count`` rows for the action or for EasyPrompt are masked, never filled.
 
-On a factored env, [`estimate_factored_cate`][] gives the same table over that env's states and
-actions by the per-state difference in means (see its docstring for why that estimator).
+On a factored env, [`estimate_factored_cate`][crl_sb3.causal.factored_effects.estimate_factored_cate]
+gives the same table over that env's states and actions by the per-state difference in means.
 """
 
 from __future__ import annotations
@@ -22,10 +22,13 @@ import numpy as np
 import pandas as pd
 
 from crl_sb3._checks import is_int
+from crl_sb3._deprecated import moved
 from crl_sb3._io import atomic_write, atomic_write_text
 from crl_sb3.causal.dataset import DatasetError, state_index, validate_dataset
-from crl_sb3.causal.factored import FactorSpec, allowed_matrix, factored_state_index, validate_factored_dataset
 from crl_sb3.causal.graph import CausalGraph
+
+# REFUTERS and refuter_seed (estimate_cate's refuters and their seeds) stay importable from here
+from crl_sb3.causal.refutation import REFUTERS, refute_effects, refuter_seed  # noqa: F401
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 
 ACTIONS = tuple(range(1, N_ROBOT_ACTIONS))  # contrasts vs EasyPrompt (0)
@@ -205,7 +208,8 @@ def estimate_cate(
     :param graph: the discovered graph DoWhy identifies the effect on.
     :param min_count: rows needed for the action and for EasyPrompt in a state.
     :param random_state: seed of the cross-fitting and of the refuters (each refuter of each
-        action draws from its own generator, derived from it: see [`refuter_seed`][]).
+        action draws from its own generator, derived from it: see
+        [`refuter_seed`][crl_sb3.causal.refutation.refuter_seed]).
     :param refute: run the placebo-treatment and data-subset refuters.
     :param refute_simulations: simulations per refuter and action.
     :param cv: cross-fitting folds of LinearDML.
@@ -266,7 +270,7 @@ def estimate_cate(
         refutations = []
         fit_seconds = time.perf_counter() - started
         if refute:
-            refutations = _refute(model, estimand, estimates, refute_simulations, random_state, n_jobs)
+            refutations = refute_effects(model, estimand, estimates, refute_simulations, random_state, n_jobs)
             refute_seconds = time.perf_counter() - started - fit_seconds
     settings = {
         "propensity": propensity_used,
@@ -393,81 +397,6 @@ def _effect_table(
     return pd.DataFrame(rows)
 
 
-#: the refuters, each with its DoWhy arguments (their order is part of the seed derivation)
-REFUTERS: tuple[tuple[str, dict[str, Any]], ...] = (
-    ("placebo_treatment_refuter", {"placebo_type": "permute"}),
-    ("data_subset_refuter", {"subset_fraction": 0.8}),
-)
-
-
-def refuter_seed(random_state: int, action: int, refuter: str) -> int:
-    """The seed of one refuter's generator for one action's effect.
-
-    Derived with a ``SeedSequence`` from ``(random_state, action, refuter index)``, so every
-    (action, refuter) pair has its own stream and the result does not depend on the order or the
-    process the refutations run in.
-    """
-    index = [name for name, _ in REFUTERS].index(refuter)
-    return int(np.random.SeedSequence([random_state, action, index]).generate_state(1)[0])
-
-
-def _refute_one(
-    model: Any,
-    estimand: Any,
-    estimate: Any,
-    action: int,
-    method: str,
-    kwargs: dict[str, Any],
-    simulations: int,
-    random_state: int,
-) -> dict[str, Any]:
-    """One DoWhy refuter of one action's average effect, from its own seeded generator.
-
-    DoWhy's own seeding does not make refuters reproducible: ``random_seed`` seeds NumPy's
-    *global* generator (which joblib's worker processes do not share), and an integer
-    ``random_state`` gives every data-subset simulation the same subset. A ``RandomState``
-    object passed as ``random_state``, with the simulations run in one process (``n_jobs=1``),
-    is drawn from in sequence: distinct permutations / subsets, the same ones every run. One
-    BLAS thread: the refits' sums then run in one order, in the caller's process or in a joblib
-    worker (which gets fewer BLAS threads), so ``n_jobs`` does not move the last bits.
-    """
-    from threadpoolctl import threadpool_limits  # type: ignore[import-untyped, unused-ignore]
-
-    with warnings.catch_warnings(), threadpool_limits(limits=1):
-        warnings.simplefilter("ignore")  # DoWhy and EconML warn at length about defaults (also in workers)
-        rng = np.random.RandomState(refuter_seed(random_state, action, method))
-        ref = model.refute_estimate(
-            estimand, estimate, method_name=method, num_simulations=simulations, random_state=rng, n_jobs=1, **kwargs
-        )
-    p = ref.refutation_result.get("p_value") if isinstance(ref.refutation_result, dict) else None
-    return {
-        "action": ACTION_NAMES[action],
-        "refuter": method,
-        "estimated_effect": float(ref.estimated_effect),
-        "new_effect": float(ref.new_effect),
-        "p_value": None if p is None else float(p),
-        "simulations": simulations,
-    }
-
-
-def _refute(
-    model: Any, estimand: Any, estimates: dict[int, Any], simulations: int, random_state: int, n_jobs: int
-) -> list[dict[str, Any]]:
-    """Every refuter of every action: one job each, on ``n_jobs`` joblib workers (in order)."""
-    jobs = [(a, method, kwargs) for a in ACTIONS for method, kwargs in REFUTERS]
-    if n_jobs == 1:
-        return [_refute_one(model, estimand, estimates[a], a, m, kw, simulations, random_state) for a, m, kw in jobs]
-    from joblib import Parallel, delayed  # type: ignore[import-untyped, unused-ignore]
-
-    # joblib returns the results in the order of the jobs, whichever worker ran them
-    return list(
-        Parallel(n_jobs=n_jobs)(
-            delayed(_refute_one)(model, estimand, estimates[a], a, m, kw, simulations, random_state)
-            for a, m, kw in jobs
-        )
-    )
-
-
 def _propensity_model(data: pd.DataFrame, s: np.ndarray, propensity: str) -> str:
     if propensity not in ("auto", "randomized", "logistic"):
         raise ValueError(f"propensity must be 'auto', 'randomized' or 'logistic', got {propensity!r}")
@@ -495,122 +424,5 @@ def _has_path(graph: CausalGraph, src: str, dst: str) -> bool:
     return False
 
 
-# -- factored envs -------------------------------------------------------------------------------
-def factored_effect_rows(df: pd.DataFrame, factors: FactorSpec) -> pd.DataFrame:
-    """Validated unforced rows of a factored dataset with a free action, ready for effect estimation."""
-    clean = validate_factored_dataset(df, factors)
-    n_free = len(factors.free_actions)
-    data = clean[(~clean["forced"]) & (clean["A_t"] < n_free)].reset_index(drop=True)
-    if len(data) == 0:
-        raise DatasetError(f"no unforced rows with a free action (0-{n_free - 1}): nothing to estimate effects from")
-    actions = sorted(int(a) for a in data["A_t"].unique())
-    if len(actions) < 2:
-        raise DatasetError(
-            f"a single action ({factors.free_actions[actions[0]]}) in the data: effects need at least two"
-        )
-    if data["Reward"].nunique() < 2:
-        raise DatasetError("Reward is constant: there is no effect to estimate")
-    return data
-
-
-def _cell_statistics(s: np.ndarray, a: np.ndarray, r: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
-    """Per (state, action): row count, mean reward and the squared standard error of the mean
-    (two passes, so that large rewards lose no digits; NaN where a cell has too few rows)."""
-    cell = s * shape[1] + a
-    size = shape[0] * shape[1]
-    count = np.bincount(cell, minlength=size)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(count > 0, np.bincount(cell, weights=r, minlength=size) / count, np.nan)
-        square = np.bincount(cell, weights=(r - mean[cell]) ** 2, minlength=size)
-        var = np.where(count >= 2, square / (count - 1) / count, np.nan)
-    return count.reshape(shape), mean.reshape(shape), var.reshape(shape)
-
-
-def estimate_factored_cate(
-    df: pd.DataFrame,
-    factors: FactorSpec,
-    graph: CausalGraph | None = None,
-    min_count: int = MIN_COUNT,
-    reference: int = 0,
-) -> CateResult:
-    """Per-state effects of each free action on the reward on a factored env: difference in means.
-
-    ``effect(a, s) = mean Reward | (S = s, A = a)  -  mean Reward | (S = s, A = ref(s))`` with a 95%
-    normal interval. The reference ``ref(s)`` is ``reference`` where it is allowed in ``s``, else the
-    lowest-numbered action allowed there (Taxi masks moves into walls, so no one action is allowed
-    everywhere); on the RT env it is EasyPrompt everywhere, as in [`estimate_cate`][].
-
-    Why the difference in means: in each state the random policy drew uniformly among the allowed
-    actions, so within a state the action is randomized and the state blocks every backdoor path
-    (whatever the mask, as long as the env is Markov in its state); the per-state mean is then the
-    exact estimator of the per-state contrast, the one EconML's ``LinearDML`` with a one-hot state
-    reproduces on the RT env (to a fifth of a standard error), at a fraction of the cost on hundreds
-    of states.
-
-    Cells: an action never allowed in a state (in its unforced rows) is *not allowed* there
-    (``allowed=False``, no number, and no bar to a suggestion); an allowed cell with fewer than
-    ``min_count`` rows for the action or the reference is *masked*; a state never visited has no
-    allowed cell. ``masked`` is true for both (no number is given).
-
-    :param df: a factored dataset (see
-        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]); its
-        unforced rows with a free action are used.
-    :param factors: the env's factors (knowing its actions).
-    :param graph: the discovered graph, to report whether it has a directed path ``A_t -> Reward``.
-    :param min_count: rows needed for the action and for the reference in a state.
-    :param reference: the preferred reference action.
-    """
-    _check_min_count(min_count)
-    names = factors.free_actions
-    if not is_int(reference) or not 0 <= reference < len(names):
-        raise ValueError(f"reference must be a free action in [0, {len(names)}), got {reference!r}")
-    data = factored_effect_rows(df, factors)
-    shape = (factors.n_states, len(names))
-    s = factored_state_index(data, factors)
-    count, mean, var = _cell_statistics(s, data["A_t"].to_numpy(), data["Reward"].to_numpy(dtype=float), shape)
-    seen = allowed_matrix(data["allowed"].to_numpy(), factors.n_actions)[:, : shape[1]]
-    allowed = np.stack([np.bincount(s, weights=seen[:, k], minlength=shape[0]) > 0 for k in range(shape[1])], axis=1)
-    ref = np.where(allowed[:, reference], reference, np.argmax(allowed, axis=1))  # argmax: the first allowed
-    rows = np.arange(shape[0])
-    effect = mean - mean[rows, ref][:, None]
-    se = np.sqrt(var + var[rows, ref][:, None])
-    is_ref = np.arange(shape[1])[None, :] == ref[:, None]
-    effect[is_ref], se[is_ref] = 0.0, 0.0  # the reference against itself, by definition
-    baseline = count[rows, ref][:, None] * np.ones(shape[1], dtype=np.int64)
-    masked = ~allowed | (count < min_count) | (baseline < min_count)
-    shown = np.where(masked, np.nan, effect)
-    z = 1.959963984540054  # the normal 97.5% quantile
-    labels = np.asarray(factors.state_labels, dtype=object)
-    visited = np.asarray(allowed.any(axis=1), dtype=bool)
-    reference_names = [names[int(r)] if v else None for r, v in zip(ref, visited)]
-    table = pd.DataFrame(
-        {
-            "state": np.repeat(labels, shape[1]),
-            "state_index": np.repeat(rows, shape[1]),
-            "action": np.tile(np.asarray(names, dtype=object), shape[0]),
-            "action_index": np.tile(np.arange(shape[1]), shape[0]),
-            "reference": np.repeat(np.asarray(reference_names, dtype=object), shape[1]),
-            "allowed": allowed.ravel(),
-            "effect": shown.ravel(),
-            "ci_low": np.where(masked, np.nan, effect - z * se).ravel(),
-            "ci_high": np.where(masked, np.nan, effect + z * se).ravel(),
-            "count": count.ravel(),
-            "baseline_count": baseline.ravel(),
-            "masked": masked.ravel(),
-            "dim_effect": np.where(allowed, effect, np.nan).ravel(),
-            "dim_se": np.where(allowed, se, np.nan).ravel(),
-        }
-    )
-    identification = {
-        "estimand": "per-state contrast (the state at t adjusted for by stratification)",
-        "adjusted_for": list(factors.columns_t),
-        "directed_path_A_to_Reward": None if graph is None else _has_path(graph, "A_t", "Reward"),
-    }
-    settings = {
-        "estimator": "difference in means per state",
-        "min_count": min_count,
-        "reference": names[reference],
-        "rows": len(data),
-    }
-    unvisited = [str(labels[k]) for k in range(shape[0]) if not visited[k]]
-    return CateResult(table, [], identification, unvisited, settings, states=factors.state_labels, actions=names)
+# the factored estimator and the refuters have their own modules; the old paths warn for one release
+__getattr__ = moved(__name__, "crl_sb3.causal.factored_effects", ["estimate_factored_cate", "factored_effect_rows"])

@@ -328,7 +328,7 @@ class FactoredWorldModel:
     # -- fitting --------------------------------------------------------------------------------
     def fit(self, df: pd.DataFrame) -> FactoredWorldModel:
         """Fit the transition, reward and termination models on a factored record ``df``
-        ([`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]).
+        ([`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions]).
 
         The fit reads the counts of the record per ``(s, a, s')``: the rows, their summed reward,
         the rows that terminate and the rows that show whether they do; [`fit_counts`][] fits
@@ -758,7 +758,7 @@ def taxi_experiment(
     :param alpha: the models' smoothing, or several (one row each).
     :param min_count: the models' backoff threshold.
     :param env_mask: collect with Taxi's action mask (the default of
-        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]):
+        [`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions]):
         the uniform policy draws among the actions that change the state, so the data never shows
         an illegal pickup or drop-off or a move into a wall, and the plans choose among the
         masked actions too (the mask Taxi gives in ``info["action_mask"]``; a plan over all six
@@ -774,7 +774,7 @@ def taxi_experiment(
     """
     import gymnasium as gym
 
-    from crl_sb3.causal.factored import collect_factored_transitions
+    from crl_sb3.causal.factored_collection import collect_factored_transitions
 
     kwargs: dict[str, Any] = {"is_rainy": True} if rainy else {}
     env = gym.make(env_id, **kwargs)

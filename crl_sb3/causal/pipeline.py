@@ -30,12 +30,13 @@ from crl_sb3.causal.dataset import (
     validate_dataset,
 )
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
-from crl_sb3.causal.effects import MIN_COUNT, CateResult, estimate_cate, estimate_factored_cate
+from crl_sb3.causal.effects import MIN_COUNT, CateResult, estimate_cate
 from crl_sb3.causal.factored import (
     FactorSpec,
-    collect_factored_transitions,
     factored_schema,
 )
+from crl_sb3.causal.factored_collection import collect_factored_transitions
+from crl_sb3.causal.factored_effects import estimate_factored_cate
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.linear_effects import LinearCateResult, estimate_linear_cate
 from crl_sb3.causal.paper_cate import cate_comparison, true_effects
@@ -95,7 +96,7 @@ class FactoredDiscovery:
     """What [`discover_prior`][] found on a factored env.
 
     :param data: the collected transitions (see
-        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]).
+        [`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions]).
     :param factors: the env's factors, checked against it (action names filled in).
     :param graph: the discovered graph (PC or DirectLiNGAM).
     :param cate: the per-state effect table.
@@ -135,10 +136,10 @@ def discover_prior(
     :param seed: seeds collection and LiNGAM.
     :param rule: safety rules on top of the env's own mask (``"default"``: the GiveChoice rule on
         the RT env, none elsewhere; see
-        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]).
+        [`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions]).
     :param method: the discovery method, ``"pc"`` or ``"lingam"``.
     :param estimator: the per-state effect estimator; ``"difference_in_means"`` (see
-        [`estimate_factored_cate`][crl_sb3.causal.effects.estimate_factored_cate] for why).
+        [`estimate_factored_cate`][crl_sb3.causal.factored_effects.estimate_factored_cate] for why).
     :param min_count: rows needed for an action and the state's reference action in a state.
     :param alpha: PC's significance level.
     :param reference: the preferred reference action of the effects.

@@ -3,8 +3,9 @@ import pandas as pd
 import pytest
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions
-from crl_sb3.causal.effects import ACTIONS, REFUTERS, estimate_cate, refuter_seed
+from crl_sb3.causal.effects import ACTIONS, estimate_cate
 from crl_sb3.causal.prior import CausalPrior
+from crl_sb3.causal.refutation import REFUTERS, refuter_seed
 from crl_sb3.envs.calibration import effect_vs_easy
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from crl_sb3.causal.dataset import DatasetError
-from crl_sb3.causal.factored import collect_factored_transitions, taxi_factors
+from crl_sb3.causal.factored import taxi_factors
+from crl_sb3.causal.factored_collection import collect_factored_transitions
 from crl_sb3.causal.factored_world_model import (
     REWARD,
     FactoredWorldModel,
