@@ -8,10 +8,14 @@ rebuild it as three small conditional models, chained in this order within one r
     E'  | E, C', RP', a   emotion, an ordered logit (Neg < Neu < Pos)
 
 and the outcome of GiveChoice (stop / new memory trigger / continue) as a multinomial logit
-in ``(E, C)``. [`compile_params`][] turns the 41 parameters into the arrays of
+in ``(E, C)``. [`compile_params`][] turns the 41 parameters
+([`PatientParams`][crl_sb3.envs.patient_params.PatientParams]) into the arrays of
 [`PatientModel`][] -- ``transitions[s, a, s']`` for the six robot actions and
 ``give_choice[s]`` -- which are the single source of truth for every simulator path (the
-Gymnasium env, the exact reference computations, the calibration).
+Gymnasium env, the exact reference computations, the calibration). [`make_patient`][] resolves
+a persona name ([`crl_sb3.envs.personas`][]), a table file or a model into one.
+
+The parameters' and the personas' public names are importable from here too.
 """
 
 from __future__ import annotations
@@ -19,18 +23,28 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache, cached_property, lru_cache
-from importlib import resources
+from functools import cached_property, lru_cache
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from crl_sb3._checks import is_finite_number
 from crl_sb3._io import atomic_save_npz, atomic_write_text, json_kind, read_json_file
+from crl_sb3.envs.patient_params import PARAM_LIMIT, PARAM_NAMES, PARAM_SPECS, ParamSpec, PatientParams, perturbed
+from crl_sb3.envs.personas import (
+    ENSEMBLE_PERSONAS,
+    PERSONA_SEVERITY,
+    PERSONAS,
+    SEVERITY_SHIFT,
+    default_params,
+    ensemble_params,
+    known_personas,
+    persona_params,
+    unknown_persona,
+    with_severity,
+)
 from crl_sb3.envs.spaces import (
     ACTION_NAMES,
     N_ROBOT_ACTIONS,
@@ -49,139 +63,6 @@ STOP, NEW_TRIGGER, CONTINUE = 0, 1, 2
 TABLE_FORMAT = "crl_sb3.transition_table"
 TABLE_VERSION = 1
 _ROW_TOLERANCE = 1e-6
-#: Largest magnitude any model parameter may take. Every parameter is on the logit scale, and
-#: sigmoid(20) is within 2e-9 of 1: beyond that a probability is 0 or 1 to float precision and
-#: the model stops being stochastic (``conf_base_clear=1e9`` would make every patient confused).
-PARAM_LIMIT = 20.0
-
-
-class ParamSpec(NamedTuple):
-    """One model parameter: its box bounds (used by the calibration) and what it means."""
-
-    lower: float
-    upper: float
-    doc: str
-
-
-_ACTS = ("Moderate", "Difficult", "Repeat", "Explain", "Comfort")
-
-#: Every parameter of the factored model, on the logit scale. EasyPrompt is the reference
-#: action (its effects are 0). The bounds encode the clinical direction of each effect.
-PARAM_SPECS: dict[str, ParamSpec] = {
-    "conf_base_clear": ParamSpec(-4.0, 0.0, "logit P(C'=Yes | C=No, EasyPrompt)"),
-    "conf_base_confused": ParamSpec(-2.0, 3.0, "logit P(C'=Yes | C=Yes, EasyPrompt)"),
-    "conf_act_Moderate": ParamSpec(0.1, 2.0, "ModeratePrompt: added confusion"),
-    "conf_act_Difficult": ParamSpec(0.0, 3.0, "DifficultPrompt: added confusion"),
-    "conf_act_Repeat": ParamSpec(-0.5, 0.2, "Repeat: confusion effect on a clear patient"),
-    "conf_act_Explain": ParamSpec(-0.5, 0.2, "Explain: confusion effect on a clear patient"),
-    "conf_act_Comfort": ParamSpec(-1.0, 0.3, "Comfort: confusion effect on a clear patient"),
-    "conf_fix_Repeat": ParamSpec(-4.0, 0.0, "Repeat: extra effect when confused (clarifies)"),
-    "conf_fix_Explain": ParamSpec(-5.0, 0.0, "Explain: extra effect when confused (clarifies)"),
-    "conf_fix_Comfort": ParamSpec(-2.0, 0.0, "Comfort: extra effect when confused (calms)"),
-    "rel_cut_ir": ParamSpec(-2.0, 4.0, "relevance threshold NR | IR (higher: fewer responses)"),
-    "rel_gap_rr": ParamSpec(0.05, 4.0, "relevance threshold gap IR | RR"),
-    "rel_prev_IR": ParamSpec(0.0, 3.0, "previous response IR: engagement persists"),
-    "rel_prev_RR": ParamSpec(0.0, 4.0, "previous response RR: engagement persists"),
-    "rel_neg": ParamSpec(-3.0, 0.0, "negative emotion: fewer relevant responses"),
-    "rel_pos": ParamSpec(0.0, 3.0, "positive emotion: more relevant responses"),
-    "rel_confused": ParamSpec(-4.0, 0.0, "confused after the action: fewer relevant responses"),
-    "rel_act_Moderate": ParamSpec(-2.0, 1.5, "ModeratePrompt: effect on relevance"),
-    "rel_act_Difficult": ParamSpec(-3.0, 2.0, "DifficultPrompt: effect on relevance"),
-    "rel_act_Repeat": ParamSpec(-3.0, 0.0, "Repeat: effect on relevance (a wasted turn)"),
-    "rel_act_Explain": ParamSpec(-2.0, 0.0, "Explain: effect on relevance"),
-    "rel_act_Comfort": ParamSpec(-4.0, 0.0, "Comfort: effect on relevance (not a prompt)"),
-    "emo_cut_neu": ParamSpec(-4.0, 2.0, "emotion threshold Neg | Neu (higher: more Neg)"),
-    "emo_gap_pos": ParamSpec(0.05, 6.0, "emotion threshold gap Neu | Pos"),
-    "emo_prev_Neg": ParamSpec(-4.0, 0.0, "previous emotion Neg: mood persists"),
-    "emo_prev_Pos": ParamSpec(0.0, 4.0, "previous emotion Pos: mood persists"),
-    "emo_confused": ParamSpec(-3.0, 0.0, "confused after the action: mood drops"),
-    "emo_rel_IR": ParamSpec(0.0, 2.0, "responded (IR): mood lifts"),
-    "emo_rel_RR": ParamSpec(0.0, 3.0, "responded relevantly (RR): mood lifts"),
-    "emo_act_Moderate": ParamSpec(-1.0, 0.3, "ModeratePrompt: effect on mood"),
-    "emo_act_Difficult": ParamSpec(-2.0, 1.0, "DifficultPrompt: effect on mood"),
-    "emo_act_Repeat": ParamSpec(-1.5, 0.3, "Repeat: effect on mood (repetition can irritate)"),
-    "emo_act_Explain": ParamSpec(-1.0, 0.5, "Explain: effect on mood"),
-    "emo_act_Comfort": ParamSpec(-1.5, 0.5, "Comfort: effect on mood when not Neg"),
-    "emo_comfort_neg": ParamSpec(0.0, 5.0, "Comfort: extra mood effect when Neg (soothes)"),
-    "choice_stop_base": ParamSpec(-6.0, 1.0, "GiveChoice: logit stop vs continue"),
-    "choice_stop_neg": ParamSpec(0.0, 4.0, "GiveChoice: Neg makes stopping likelier"),
-    "choice_stop_confused": ParamSpec(-2.0, 3.0, "GiveChoice: confusion and stopping"),
-    "choice_new_base": ParamSpec(-4.0, 3.0, "GiveChoice: logit new trigger vs continue"),
-    "choice_new_neg": ParamSpec(-2.0, 3.0, "GiveChoice: Neg and asking for a new picture"),
-    "choice_new_confused": ParamSpec(-2.0, 3.0, "GiveChoice: confusion and a new picture"),
-}
-PARAM_NAMES: tuple[str, ...] = tuple(PARAM_SPECS)
-
-
-@dataclass(frozen=True)
-class PatientParams:
-    """A full, named parameter vector of the factored model (read-only).
-
-    :param values: one float per name in [`PARAM_NAMES`][].
-    """
-
-    values: Mapping[str, float]
-
-    def __post_init__(self) -> None:
-        missing = [n for n in PARAM_NAMES if n not in self.values]
-        unknown = sorted(set(self.values) - set(PARAM_NAMES))
-        if missing or unknown:
-            raise ValueError(
-                f"patient parameters: missing {missing}, unknown {unknown}; see crl_sb3.envs.patient.PARAM_SPECS"
-            )
-        clean: dict[str, float] = {}
-        for n in PARAM_NAMES:
-            v = self.values[n]
-            if not is_finite_number(v):
-                raise ValueError(f"patient parameter {n!r} must be a finite number, got {v!r}")
-            clean[n] = float(v)
-        for n, v in clean.items():
-            if abs(v) > PARAM_LIMIT:
-                raise ValueError(
-                    f"patient parameter {n!r} ({PARAM_SPECS[n].doc}) is {v:g}; parameters are logits and must lie "
-                    f"in [-{PARAM_LIMIT:g}, {PARAM_LIMIT:g}] (calibrated range [{PARAM_SPECS[n].lower:g}, "
-                    f"{PARAM_SPECS[n].upper:g}])"
-                )
-        for n in ("rel_gap_rr", "emo_gap_pos"):
-            if clean[n] <= 0:
-                raise ValueError(f"patient parameter {n!r} must be > 0 (it orders the categories), got {clean[n]}")
-        object.__setattr__(self, "values", MappingProxyType(clean))
-
-    def __getitem__(self, key: str) -> float:
-        return self.values[key]
-
-    def __reduce__(self) -> tuple[type[PatientParams], tuple[dict[str, float]]]:
-        # the read-only view itself does not pickle; rebuild it from a plain dict
-        return (PatientParams, (dict(self.values),))
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(PARAM_NAMES)
-
-    def __len__(self) -> int:
-        return len(PARAM_NAMES)
-
-    def items(self) -> list[tuple[str, float]]:
-        """``(name, value)`` pairs in [`PARAM_NAMES`][] order."""
-        return [(n, self.values[n]) for n in PARAM_NAMES]
-
-    def vector(self) -> np.ndarray:
-        """The values in [`PARAM_NAMES`][] order."""
-        return np.array([self.values[n] for n in PARAM_NAMES])
-
-    @classmethod
-    def from_vector(cls, vector: np.ndarray) -> PatientParams:
-        """Inverse of [`vector`][]."""
-        vector = np.asarray(vector, dtype=float)
-        if vector.shape != (len(PARAM_NAMES),):
-            raise ValueError(f"expected {len(PARAM_NAMES)} parameters, got shape {vector.shape}")
-        return cls(dict(zip(PARAM_NAMES, vector.tolist())))
-
-    def replace(self, **overrides: float) -> PatientParams:
-        """A copy with some parameters changed; unknown names are an error."""
-        unknown = sorted(set(overrides) - set(PARAM_NAMES))
-        if unknown:
-            raise ValueError(f"unknown patient parameters {unknown}; known: {list(PARAM_NAMES)}")
-        return PatientParams({**dict(self.values), **overrides})
 
 
 @dataclass(frozen=True, eq=False)
@@ -285,6 +166,10 @@ def _checked_distribution(array: Any, shape: tuple[int, ...], what: str) -> np.n
     return arr
 
 
+#: the robot actions with their own effects (EasyPrompt, the reference, has none)
+_ACTS = ("Moderate", "Difficult", "Repeat", "Explain", "Comfort")
+
+
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
@@ -378,72 +263,6 @@ def compile_params(params: PatientParams, name: str = "custom") -> PatientModel:
     return PatientModel(transitions, f.give_choice, name=name, params=params)
 
 
-# --- personas ---------------------------------------------------------------------------
-
-#: Severity shifts applied to the calibrated default: more confusion, fewer responses, a
-#: lower mood and a readier stop as severity grows. Units are logits per unit of severity.
-SEVERITY_SHIFT: dict[str, float] = {
-    "conf_base_clear": 0.6,
-    "conf_base_confused": 0.6,
-    "rel_cut_ir": 0.5,
-    "emo_cut_neu": 0.3,
-    "choice_stop_base": 0.4,
-}
-#: Severity of each persona relative to the calibrated default (0).
-PERSONA_SEVERITY: dict[str, float] = {"default": 0.0, "mild": -1.0, "moderate": 0.5, "severe": 1.25}
-#: The calibrated default and its severity shifts.
-PERSONAS: tuple[str, ...] = tuple(PERSONA_SEVERITY)
-#: The simulator ensemble (``crl_sb3.envs.ensemble``, ``docs/env.md``): admissible fits of the
-#: model to the pooled A_3 + A_4 + A_5 counts, package data ``envs/data/ensemble/<name>.json``
-#: written by ``experiments/calibrate_ensemble.py``. ``fit-01`` is the best fit.
-ENSEMBLE_PERSONAS: tuple[str, ...] = tuple(f"fit-{i:02d}" for i in range(1, 11))
-
-
-def known_personas() -> tuple[str, ...]:
-    """Every persona name [`make_patient`][] accepts: [`PERSONAS`][], then [`ENSEMBLE_PERSONAS`][]."""
-    return PERSONAS + ENSEMBLE_PERSONAS
-
-
-def _known_text() -> str:
-    return f"{list(PERSONAS)} and the ensemble's {ENSEMBLE_PERSONAS[0]!r} ... {ENSEMBLE_PERSONAS[-1]!r}"
-
-
-@lru_cache(maxsize=1)
-def default_params() -> PatientParams:
-    """The calibrated default persona (package data ``envs/data/default_persona.json``)."""
-    text = resources.files("crl_sb3.envs").joinpath("data/default_persona.json").read_text()
-    return PatientParams(json.loads(text)["params"])
-
-
-@cache
-def ensemble_params(name: str) -> PatientParams:
-    """The parameters of a simulator-ensemble persona (package data ``envs/data/ensemble/<name>.json``).
-
-    :param name: one of [`ENSEMBLE_PERSONAS`][].
-    """
-    if name not in ENSEMBLE_PERSONAS:
-        raise ValueError(f"unknown ensemble persona {name!r}; known: {list(ENSEMBLE_PERSONAS)}")
-    text = resources.files("crl_sb3.envs").joinpath(f"data/ensemble/{name}.json").read_text()
-    return PatientParams(json.loads(text)["params"])
-
-
-def with_severity(params: PatientParams, severity: float) -> PatientParams:
-    """Shift parameters along [`SEVERITY_SHIFT`][] (0 leaves them unchanged)."""
-    return params.replace(**{k: params[k] + severity * v for k, v in SEVERITY_SHIFT.items()})
-
-
-def persona_params(persona: str) -> PatientParams:
-    """Parameters of a named persona.
-
-    :param persona: one of [`known_personas`][] (the default, its severity shifts, the ensemble).
-    """
-    if persona in ENSEMBLE_PERSONAS:
-        return ensemble_params(persona)
-    if persona not in PERSONA_SEVERITY:
-        raise ValueError(f"unknown persona {persona!r}; known personas are {_known_text()}")
-    return with_severity(default_params(), PERSONA_SEVERITY[persona])
-
-
 @lru_cache(maxsize=32)
 def _persona_model(persona: str) -> PatientModel:
     return compile_params(persona_params(persona), name=persona)
@@ -486,22 +305,8 @@ def make_patient(
     if params:
         return compile_params(persona_params(persona).replace(**params), name=f"{persona}+overrides")
     if persona not in known:
-        raise ValueError(f"unknown persona {persona!r}; known personas are {_known_text()}")
+        raise unknown_persona(persona)
     return _persona_model(persona)
-
-
-def perturbed(params: PatientParams, scale: float, rng: np.random.Generator) -> PatientParams:
-    """Per-episode parameter noise: add ``scale * N(0, 1)`` to every logit parameter.
-
-    Gap parameters stay above their lower bound so the ordered logits remain ordered, and every
-    value is clipped to ``[-PARAM_LIMIT, PARAM_LIMIT]`` so that a large ``scale`` saturates the
-    probabilities instead of failing at a reset.
-    """
-    vector = np.clip(params.vector() + scale * rng.standard_normal(len(PARAM_NAMES)), -PARAM_LIMIT, PARAM_LIMIT)
-    for i, name in enumerate(PARAM_NAMES):
-        if name.endswith("_gap_rr") or name.endswith("_gap_pos"):
-            vector[i] = max(vector[i], PARAM_SPECS[name].lower)
-    return PatientParams.from_vector(vector)
 
 
 def load_table(path: str | os.PathLike[str]) -> PatientModel:
@@ -558,3 +363,34 @@ def load_table(path: str | os.PathLike[str]) -> PatientModel:
         return PatientModel(doc["transitions"], doc["give_choice"], name=str(doc.get("name", path.stem)))
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
+
+
+__all__ = [
+    "CHOICE_OUTCOMES",
+    "CONTINUE",
+    "ENSEMBLE_PERSONAS",
+    "NEW_TRIGGER",
+    "PARAM_LIMIT",
+    "PARAM_NAMES",
+    "PARAM_SPECS",
+    "PERSONAS",
+    "PERSONA_SEVERITY",
+    "SEVERITY_SHIFT",
+    "STOP",
+    "TABLE_FORMAT",
+    "TABLE_VERSION",
+    "Factors",
+    "ParamSpec",
+    "PatientModel",
+    "PatientParams",
+    "compile_params",
+    "default_params",
+    "ensemble_params",
+    "factor_tables",
+    "known_personas",
+    "load_table",
+    "make_patient",
+    "persona_params",
+    "perturbed",
+    "with_severity",
+]
