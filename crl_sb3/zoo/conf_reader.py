@@ -12,7 +12,7 @@ from typing import Any
 import yaml
 
 from crl_sb3.zoo.algos import ZooConfigError, echo, one_line
-from crl_sb3.zoo.hints import did_you_mean, yaml_kind
+from crl_sb3.zoo.hints import did_you_mean
 
 
 class DuplicateKeyError(yaml.YAMLError):  # type: ignore[misc]
@@ -77,10 +77,18 @@ def read_yaml_conf(conf: str) -> dict[Any, Any]:
         )
     if not isinstance(content, dict):
         raise ZooConfigError(
-            f"{name} holds {yaml_kind(content)}, not a mapping of env ids to hyperparameters "
+            f"{name} holds {_yaml_kind(content)}, not a mapping of env ids to hyperparameters "
             "(ReminiscenceTherapy-v0: {policy: MlpPolicy, n_timesteps: 20000, ...})"
         )
     return content
+
+
+def _yaml_kind(value: Any) -> str:
+    """``a list``, ``a string``, ``an int``, ...: what a YAML value is."""
+    name = {list: "list", str: "string", bool: "boolean", int: "integer", float: "number"}.get(
+        type(value), type(value).__name__
+    )
+    return f"an {name}" if name[0] in "aeiou" else f"a {name}"
 
 
 def read_module_conf(conf: str) -> dict[Any, Any]:
@@ -157,7 +165,7 @@ def select_entry(content: Mapping[Any, Any], env_id: str, conf: str) -> tuple[st
     entry = content[name]
     if not isinstance(entry, dict):
         raise ZooConfigError(
-            f"--conf-file {echo(conf)}: entry {echo(name)} is {yaml_kind(entry)} ({echo(entry)}), not a mapping of "
+            f"--conf-file {echo(conf)}: entry {echo(name)} is {_yaml_kind(entry)} ({echo(entry)}), not a mapping of "
             "hyperparameters"
         )
     for key in entry:

@@ -1,4 +1,4 @@
-"""What the zoo's messages suggest: the close keyword on a typo, what a YAML value is, how YAML reads ``1e5``."""
+"""What the zoo's messages suggest: the close keyword on a typo, how to write a number YAML reads as text."""
 
 from __future__ import annotations
 
@@ -18,14 +18,6 @@ def did_you_mean(word: Any, choices: Iterable[str], cutoff: float = 0.6) -> str:
         return ""
     close = difflib.get_close_matches(word[:200], list(choices), n=1, cutoff=cutoff)
     return f" Did you mean {close[0]!r}?" if close else ""
-
-
-def yaml_kind(value: Any) -> str:
-    """``a list``, ``a string``, ``an int``, ...: what a YAML value is."""
-    name = {list: "list", str: "string", bool: "boolean", int: "integer", float: "number"}.get(
-        type(value), type(value).__name__
-    )
-    return f"an {name}" if name[0] in "aeiou" else f"a {name}"
 
 
 def yaml_number_hint(value: Any) -> str:
