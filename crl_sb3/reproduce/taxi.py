@@ -19,7 +19,8 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 
-from crl_sb3.causal.factored import collect_factored_transitions, taxi_factors
+from crl_sb3.causal.factored import taxi_factors
+from crl_sb3.causal.factored_collection import collect_factored_transitions
 from crl_sb3.mdp import MDPArrays, optimal_value, random_value, value_in
 from crl_sb3.world_model.factored_model import REWARD, FactoredWorldModel, Graph
 

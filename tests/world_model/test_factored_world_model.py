@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from crl_sb3.causal.dataset import DatasetError
-from crl_sb3.causal.factored import collect_factored_transitions, taxi_factors
+from crl_sb3.causal.factored import taxi_factors
+from crl_sb3.causal.factored_collection import collect_factored_transitions
 from crl_sb3.causal.graph import CausalGraph, Edge
 from crl_sb3.mdp import optimal_value, random_value, value_in
 from crl_sb3.reproduce.taxi import taxi_action_mask, taxi_experiment, taxi_graph, true_arrays
