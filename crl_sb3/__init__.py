@@ -38,8 +38,8 @@ _LAZY = {  # need torch: imported on first use, so that the core stays torch-fre
     "CRLCallback": "crl_sb3.common.callbacks",
     "make_model": "crl_sb3.harness",
     "train": "crl_sb3.harness",
-    "learned_prior": "crl_sb3.harness",
-    "oracle_prior": "crl_sb3.harness",
+    "learned_prior": "crl_sb3.priors.discover",
+    "oracle_prior": "crl_sb3.priors.oracle",
     "evaluate": "crl_sb3.common.evaluation",
     "StoreExecutedActions": "crl_sb3.common.callbacks",
 }

@@ -1,78 +1,23 @@
-"""One entry point for the four methods on either backend, the training harness, and the priors.
+"""One entry point for the methods on either backend, and the training harness.
 
-[`resolve_prior`][] is what ``crl-sb3 train --prior``, ``crl-sb3 policy`` / ``chat`` and
-``crl-sb3 reproduce`` use to turn ``"discover"``, ``"oracle"`` or a ``prior.json`` into a prior.
+[`make_model`][] builds a method on the tabular or the DQN learner; [`train`][] trains it for an
+episode or a step budget. The priors they take are [`crl_sb3.priors`][]'s.
 """
 
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any, Literal
+from collections.abc import Callable
+from typing import Any, Literal
 
 import gymnasium as gym
-import numpy as np
 
-from crl_sb3.common.methods import DQN_DEFAULTS, PAPER_HYPERPARAMETERS, get_method
-from crl_sb3.common.prior import Prior, PriorLike, require_prior
-from crl_sb3.envs.reference import oracle_prior
-
-if TYPE_CHECKING:  # the causal extra (pandas): only for the annotations
-    from crl_sb3.causal.prior import CausalPrior
-    from crl_sb3.causal.world_model import CausalWorldModel
+from crl_sb3._deprecated import moved
+from crl_sb3.common.methods import DQN_DEFAULTS, PAPER_HYPERPARAMETERS, get_method, require_prior
+from crl_sb3.priors.types import Prior
 
 Backend = Literal["tabular", "dqn"]
 BACKENDS: tuple[str, ...] = ("tabular", "dqn")
-
-
-def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:
-    """[`crl_sb3.causal.pipeline.learned_prior`][], imported when called.
-
-    The harness -- and with it ``crl-sb3 policy`` and ``chat``, which use the oracle prior --
-    imports without the causal extra; [`oracle_prior`][crl_sb3.envs.reference.oracle_prior] is
-    the env's own (``crl_sb3.envs.reference``), re-exported here.
-    """
-    from crl_sb3.causal.pipeline import learned_prior as learn  # the causal extra
-
-    return learn(persona, steps, seed)
-
-
-def learned_world_model(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalWorldModel:
-    """[`crl_sb3.causal.pipeline.learned_world_model`][], imported when called (the causal extra)."""
-    from crl_sb3.causal.pipeline import learned_world_model as learn
-
-    return learn(persona, steps, seed)
-
-
-def resolve_prior(
-    spec: Literal["discover", "oracle", "world_model"] | str | os.PathLike[str], persona: str = "default", seed: int = 0
-) -> PriorLike | np.ndarray:
-    """The prior that ``spec`` names.
-
-    :param spec: ``"discover"`` (run the causal pipeline: [`learned_prior`][], the one-step
-        prior), ``"world_model"`` (a [`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel]
-        fitted along PC's graph on the same data: [`learned_world_model`][], the planned
-        multi-step prior), ``"oracle"`` (the tabular model's best action:
-        [`oracle_prior`][crl_sb3.envs.reference.oracle_prior]), or the path of a ``prior.json``
-        ([`CausalPrior.load`][crl_sb3.causal.prior.CausalPrior.load]) or of a ``world_model.json``
-        (the discover folder's, [`CausalWorldModel.load`][crl_sb3.causal.world_model.CausalWorldModel.load]).
-    :param persona: the patient persona the prior is learned or computed for.
-    :param seed: the causal pipeline's seed (``"discover"``, ``"world_model"``).
-    :return: a ``CausalPrior`` or ``CausalWorldModel`` (both ``PriorLike``), or 18 action indices (``"oracle"``).
-    :raises ValueError: for an unknown persona or an unreadable prior file;
-        ``FileNotFoundError`` for a missing one.
-    """
-    if isinstance(spec, str) and spec == "discover":
-        return learned_prior(persona, seed=seed)
-    if isinstance(spec, str) and spec == "world_model":
-        return learned_world_model(persona, seed=seed)
-    if isinstance(spec, str) and spec == "oracle":
-        return oracle_prior(persona)
-    from crl_sb3.causal.prior import CausalPrior  # the causal extra (pandas)
-    from crl_sb3.causal.world_model import CausalWorldModel, is_world_model_file
-
-    if is_world_model_file(spec):
-        return CausalWorldModel.load(spec)
-    return CausalPrior.load(spec)
 
 
 def make_model(
@@ -93,7 +38,7 @@ def make_model(
         and gamma 0.95; ``DynaQ`` for ``dyna``) or ``"dqn"`` ([`CRLDQN`][crl_sb3.dqn.CRLDQN] with
         [`DQN_DEFAULTS`][]).
     :param env: an env or VecEnv (default: ``gym.make("ReminiscenceTherapy-v0")``).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag``, the CRL methods and ``model``.
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior]; required by ``dag``, the CRL methods and ``model``.
     :param kwargs: passed to the algorithm (override the defaults).
     :raises ValueError: an unknown method or backend, a missing prior, ``dyna`` on ``"dqn"``.
     """
@@ -174,14 +119,23 @@ def train(
     )
 
 
-__all__ = [
-    "BACKENDS",
-    "DQN_DEFAULTS",
-    "Backend",
-    "learned_prior",
-    "learned_world_model",
-    "make_model",
-    "oracle_prior",
-    "resolve_prior",
-    "train",
-]
+#: the priors moved to crl_sb3.priors (these paths are removed in 0.3.0)
+_MOVED = {
+    "crl_sb3.priors.resolve": ["resolve_prior"],
+    "crl_sb3.priors.oracle": ["oracle_prior"],
+    "crl_sb3.priors.discover": ["learned_prior"],
+    "crl_sb3.causal.pipeline": ["learned_world_model"],
+}
+_FORWARD: dict[str, Callable[[str], Any]] = {
+    name: moved(__name__, home, names) for home, names in _MOVED.items() for name in names
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Forward a moved name to its new home, with a ``DeprecationWarning``."""
+    if name not in _FORWARD:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _FORWARD[name](name)
+
+
+__all__ = ["BACKENDS", "DQN_DEFAULTS", "Backend", "make_model", "train"]

@@ -145,7 +145,7 @@ def causal_prior(seed: int = 0, steps: int = 20_000) -> Any:
     See docs/causal.md, "Factored environments". Its effects are on the immediate reward, so it
     speaks where an action's reward differs (pickup and dropoff), and is silent on equal step costs.
     """
-    from crl_sb3.causal import discover_prior
+    from crl_sb3.priors.discover import discover_prior
 
     return discover_prior(gym.make("Taxi-v4"), steps=steps, seed=seed).prior
 

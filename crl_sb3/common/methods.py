@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.priors.types import Prior
 
 
 @dataclass(frozen=True)
@@ -93,3 +94,30 @@ def get_method(name: str) -> MethodPreset:
         return METHODS[name]
     except KeyError:
         raise ValueError(f"unknown method {name!r}; known methods are {list(METHODS)}") from None
+
+
+def require_prior(method: str | MethodPreset | WeightSchedule | None, prior: Prior, where: str | None = None) -> None:
+    """Refuse a missing prior where the method gives the DAG branch weight (w_DAG > 0 at any progress).
+
+    :param method: a method name or preset, or a weight schedule (an explicit one).
+    :param prior: the prior given (only its absence is checked here;
+        [`bind_prior`][crl_sb3.priors.binding.bind_prior] validates it).
+    :param where: what the message starts with (e.g. ``"run 3 (dag, seed 0)"``).
+    :raises ValueError: when the method needs a prior and ``prior`` is ``None``.
+    """
+    if prior is not None or method is None:
+        return
+    if isinstance(method, WeightSchedule):
+        schedule, subject = method, "this schedule"
+    else:
+        preset = method if isinstance(method, MethodPreset) else get_method(method)
+        schedule, subject = preset.schedule, f"method {preset.name!r}"
+    if not schedule.needs_prior:
+        return
+    raise ValueError(
+        f"{where + ': ' if where else ''}{subject} routes through the causal prior (it gives the DAG branch "
+        "weight), but no prior was given: give prior= a CausalPrior, a fitted CausalWorldModel (its plan: what "
+        "model and crl_model follow) or 18 action indices (-1: no suggestion), or on "
+        "another env a table, a mapping, a callable obs -> action | None or an SB3 model; "
+        "pass prior=None only to a method whose w_DAG is 0 (rl, dyna)"
+    )

@@ -7,9 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.common.prior import BoundPrior, check_prior_actions, require_prior
+from crl_sb3.common.methods import require_prior
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS
+from crl_sb3.priors.binding import BoundPrior
 
 BRANCHES = ("safety", "rl", "dag", "dag_none", "random", "prior_masked")
 SAFETY, RL, DAG, DAG_NONE, RANDOM, PRIOR_MASKED = range(6)
@@ -30,27 +31,27 @@ class Router:
     so the sequence of a seed is the same as before masks existed.
 
     :param schedule: the weight schedule.
-    :param prior_actions: the prior: suggested action per state index (-1 = none), a
-        [`BoundPrior`][crl_sb3.common.prior.BoundPrior], or ``None`` for no prior.
+    :param prior: the [`BoundPrior`][crl_sb3.priors.binding.BoundPrior] it asks for suggestions
+        (an RT table of 18 action indices, -1 = none, is bound on the way in), or ``None`` for no prior.
     :param seed: seed of the router's own generator.
     :param n_free: the free actions ``0 .. n_free - 1`` (default: the six robot actions).
+    :raises ValueError: for a schedule that needs a prior and got none, or an RT table that is not one.
     """
 
     def __init__(
         self,
         schedule: WeightSchedule,
-        prior_actions: np.ndarray | BoundPrior | None,
+        prior: BoundPrior | np.ndarray | None,
         seed: int | None = None,
         n_free: int = N_ROBOT_ACTIONS,
     ) -> None:
         self.schedule = schedule
-        self.bound: BoundPrior | None = None
-        if isinstance(prior_actions, BoundPrior):
-            self.bound = prior_actions
-            self.prior_actions = prior_actions.table
-        else:
-            self.prior_actions = None if prior_actions is None else check_prior_actions(prior_actions)
-        require_prior(schedule, self.prior_actions if self.bound is None else self.bound)
+        if prior is None:
+            require_prior(schedule, None)  # a router without a prior: only for a schedule with w_DAG = 0
+        #: the prior the DAG branch asks (the model's own bound prior, when the model built the router)
+        self.prior: BoundPrior | None = (
+            prior if prior is None or isinstance(prior, BoundPrior) else BoundPrior.rt_table(prior)
+        )
         self.n_free = int(n_free)
         self.rng = np.random.default_rng(seed)
         # masked random draws have their own stream: the unmasked sequence stays the seed's
@@ -58,11 +59,13 @@ class Router:
         self.counts = np.zeros(len(BRANCHES), dtype=np.int64)
         self._coins: list[float] = []
         self._ints: list[int] = []
-        self._prior_list = None if self.prior_actions is None else self.prior_actions.tolist()
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        # a router saved before masks existed (an older model's zip): the RT env's defaults
-        state.setdefault("bound", None)
+        # a router from an earlier release's zip: its prior in one slot, the RT env's defaults for the rest
+        bound, table = state.pop("bound", None), state.pop("prior_actions", None)
+        state.pop("_prior_list", None)
+        if "prior" not in state:
+            state["prior"] = bound if bound is not None else None if table is None else BoundPrior.rt_table(table)
         state.setdefault("n_free", N_ROBOT_ACTIONS)
         state.setdefault("mask_rng", np.random.default_rng(0x6D61736B))
         if len(state.get("counts", ())) < len(BRANCHES):
@@ -144,7 +147,7 @@ class Router:
                 a = suggestion[i]
                 if a < 0:
                     branches[i] = DAG_NONE
-                elif a >= self.n_free if masks is None else not masks[i, a]:
+                elif not self._allowed(a, i, masks):
                     branches[i] = PRIOR_MASKED
         own: list[int] = []
         if RL in branches or DAG_NONE in branches or PRIOR_MASKED in branches:
@@ -164,14 +167,19 @@ class Router:
             self.counts[b] += 1
         return np.array(actions, dtype=np.int64), np.array(branches, dtype=np.int64)
 
+    def _allowed(self, action: int, row: int, masks: np.ndarray | None) -> bool:
+        """Whether env ``row`` may take ``action``: a free action without masks, else its mask's say."""
+        if masks is None:
+            return action < self.n_free
+        return bool(masks[row, action])
+
     def _suggest(self, states: np.ndarray | None, obs: Any, rows: list[int]) -> list[int]:
-        if self._prior_list is not None and states is not None:
-            state_list = np.asarray(states).tolist()
-            prior = self._prior_list
-            return [prior[state_list[i]] for i in rows]
-        if self.bound is not None:
-            return self.bound.suggest(obs, rows)
-        return [-1] * len(rows)
+        prior = self.prior
+        if prior is None:
+            return [-1] * len(rows)
+        if prior.table is not None and states is not None:
+            return prior.at_states(states, rows)
+        return prior.suggest(obs, rows)
 
     def shares(self, counts: np.ndarray | None = None) -> dict[str, float]:
         """Branch shares of ``counts`` (default: all routed steps)."""

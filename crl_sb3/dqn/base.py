@@ -10,10 +10,11 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import AUTO_RULE, HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import RoutingMixin
+from crl_sb3.common.routing_setup import AUTO_RULE, HorizonUnit, check_env_spaces
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.safety import Rule
+from crl_sb3.priors.types import Prior
 
 
 class TorchQValues:

@@ -13,11 +13,12 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.dqn.policies import DQNPolicy
 
-from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import AUTO_RULE, HorizonUnit, RoutingMixin, check_env_spaces
+from crl_sb3.common.routed import RoutingMixin
+from crl_sb3.common.routing_setup import AUTO_RULE, HorizonUnit, check_env_spaces
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.dqn.base import RoutedQNetwork, TorchQValues
 from crl_sb3.envs.safety import Rule
+from crl_sb3.priors.types import Prior
 
 #: why ``wrap`` refuses an on-policy algorithm (PPO, A2C, ...)
 _ON_POLICY_REASON = (
@@ -70,7 +71,7 @@ class CRLDQN(RoutedQNetwork, DQN):
     :param _init_setup_model: build the networks now (SB3's ``load`` passes ``False``).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (``rl``, the default,
         ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]: a ``CausalPrior``, a table of action
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior]: a ``CausalPrior``, a table of action
         indices (-1 = none), a mapping state -> action, a callable ``obs -> action | None`` or an
         SB3 model (a guide policy); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule (overrides ``method``).
@@ -192,7 +193,7 @@ def wrap(
     so any later use of the old instance raises a ``RuntimeError`` that says to use the returned one.
 
     :param model: the SB3 off-policy model to route (DQN, QR-DQN, ...).
-    :param prior: any [`Prior`][crl_sb3.common.prior.Prior] form (a table, a mapping, a callable, an SB3
+    :param prior: any [`Prior`][crl_sb3.priors.types.Prior] form (a table, a mapping, a callable, an SB3
         model, a ``CausalPrior``); needed when w_DAG > 0.
     :param method: a preset name (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``).
     :param schedule: an explicit weight schedule (overrides ``method``).

@@ -11,11 +11,11 @@ from sb3_contrib.qrdqn.policies import QRDQNPolicy
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import AUTO_RULE, HorizonUnit
+from crl_sb3.common.routing_setup import AUTO_RULE, HorizonUnit
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.dqn.base import RoutedQNetwork
 from crl_sb3.envs.safety import Rule
+from crl_sb3.priors.types import Prior
 
 
 class CRLQRDQN(RoutedQNetwork, QRDQN):
@@ -55,7 +55,7 @@ class CRLQRDQN(RoutedQNetwork, QRDQN):
     :param _init_setup_model: build the networks now (SB3's ``load`` passes ``False``).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (``rl``, the default,
         ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]: a ``CausalPrior``, a table of action
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior]: a ``CausalPrior``, a table of action
         indices (-1 = none), a mapping state -> action, a callable ``obs -> action | None`` or an
         SB3 model (a guide policy); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule (overrides ``method``).

@@ -87,6 +87,7 @@ class DynaQ(QLearning):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
         alpha: float,
+        forced_next: np.ndarray,
     ) -> None:
         """Count each real step, plan ``planning_steps`` updates after it, refit every ``refit_every`` episodes."""
         model, q = self.dyna_model, self.q_table
@@ -95,7 +96,7 @@ class DynaQ(QLearning):
             info = infos[i]
             model.record(int(states[i]), int(actions[i]), int(next_states[i]),
                          bool(info.get("early_stop", False)), bool(info.get("new_trigger", False)), bool(dones[i]),
-                         bool(self._crl_forced_next[i] >= 0))  # fmt: skip
+                         bool(forced_next[i] >= 0))  # fmt: skip
             self.dyna_updates += model.plan(q, self.planning_steps, alpha, self.gamma, self._dyna_rng, forced)
             if dones[i]:
                 self._dyna_episodes += 1

@@ -9,7 +9,6 @@ Three reference policies, each with the GiveChoice rule on or off:
 
 [`reference_values`][] gives their exact expected return, length and stop probability;
 [`simulate`][] runs any policy through the Gymnasium env and returns per-episode figures.
-[`oracle_prior`][] is the causal prior an infinite dataset would give, from the exact model.
 """
 
 from __future__ import annotations
@@ -21,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.envs.calibration import effect_vs_easy, random_policy
+from crl_sb3._deprecated import moved
+from crl_sb3.envs.calibration import random_policy
 from crl_sb3.envs.metrics import paper_metrics
 from crl_sb3.envs.patient import PatientModel, PatientParams, make_patient
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
@@ -197,8 +197,5 @@ def simulate(
     return SimulationResult(returns, lengths, stops, forced)
 
 
-def oracle_prior(persona: str = "default") -> np.ndarray:
-    """The prior an infinite dataset would give: per state, the robot action with the best exact
-    expected immediate reward (EasyPrompt included), from the env's tabular model."""
-    effects = effect_vs_easy(make_patient(persona))
-    return effects.argmax(axis=1).astype(np.int64)
+# moved up to the priors (removed in 0.3.0)
+__getattr__ = moved(__name__, "crl_sb3.priors.oracle", ["oracle_prior"])

@@ -1,41 +1,21 @@
-"""The prior as the CRL machinery takes it: every form, one conversion, one check.
+"""A prior bound to an env's spaces: every form of [`Prior`][crl_sb3.priors.types.Prior], one conversion, one check.
 
-A prior says, per state, which action domain knowledge suggests (or none). Everything that
-routes through it -- [`QLearning`][crl_sb3.qlearning.QLearning], [`CRLDQN`][crl_sb3.dqn.CRLDQN],
-[`wrap`][crl_sb3.dqn.crl_dqn.wrap], the batch engine's [`RunSpec`][crl_sb3.engine.engine.RunSpec],
-``harness.make_model`` -- accepts a [`Prior`][]:
-
-* an object with ``as_array() -> np.ndarray`` ([`PriorLike`][]), such as the causal pipeline's
-  [`CausalPrior`][crl_sb3.causal.prior.CausalPrior] (it satisfies the protocol structurally, so
-  this module needs nothing of the causal extra);
-* a table: one action index per state of a ``Discrete`` observation space (a NumPy array or a
-  sequence of ints; -1 = no suggestion) -- 18 robot actions 0-5 on the RT env;
-* a mapping state -> action (``{3: 1, 7: 0}``; on the RT env also labels and action names,
-  ``{"NR_Neg_No": "Comfort"}``); states left out and ``None`` values have no suggestion;
-* a callable ``obs -> action | None``, for any observation space (``Box``, ``MultiDiscrete``,
-  ``Dict``): a clinical heuristic, say. It is called with one observation at a time, and what it
-  returns is checked at every call, with the observation shown in the error;
-* a Stable-Baselines3 model or policy: its greedy action is the suggestion (a guide policy, as
-  in jump-start RL);
-* ``None``: no prior, which only the methods whose DAG weight is 0 (``rl``) accept.
-
-[`bind_prior`][] turns any of them into a [`BoundPrior`][] for an env's spaces, validated;
-[`prior_actions`][] is the RT env's table form (18 ints); [`require_prior`][] is the one "this
-method needs a prior" check.
+[`bind_prior`][] turns any prior into a [`BoundPrior`][] for an env's spaces, validated: what the
+router asks for suggestions. [`prior_actions`][] is the RT env's table form (18 ints).
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any, Protocol, TypeAlias, overload, runtime_checkable
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Literal, cast, overload
 
 import numpy as np
 
-from crl_sb3.common.methods import MethodPreset, get_method
-from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3._checks import is_int
 from crl_sb3.envs.safety import observation_row, show_observation
 from crl_sb3.envs.spaces import (
+    N_ACTIONS,
     N_ROBOT_ACTIONS,
     N_STATES,
     action_index,
@@ -44,23 +24,13 @@ from crl_sb3.envs.spaces import (
     state_index,
     state_indices,
 )
+from crl_sb3.priors.types import GuidePolicy, Prior, PriorError, PriorForm, PriorFunction, PriorLike
 
+if TYPE_CHECKING:
+    from gymnasium import spaces
 
-@runtime_checkable
-class PriorLike(Protocol):
-    """A prior object: its suggested action per state index (-1 = no suggestion), shape ``(18,)``."""
-
-    def as_array(self) -> np.ndarray:
-        """The 18 suggested actions (robot actions 0-5, or -1)."""
-        ...
-
-
-#: What the CRL algorithms accept as a prior (see the module docstring).
-Prior: TypeAlias = PriorLike | np.ndarray | Sequence[int] | Mapping[Any, Any] | Callable[[Any], Any] | Any | None
-
-
-class PriorError(ValueError):
-    """A prior that does not fit the env, or a prior callable that failed or returned a wrong value."""
+#: what a bound prior reads: a table, a callable, or an SB3 model's greedy action
+BoundKind = Literal["table", "callable", "model"]
 
 
 def check_prior_actions(prior_actions: np.ndarray) -> np.ndarray:
@@ -81,7 +51,7 @@ def prior_actions(prior: None) -> None: ...
 
 
 @overload
-def prior_actions(prior: object) -> np.ndarray: ...
+def prior_actions(prior: PriorForm) -> np.ndarray: ...
 
 
 def prior_actions(prior: Prior) -> np.ndarray | None:
@@ -108,10 +78,10 @@ class BoundPrior:
 
     def __init__(
         self,
-        kind: str,
+        kind: BoundKind,
         n_actions: int,
         table: np.ndarray | None = None,
-        function: Any = None,
+        function: PriorFunction | GuidePolicy | None = None,
         rt_states: bool = False,
     ) -> None:
         self.kind = kind
@@ -121,36 +91,54 @@ class BoundPrior:
         self.rt_states = rt_states
         self._table_list = None if table is None else table.tolist()
 
+    @classmethod
+    def rt_table(cls, prior_actions: np.ndarray) -> BoundPrior:
+        """The RT env's table prior (18 action indices, checked as [`check_prior_actions`][])."""
+        return cls("table", N_ACTIONS, table=check_prior_actions(prior_actions), rt_states=True)
+
+    @property
+    def saveable(self) -> bool:
+        """Whether the prior is a table, which is saved with a model (user code and models are not)."""
+        return self.table is not None
+
     def states(self, obs: Any) -> np.ndarray:
         """State indices of a batch of observations (table priors)."""
         if self.rt_states:
             return state_indices(obs)
         return np.asarray(obs).reshape(-1).astype(np.int64)
 
+    def at_states(self, states: np.ndarray, rows: Sequence[int]) -> list[int]:
+        """A table prior's suggestion (-1: none) at the state indices ``states[i]`` of ``rows``."""
+        assert self._table_list is not None, "at_states reads a table prior"
+        state_list = np.asarray(states).tolist()
+        table = self._table_list
+        return [table[state_list[i]] for i in rows]
+
     def suggest(self, obs: Any, rows: Sequence[int] | None = None) -> list[int]:
         """The suggested action (-1: none) of observations ``rows`` of the batch ``obs`` (default: all)."""
         if self._table_list is not None:
-            states = self.states(obs).tolist()
-            table = self._table_list
-            return [table[states[i]] for i in (range(len(states)) if rows is None else rows)]
+            states = self.states(obs)
+            return self.at_states(states, range(len(states)) if rows is None else rows)
         n = _batch_len(obs)
         idx = list(range(n)) if rows is None else list(rows)
         if not idx:
             return []
         if self.kind == "model":
+            guide = cast("GuidePolicy", self.function)
             sub = {k: np.asarray(v)[idx] for k, v in obs.items()} if isinstance(obs, dict) else np.asarray(obs)[idx]
             # every row a session start: a guide's suggestion is a look at its greedy policy, never a
             # step of a session (a CRL guide would otherwise advance its own stateless sessions)
-            acts, _ = self.function.predict(sub, episode_start=np.ones(len(idx), dtype=bool), deterministic=True)
+            acts, _ = guide.predict(sub, episode_start=np.ones(len(idx), dtype=bool), deterministic=True)
             return [self._checked(a, observation_row(sub, j)) for j, a in enumerate(np.asarray(acts).reshape(-1))]
+        function = cast("PriorFunction", self.function)
         out = []
         for i in idx:
             one = observation_row(obs, i)
             try:
-                value = self.function(one)
+                value = function(one)
             except Exception as exc:  # the user's code: name it and show what it was called with
                 raise PriorError(
-                    f"the prior callable {_name(self.function)} raised {type(exc).__name__}: {exc} "
+                    f"the prior callable {_name(function)} raised {type(exc).__name__}: {exc} "
                     f"when called with obs={show_observation(one)}"
                 ) from exc
             out.append(self._checked(value, one))
@@ -161,7 +149,7 @@ class BoundPrior:
             return -1
         if isinstance(value, np.ndarray) and value.size == 1:
             value = value.reshape(()).item()
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        if not is_int(value):
             raise PriorError(
                 f"the prior {_name(self.function)} returned {value!r} of type {type(value).__name__} for "
                 f"obs={show_observation(obs)}: a prior returns an action index in [0, {self.n_actions}) or None"
@@ -180,11 +168,11 @@ def _batch_len(obs: Any) -> int:
     return len(np.asarray(obs))
 
 
-def _name(function: Any) -> str:
+def _name(function: object) -> str:
     return getattr(function, "__qualname__", None) or type(function).__name__
 
 
-def _sb3_model_or_policy(prior: Any) -> bool:
+def _sb3_model_or_policy(prior: object) -> bool:
     # without SB3 imported, nothing can be an SB3 model: no import (and no torch) needed here
     base = sys.modules.get("stable_baselines3.common.base_class")
     policies = sys.modules.get("stable_baselines3.common.policies")
@@ -219,18 +207,18 @@ def _mapping_table(prior: Mapping[Any, Any], n_states: int, n_free: int, rt: boo
     table = np.full(n_states, -1, dtype=np.int64)
     for key, value in prior.items():
         state = state_index(key) if rt and isinstance(key, str) else key
-        if isinstance(state, (bool, np.bool_)) or not isinstance(state, (int, np.integer)) or not 0 <= state < n_states:
+        if not is_int(state) or not 0 <= state < n_states:
             raise PriorError(f"the prior mapping has key {key!r}: the states are 0-{n_states - 1}")
         if value is None:
             continue
         action = action_index(value) if rt and isinstance(value, str) else value
-        if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+        if not is_int(action):
             raise PriorError(f"the prior mapping gives {value!r} for state {key!r}: expected an action index or None")
         table[int(state)] = int(action)
     return table_prior(table, n_states, n_free, where="the prior mapping")
 
 
-def bind_prior(prior: Prior, observation_space: Any, action_space: Any) -> BoundPrior | None:
+def bind_prior(prior: Prior, observation_space: spaces.Space[Any], action_space: spaces.Discrete) -> BoundPrior | None:
     """Any [`Prior`][] checked against an env's spaces (``None`` stays ``None``).
 
     Tables, mappings and ``PriorLike`` objects need a ``Discrete`` observation space (or the RT
@@ -249,7 +237,7 @@ def bind_prior(prior: Prior, observation_space: Any, action_space: Any) -> Bound
     rt = is_rt_spaces(observation_space, action_space)
     n_free = free_action_count(observation_space, action_space)
     if _sb3_model_or_policy(prior):
-        guide: Any = prior
+        guide = cast("GuidePolicy", prior)
         for what, mine, theirs in (
             ("action", action_space, guide.action_space),
             ("observation", observation_space, guide.observation_space),
@@ -259,7 +247,7 @@ def bind_prior(prior: Prior, observation_space: Any, action_space: Any) -> Bound
                     f"the guide policy {type(prior).__name__} is for another {what} space: {theirs}, "
                     f"but the env has {mine}"
                 )
-        return BoundPrior("model", n_actions, function=prior)
+        return BoundPrior("model", n_actions, function=guide)
     tabular = isinstance(prior, (PriorLike, Mapping, np.ndarray, list, tuple))
     if not tabular and callable(prior):
         return BoundPrior("callable", n_actions, function=prior)
@@ -286,40 +274,4 @@ def bind_prior(prior: Prior, observation_space: Any, action_space: Any) -> Bound
     return BoundPrior("table", n_actions, table=table, rt_states=rt)
 
 
-def require_prior(method: str | MethodPreset | WeightSchedule | None, prior: Prior, where: str | None = None) -> None:
-    """Refuse a missing prior where the method gives the DAG branch weight (w_DAG > 0 at any progress).
-
-    :param method: a method name or preset, or a weight schedule (an explicit one).
-    :param prior: the prior given (only its absence is checked here; [`prior_actions`][] validates it).
-    :param where: what the message starts with (e.g. ``"run 3 (dag, seed 0)"``).
-    :raises ValueError: when the method needs a prior and ``prior`` is ``None``.
-    """
-    if prior is not None or method is None:
-        return
-    if isinstance(method, WeightSchedule):
-        schedule, subject = method, "this schedule"
-    else:
-        preset = method if isinstance(method, MethodPreset) else get_method(method)
-        schedule, subject = preset.schedule, f"method {preset.name!r}"
-    if not schedule.needs_prior:
-        return
-    raise ValueError(
-        f"{where + ': ' if where else ''}{subject} routes through the causal prior (it gives the DAG branch "
-        "weight), but no prior was given: give prior= a CausalPrior, a fitted CausalWorldModel (its plan: what "
-        "model and crl_model follow) or 18 action indices (-1: no suggestion), or on "
-        "another env a table, a mapping, a callable obs -> action | None or an SB3 model; "
-        "pass prior=None only to a method whose w_DAG is 0 (rl, dyna)"
-    )
-
-
-__all__ = [
-    "BoundPrior",
-    "Prior",
-    "PriorError",
-    "PriorLike",
-    "bind_prior",
-    "check_prior_actions",
-    "prior_actions",
-    "require_prior",
-    "table_prior",
-]
+__all__ = ["BoundPrior", "bind_prior", "check_prior_actions", "prior_actions", "table_prior"]

@@ -10,7 +10,7 @@ A prior is over the RT env's 18 states and six robot actions, or over any env's 
 actions (``states=`` / ``actions=``, e.g. from
 [`estimate_factored_cate`][crl_sb3.causal.effects.estimate_factored_cate]): then its file has
 one more field, ``"space": {"states": [...], "actions": [...]}``, and
-[`as_array`][crl_sb3.causal.prior.CausalPrior.as_array] has one entry per state (-1: no
+[`as_array`][crl_sb3.priors.causal_prior.CausalPrior.as_array] has one entry per state (-1: no
 suggestion) -- the contract the CRL routers take.
 """
 
@@ -22,13 +22,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from crl_sb3._io import atomic_write_text, json_kind, read_json_file
-from crl_sb3.causal.effects import CateResult
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, STATE_LABELS
+
+if TYPE_CHECKING:  # the causal extra (pandas): only for the annotations, so the prior loads without it
+    from crl_sb3.causal.effects import CateResult
 
 PRIOR_SCHEMA = "crl_sb3.causal_prior"
 PRIOR_SCHEMA_VERSION = 1

@@ -1,6 +1,11 @@
-"""The whole causal pipeline in one call: ``crl-sb3 discover`` writes a review folder;
-[`learned_prior`][] gives the prior alone, in memory; [`discover_prior`][] runs it on any factored
-env (Gymnasium's Taxi, ours, ...)."""
+"""The ``discover`` prior: the causal pipeline's, in one call (needs the ``causal`` extra).
+
+[`run_discovery`][] (``crl-sb3 discover``) writes the review folder -- data, graphs, CATE table,
+the prior, the world model fitted on the same data and the report; [`learned_prior`][] gives the
+prior alone, in memory; [`discover_prior`][] runs the pipeline on any factored env (Gymnasium's
+Taxi, ours, ...). The review sits here, above ``causal`` and the world models, because it writes
+both.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ from typing import Any, Literal
 import pandas as pd
 from tqdm import tqdm
 
+from crl_sb3._checks import check_int
 from crl_sb3._io import clean_leftovers, move_into_place, staging_folder
 from crl_sb3._outdir import check_output_dir, folder_lock
 from crl_sb3._workers import joblib_workers_die_with_parent
@@ -39,12 +45,12 @@ from crl_sb3.causal.factored import (
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.linear_effects import LinearCateResult, estimate_linear_cate
 from crl_sb3.causal.paper_cate import cate_comparison, true_effects
-from crl_sb3.causal.prior import CausalPrior, load_overrides
-from crl_sb3.causal.report import write_report
-from crl_sb3.causal.world_model import CausalWorldModel
-from crl_sb3.envs.patient import make_patient
+from crl_sb3.causal.world_model import CausalWorldModel, WorldModelError
+from crl_sb3.envs.patient import known_personas, make_patient, persona_params
 from crl_sb3.envs.safety import Rule
 from crl_sb3.envs.truth import ground_truth_graph
+from crl_sb3.priors.causal_prior import CausalPrior, load_overrides
+from crl_sb3.priors.review import write_report
 
 STAGES = ("collect", "pc", "lingam", "cate+refuters", "report")
 #: the stage ``linear_cate=True`` adds (after ``cate+refuters``)
@@ -66,7 +72,7 @@ OUTPUTS = (
 
 
 def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalPrior:
-    """A [`CausalPrior`][crl_sb3.causal.prior.CausalPrior] from the causal pipeline (no refuters).
+    """A [`CausalPrior`][crl_sb3.priors.causal_prior.CausalPrior] from the causal pipeline (no refuters).
 
     :param persona: the env persona that generates the data.
     :param steps: transitions to collect (random policy, the GiveChoice rule on).
@@ -74,20 +80,6 @@ def learned_prior(persona: str = "default", steps: int = 20_000, seed: int = 0) 
     """
     df = collect_transitions(steps, seed, persona=persona)
     return CausalPrior.from_cate(estimate_cate(df, discover_pc(df), random_state=seed, refute=False))
-
-
-def learned_world_model(persona: str = "default", steps: int = 20_000, seed: int = 0) -> CausalWorldModel:
-    """A [`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel] fitted along PC's graph
-    on the same data as [`learned_prior`][]: as a prior it is the planned (multi-step) one.
-
-    :param persona: the env persona that generates the data.
-    :param steps: transitions to collect (random policy, the GiveChoice rule on).
-    :param seed: seeds collection.
-    """
-    df = collect_transitions(steps, seed, persona=persona)
-    with warnings.catch_warnings():  # a backoff is recorded in backoffs_
-        warnings.simplefilter("ignore", UserWarning)
-        return CausalWorldModel(discover_pc(df)).fit(df)
 
 
 @dataclass
@@ -146,7 +138,7 @@ def discover_prior(
     :param ties: a state whose best effect several actions share gets no suggestion (``"none"``,
         the default here: a deterministic env's equal step costs are no preference) or the
         lowest-numbered of them (``"lowest"``, the RT pipeline's rule; see
-        [`CausalPrior.from_cate`][crl_sb3.causal.prior.CausalPrior.from_cate]).
+        [`CausalPrior.from_cate`][crl_sb3.priors.causal_prior.CausalPrior.from_cate]).
     """
     if method not in ("pc", "lingam"):
         raise ValueError(f"method must be 'pc' or 'lingam', got {method!r}")
@@ -240,8 +232,7 @@ def run_discovery(
         ("min_count", min_count, 1),
         ("n_jobs", n_jobs, 1),
     ):
-        if isinstance(value, bool) or not isinstance(value, int) or value < least:
-            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+        check_int(name, value, least)
     if not 0.0 < float(alpha) < 1.0:
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
     if not isinstance(linear_cate, bool):
@@ -387,9 +378,6 @@ def _write_review(
 
 def _world_model_review(tmp: Path, df: Any, graphs: dict[str, CausalGraph], summary: dict[str, Any]) -> list[str]:
     """The causal world model on the identification graph (``world_model.json``) and its report section."""
-    from crl_sb3.causal.world_model import WorldModelError
-    from crl_sb3.envs.patient import known_personas, persona_params
-
     graph = graphs[summary["identification_graph"]]
     try:
         with warnings.catch_warnings():

@@ -10,8 +10,8 @@ from crl_sb3.causal.effects import ACTIONS, CateResult
 from crl_sb3.causal.graph import CausalGraph, GraphScore
 from crl_sb3.causal.linear_effects import TERMS, LinearCateResult
 from crl_sb3.causal.paper_cate import PAPER_ACTIONS, PAPER_COEFFICIENTS, cate_cells, paper_effects
-from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS, decode
+from crl_sb3.priors.causal_prior import CausalPrior
 
 VARIABLE_TEXT = {
     "RP_t": "how relevant the patient's answer was (before the robot acted)",

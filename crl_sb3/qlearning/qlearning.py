@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar, Literal, cast
 
 import numpy as np
@@ -11,10 +10,13 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
-from crl_sb3.common.prior import Prior
-from crl_sb3.common.routed import AUTO_RULE, HorizonUnit, RoutingMixin
+from crl_sb3._checks import is_finite_number, is_int
+from crl_sb3.common.routed import RoutingMixin
+from crl_sb3.common.routed_training import NextStep
+from crl_sb3.common.routing_setup import AUTO_RULE, HorizonUnit
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.safety import Rule
+from crl_sb3.priors.types import Prior
 from crl_sb3.qlearning.policies import QTablePolicy, check_tabular_spaces, table_states
 
 
@@ -42,7 +44,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     :param learning_rate: alpha, a float or an SB3 schedule (paper: 0.05).
     :param gamma: discount (paper: 0.95).
     :param method: a preset of [`METHODS`][crl_sb3.common.methods.METHODS] (ignored with ``schedule``).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (a ``CausalPrior``, a table of action
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior] (a ``CausalPrior``, a table of action
         indices with -1 = none, a mapping, a callable, an SB3 model); needed when w_DAG > 0.
     :param schedule: an explicit weight schedule.
     :param rule: the safety rule(s): ``"auto"`` (default: the GiveChoice rule on the RT env, the
@@ -156,8 +158,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
             that is not a positive integer, and what the constructor refuses.
         """
         table = np.asarray(q_table, dtype=np.float64)
-        not_int = isinstance(trained_episodes, bool) or not isinstance(trained_episodes, (int, np.integer))
-        if trained_episodes is not None and (not_int or trained_episodes < 1):
+        if trained_episodes is not None and (not is_int(trained_episodes) or trained_episodes < 1):
             raise ValueError(f"trained_episodes must be a positive integer or None, got {trained_episodes!r}")
         model = cls("TabularPolicy", env, method=method, prior=prior, seed=seed, **kwargs)
         shape = model.q_table.shape
@@ -180,27 +181,27 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
     def q_values(self, observation: np.ndarray) -> np.ndarray:
         return self.q_table[table_states(self.observation_space, observation)]
 
-    def _store_transition(
+    def _crl_transition_stored(
         self,
-        replay_buffer: Any,
-        buffer_action: np.ndarray,
-        new_obs: Any,
-        reward: np.ndarray,
+        obs: Any,
+        actions: np.ndarray,
+        rewards: np.ndarray,
         dones: np.ndarray,
         infos: list[dict[str, Any]],
+        next_step: NextStep,
     ) -> None:
-        states = table_states(self.observation_space, np.asarray(self._last_obs))
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        next_states = table_states(self.observation_space, np.asarray(self._crl_next_obs))
+        """The TD update of every env's step, in the order the envs stepped (the bootstrap as above)."""
+        states = table_states(self.observation_space, np.asarray(obs))
+        next_states = table_states(self.observation_space, np.asarray(next_step.obs))
         q = self.q_table
         alpha = float(self.lr_schedule(self._current_progress_remaining))
         n_free = self._crl_free()
-        forced_next, allowed_next = self._crl_forced_next, self._crl_allowed_next
+        forced_next, allowed_next = next_step.forced, next_step.allowed
         for i in range(len(dones)):
-            s, a, s1 = int(states[i]), int(buffer_action[i]), int(next_states[i])
+            s, a, s1 = int(states[i]), int(actions[i]), int(next_states[i])
             terminated = bool(dones[i]) and not infos[i].get("TimeLimit.truncated", False)
             if terminated:
-                target = float(reward[i])
+                target = float(rewards[i])
             else:
                 if self.bootstrap == "forced" and forced_next[i] >= 0:
                     value = q[s1, forced_next[i]]
@@ -208,9 +209,9 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
                     value = q[s1][allowed_next[i]].max()
                 else:
                     value = q[s1, :n_free].max()
-                target = float(reward[i]) + self.gamma * float(value)
+                target = float(rewards[i]) + self.gamma * float(value)
             q[s, a] += alpha * (target - q[s, a])
-        self._after_td_updates(states, buffer_action, next_states, dones, infos, alpha)
+        self._after_td_updates(states, actions, next_states, dones, infos, alpha, next_step.forced)
 
     def _after_td_updates(
         self,
@@ -220,15 +221,15 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
         alpha: float,
+        forced_next: np.ndarray,
     ) -> None:
-        """Called after every step's TD updates with its table states (a subclass's hook: Dyna plans here)."""
+        """Called after every step's TD updates with its table states (a subclass's hook: Dyna plans here).
+
+        ``forced_next`` is, per env, the action a rule forces in the reached state (-1: none).
+        """
 
     def train(self, gradient_steps: int, batch_size: int = 1) -> None:
         """Nothing to do: the TD update happens at every step in ``_store_transition``."""
-
-
-def _is_number(value: Any) -> bool:
-    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
 
 
 def _check_learning_rate(learning_rate: Any) -> None:
@@ -236,7 +237,7 @@ def _check_learning_rate(learning_rate: Any) -> None:
     # an SB3 schedule is checked where training starts and where it ends
     values = [(p, learning_rate(p)) for p in (1.0, 0.0)] if callable(learning_rate) else [(None, learning_rate)]
     for p, value in values:
-        if not _is_number(value) or not math.isfinite(float(value)) or not 0.0 < float(value) <= 1.0:
+        if not is_finite_number(value) or not 0.0 < float(value) <= 1.0:
             where = "" if p is None else f" (the schedule's value at progress_remaining={p})"
             raise ValueError(
                 f"learning_rate must be a number in (0, 1] (the TD step size alpha; the paper uses 0.05) or an SB3 "
@@ -245,5 +246,5 @@ def _check_learning_rate(learning_rate: Any) -> None:
 
 
 def _check_gamma(gamma: Any) -> None:
-    if not _is_number(gamma) or not math.isfinite(float(gamma)) or not 0.0 <= float(gamma) <= 1.0:
+    if not is_finite_number(gamma) or not 0.0 <= float(gamma) <= 1.0:
         raise ValueError(f"gamma must be a number in [0, 1] (the discount; the paper uses 0.95), got {gamma!r}")

@@ -4,10 +4,10 @@ import pytest
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions
 from crl_sb3.causal.effects import ACTIONS, REFUTERS, estimate_cate, refuter_seed
-from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.envs.calibration import effect_vs_easy
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
+from crl_sb3.priors.causal_prior import CausalPrior
 
 EXACT = effect_vs_easy(make_patient("default"))
 #: Exact effects closer than this are a tie: below a tenth of a reward point, far under the

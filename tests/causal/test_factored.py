@@ -9,17 +9,13 @@ import pytest
 from gymnasium import spaces
 
 from crl_sb3.causal import (
-    CausalPrior,
-    CausalPriorError,
     DatasetError,
-    FactoredDiscovery,
     FactorSpec,
     FactorSpecError,
     collect_factored_transitions,
     collect_transitions,
     discover_lingam,
     discover_pc,
-    discover_prior,
     estimate_cate,
     estimate_factored_cate,
     rt_factors,
@@ -32,6 +28,8 @@ from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs.safety import SafetyRule
 from crl_sb3.envs.spaces import STATE_LABELS
+from crl_sb3.priors.causal_prior import CausalPrior, CausalPriorError
+from crl_sb3.priors.discover import FactoredDiscovery, discover_prior
 
 TAXI = "Taxi-v4" if "Taxi-v4" in gym.envs.registry else "Taxi-v3"
 DECODE = gym.make(TAXI).unwrapped.decode

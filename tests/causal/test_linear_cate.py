@@ -31,10 +31,10 @@ from crl_sb3.causal.paper_cate import (
     true_effects,
     truth_vs_paper,
 )
-from crl_sb3.causal.pipeline import run_discovery
-from crl_sb3.causal.report import linear_section
 from crl_sb3.envs.calibration import PAPER_A3_COUNTS
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_C, STATE_E, STATE_LABELS, STATE_RP
+from crl_sb3.priors.discover import run_discovery
+from crl_sb3.priors.review import linear_section
 
 SEED = 0
 

@@ -4,9 +4,9 @@ import json
 import pytest
 
 from crl_sb3.causal.dataset import DatasetError, collect_transitions, load_dataset, save_dataset
-from crl_sb3.causal.pipeline import run_discovery
-from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.cli import main
+from crl_sb3.priors.causal_prior import CausalPrior
+from crl_sb3.priors.discover import run_discovery
 
 FILES = {
     "dataset.parquet",

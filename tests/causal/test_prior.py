@@ -5,8 +5,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from crl_sb3.causal.prior import CausalPrior, CausalPriorError, load_overrides
 from crl_sb3.envs.spaces import STATE_LABELS
+from crl_sb3.priors.causal_prior import CausalPrior, CausalPriorError, load_overrides
 
 
 @pytest.fixture

@@ -337,7 +337,7 @@ def test_fit_counts_refuses_counts_of_the_wrong_shape_or_sign(truth):
 
 
 def test_a_fitted_model_is_a_prior_its_planned_policy(truth, data):
-    from crl_sb3.common.prior import PriorLike, prior_actions
+    from crl_sb3.priors import PriorLike, prior_actions
 
     model = _fit(truth, data)
     assert isinstance(model, PriorLike)
@@ -345,9 +345,9 @@ def test_a_fitted_model_is_a_prior_its_planned_policy(truth, data):
 
 
 def test_world_model_files_are_told_apart_from_priors(truth, data, tmp_path, cate):
-    from crl_sb3.causal.prior import CausalPrior
     from crl_sb3.causal.world_model import is_world_model_file
-    from crl_sb3.harness import resolve_prior
+    from crl_sb3.priors import resolve_prior
+    from crl_sb3.priors.causal_prior import CausalPrior
 
     model = _fit(truth, data)
     path = model.save(tmp_path / "world_model.json")

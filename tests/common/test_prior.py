@@ -7,12 +7,11 @@ import numpy as np
 import pytest
 
 from crl_sb3 import harness
-from crl_sb3.common.methods import METHODS
-from crl_sb3.common.prior import PriorLike, prior_actions, require_prior
+from crl_sb3.common.methods import METHODS, require_prior
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.engine import RunSpec, run
-from crl_sb3.envs.reference import oracle_prior
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
+from crl_sb3.priors import PriorLike, discover, oracle_prior, prior_actions, resolve_prior
 from crl_sb3.qlearning import QLearning
 
 
@@ -76,20 +75,19 @@ def test_every_entry_point_uses_the_same_message():
 
 
 def test_resolve_prior_names_the_oracle_a_file_and_the_pipeline(tmp_path, monkeypatch):
-    from crl_sb3.causal.prior import CausalPrior
+    from crl_sb3.priors.causal_prior import CausalPrior
 
-    assert np.array_equal(harness.resolve_prior("oracle", "default"), oracle_prior("default"))
-    assert harness.oracle_prior is oracle_prior  # the env's own, re-exported
+    assert np.array_equal(resolve_prior("oracle", "default"), oracle_prior("default"))
     saved = CausalPrior({label: ACTION_NAMES[i % 6] for i, label in enumerate(STATE_LABELS)})
     saved.save(tmp_path / "prior.json")
     for spec in (tmp_path / "prior.json", str(tmp_path / "prior.json")):
-        assert np.array_equal(prior_actions(harness.resolve_prior(spec)), np.arange(18) % 6)
+        assert np.array_equal(prior_actions(resolve_prior(spec)), np.arange(18) % 6)
     calls = []
-    monkeypatch.setattr(harness, "learned_prior", lambda persona, seed: calls.append((persona, seed)) or saved)
-    assert harness.resolve_prior("discover", "high_confusion", seed=4) is saved
+    monkeypatch.setattr(discover, "learned_prior", lambda persona, seed: calls.append((persona, seed)) or saved)
+    assert resolve_prior("discover", "high_confusion", seed=4) is saved
     assert calls == [("high_confusion", 4)]
     with pytest.raises(FileNotFoundError):
-        harness.resolve_prior(tmp_path / "missing.json")
+        resolve_prior(tmp_path / "missing.json")
 
 
 def test_from_q_table_is_the_model_the_engine_run_would_have_built(prior, tmp_path):

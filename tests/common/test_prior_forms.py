@@ -8,10 +8,10 @@ import pytest
 from stable_baselines3 import DQN
 
 from crl_sb3 import CRLDQN, QLearning, wrap
-from crl_sb3.common.prior import PriorError, bind_prior
 from crl_sb3.common.routing import BRANCHES
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.spaces import state_index
+from crl_sb3.priors import PriorError, bind_prior
 
 
 def taxi():

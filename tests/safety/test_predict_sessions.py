@@ -14,7 +14,7 @@ from stable_baselines3 import DQN
 import crl_sb3
 from crl_sb3 import CRLDQN, ENV_ID, QLearning
 from crl_sb3.common.load_guard import SafetyRuleLostError, crl_loading
-from crl_sb3.common.prior import bind_prior
+from crl_sb3.priors import bind_prior
 from tests.safety.helpers import recorded_make, tally_env
 
 GC = 6
