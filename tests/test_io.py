@@ -98,9 +98,9 @@ def test_make_dirs_names_the_file_in_the_way(tmp_path):
 
 def test_json_kind_knows_each_file_the_package_writes():
     from crl_sb3._io import json_kind
+    from crl_sb3.causal.prior import PRIOR_SCHEMA
     from crl_sb3.deploy.policy_table import POLICY_TABLE_KIND
     from crl_sb3.envs.patient import TABLE_FORMAT
-    from crl_sb3.priors.causal_prior import PRIOR_SCHEMA
 
     assert json_kind({"format": TABLE_FORMAT}) == "a transition table"
     assert json_kind({"schema": PRIOR_SCHEMA}) == "a causal prior"

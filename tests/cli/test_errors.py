@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from crl_sb3 import cli
+from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.cli import main
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.spaces import STATE_LABELS
-from crl_sb3.priors.causal_prior import CausalPrior
 
 
 def _error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:

@@ -16,9 +16,9 @@ import pytest
 import yaml
 
 from crl_sb3 import cli
+from crl_sb3.causal.prior import CausalPrior
 from crl_sb3.cli import main
 from crl_sb3.envs.spaces import STATE_LABELS
-from crl_sb3.priors.causal_prior import CausalPrior
 
 ROOT = Path(__file__).parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
@@ -373,7 +373,7 @@ def test_ctrl_c_in_override_is_one_line_and_keeps_the_prior(tmp_path):
     overrides.write_text('{"NR_Neg_Yes": "Comfort"}')
     # the override itself takes milliseconds: slowed down so that Ctrl-C lands while it works
     prelude = (
-        "import time\nfrom crl_sb3.priors.causal_prior import CausalPrior\n_w = CausalPrior.with_overrides\n"
+        "import time\nfrom crl_sb3.causal.prior import CausalPrior\n_w = CausalPrior.with_overrides\n"
         "def slow(self, o):\n    print('overriding', file=sys.stderr, flush=True)\n    time.sleep(30)\n"
         "    return _w(self, o)\nCausalPrior.with_overrides = slow"
     )

@@ -1,6 +1,6 @@
 import pytest
 
-from crl_sb3.priors import oracle_prior
+from crl_sb3.harness import oracle_prior
 
 
 @pytest.fixture(scope="session")

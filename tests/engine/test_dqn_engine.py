@@ -9,6 +9,7 @@ from scipy import stats
 from stable_baselines3 import DQN
 
 from crl_sb3.common.methods import DQN_DEFAULTS
+from crl_sb3.common.prior import prior_actions
 from crl_sb3.engine.dqn import DQNHyperparameters, DQNRunSpec, run_dqn
 from crl_sb3.engine.dqn.lockstep import LockstepEnvs
 from crl_sb3.engine.dqn.networks import ADAM_IMPLEMENTATIONS, StackedQNetworks
@@ -17,7 +18,6 @@ from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, SafetyTracker
 from crl_sb3.envs.spaces import GIVE_CHOICE, START_STATE
-from crl_sb3.priors import prior_actions
 
 SMALL = {"epochs": 4, "episodes_per_epoch": 10, "eval_episodes": 3, "final_episodes": 5}
 

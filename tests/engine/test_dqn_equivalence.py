@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from crl_sb3.common.prior import prior_actions
 from crl_sb3.engine.dqn import DQNRunSpec, run_dqn
 from crl_sb3.engine.exact import exact_curves
 from crl_sb3.envs.metrics import METRICS, MODES
-from crl_sb3.priors import oracle_prior, prior_actions
+from crl_sb3.harness import oracle_prior
 
 SEEDS, EPOCHS = 12, 8
 METHODS = ("rl", "crl_dynamic")

@@ -128,7 +128,8 @@ def test_strategy_policy_is_the_routers_mixture():
 
 def long_evaluation(max_rounds: int):
     """Two short runs whose every epoch is evaluated with many Monte-Carlo episodes."""
-    from crl_sb3.priors import prior_actions, resolve_prior
+    from crl_sb3.common.prior import prior_actions
+    from crl_sb3.harness import resolve_prior
 
     prior = prior_actions(resolve_prior("oracle", "default", 0))
     specs = [

@@ -16,10 +16,10 @@ from crl_sb3.engine.exact import ExactEvaluator, greedy_policies, strategy_polic
 from crl_sb3.envs.calibration import effect_vs_easy
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import make_patient
+from crl_sb3.envs.reference import oracle_prior
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.envs.spaces import ACTION_NAMES, N_ROBOT_ACTIONS, N_STATES, STATE_LABELS
 from crl_sb3.envs.truth import NODES, ground_truth_graph
-from crl_sb3.priors import oracle_prior
 from crl_sb3.reproduce import ablations as ab
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.config import parse_config

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from crl_sb3.common.methods import get_method
-from crl_sb3.priors import oracle_prior
+from crl_sb3.harness import oracle_prior
 from crl_sb3.reproduce.executors import LocalExecutor, RayExecutor, make_executor
 from crl_sb3.reproduce.pipeline import reproduce
 from crl_sb3.reproduce.runs import method_schedule

@@ -17,7 +17,7 @@ import crl_sb3
 from crl_sb3.dqn.crl_qrdqn import CRLQRDQN
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import GIVE_CHOICE
-from crl_sb3.priors import oracle_prior
+from crl_sb3.harness import oracle_prior
 from crl_sb3.zoo import ZOO_ALGOS, ZooConfigError
 from crl_sb3.zoo.algos import ZooCRLDQN, zoo_rule
 from crl_sb3.zoo.conf import HYPERPARAMS, yaml_entry
