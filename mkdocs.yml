@@ -110,6 +110,7 @@ nav:
       - api/index.md
       - crl_sb3.envs: api/envs.md
       - crl_sb3.causal: api/causal.md
+      - crl_sb3.priors: api/priors.md
       - crl_sb3.common: api/common.md
       - crl_sb3.qlearning: api/qlearning.md
       - crl_sb3.dqn: api/dqn.md
