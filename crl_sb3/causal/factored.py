@@ -4,7 +4,7 @@ A [`FactorSpec`][] names the factors of an env's state, their sizes and how an o
 decodes into them (Gymnasium's Taxi: ``taxi_row, taxi_col, passenger_location, destination``
 through ``env.unwrapped.decode``; ours: ``RP, E, C``). From it follow the transition record's
 columns, the tiers of discovery (the factors at t, the action, the factors at t+1, the reward)
-and the states of the [`CausalPrior`][crl_sb3.causal.prior.CausalPrior].
+and the states of the [`CausalPrior`][crl_sb3.priors.causal_prior.CausalPrior].
 
 [`collect_factored_transitions`][] runs the uniform-random policy among the *allowed* actions
 with the safety rules on -- the env's own mask (``info["action_mask"]`` as Taxi gives it, or an

@@ -74,7 +74,7 @@ STATE_DESIGN.setflags(write=False)
 class LinearCateResult(CateResult):
     """A CATE table from the linear-feature estimator: a [`CateResult`][crl_sb3.causal.effects.CateResult]
     (the same ``table`` columns, so a report, a figure or
-    [`CausalPrior.from_cate`][crl_sb3.causal.prior.CausalPrior.from_cate] reads either) plus the
+    [`CausalPrior.from_cate`][crl_sb3.priors.causal_prior.CausalPrior.from_cate] reads either) plus the
     coefficients.
 
     :param coefficients: one row per (action 1-5, term): ``action``, ``term`` (``intercept``,

@@ -723,7 +723,7 @@ class CausalWorldModel:
     def as_array(self) -> np.ndarray:
         """The fitted model as a prior: its [`planned_prior`][] (the env's rules), ``(18,)``.
 
-        This makes a fitted model a [`PriorLike`][crl_sb3.common.prior.PriorLike]: every CRL
+        This makes a fitted model a [`PriorLike`][crl_sb3.priors.types.PriorLike]: every CRL
         learner takes it as ``prior=`` (``crl_model`` is CRL-Dynamic on it, ``model`` follows it).
         """
         return self.planned_prior()

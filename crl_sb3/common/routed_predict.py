@@ -49,16 +49,16 @@ class PredictState(NamedTuple):
     A tuple, as SB3's ``predict`` contract has it; a tuple of the first three fields alone (no
     user-rule sessions) is taken too.
 
-    :param neg: per env, the GiveChoice rule's negative-mood streak (zeros without the rule).
-    :param conf: per env, its confusion streak.
-    :param last_actions: per env, the action ``predict`` returned (-1: none yet).
-    :param sessions: the user rules' sessions (``None``: only the GiveChoice rule, or none).
     """
 
     neg: np.ndarray
+    """Per env, the GiveChoice rule's negative-mood streak (zeros without the rule)."""
     conf: np.ndarray
+    """Per env, its confusion streak."""
     last_actions: np.ndarray
+    """Per env, the action ``predict`` returned (-1: none yet)."""
     sessions: PredictSessions | None = None
+    """The user rules' sessions (``None``: only the GiveChoice rule, or none)."""
 
     @classmethod
     def of(cls, state: Sequence[Any]) -> PredictState:

@@ -3,8 +3,8 @@
 ``_sample_action`` is replaced -- so the routed action is the action the env executes *and* the
 one stored in the replay buffer, warm-up steps included, with the router's random branch in
 place of the algorithm's own epsilon-greedy -- and ``_store_transition`` keeps the safety rules'
-counters per env, then hands the learner what they say of the next step
-([`_crl_transition_stored`][crl_sb3.common.routed_training.RoutedTraining._crl_transition_stored]).
+counters per env, then hands the learner what they say of the next step (the declared hook
+``_crl_transition_stored``, where ``QLearning`` makes its TD update).
 """
 
 from __future__ import annotations
@@ -22,16 +22,14 @@ from crl_sb3.envs.spaces import GIVE_CHOICE
 
 
 class NextStep(NamedTuple):
-    """What the rules say of the step that follows a transition, per env.
-
-    :param obs: the observations the step reached (the terminal one where an episode ended).
-    :param forced: the action a rule forces next (-1: none).
-    :param allowed: the actions allowed next ``(n, n_actions)`` (``None``: the free ones).
-    """
+    """What the rules say of the step that follows a transition, per env."""
 
     obs: Any
+    """The observations the step reached (the terminal one where an episode ended)."""
     forced: np.ndarray
+    """The action a rule forces next (-1: none)."""
     allowed: np.ndarray | None
+    """The actions allowed next ``(n, n_actions)`` (``None``: the free ones)."""
 
 
 class RoutedTraining(RoutedHorizon):

@@ -32,7 +32,7 @@ class RunSpec:
 
     :param method: a preset (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
     :param seed: the run's seed.
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] (18 action indices, -1 = none, or a
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior] (18 action indices, -1 = none, or a
         ``CausalPrior``); needed when w_DAG > 0.
     :param learning_rate: alpha (paper 0.05).
     :param gamma: discount (paper 0.95).

@@ -89,4 +89,4 @@ class PriorError(ValueError):
     """A prior that does not fit the env, or a prior callable that failed or returned a wrong value."""
 
 
-__all__ = ["GuidePolicy", "Prior", "PriorForm", "PriorError", "PriorFunction", "PriorLike", "Suggestion"]
+__all__ = ["GuidePolicy", "Prior", "PriorError", "PriorForm", "PriorFunction", "PriorLike", "Suggestion"]

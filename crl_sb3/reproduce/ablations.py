@@ -99,7 +99,7 @@ def reported_prior(effects: np.ndarray) -> np.ndarray:
     """The prior on the paper's reported actions: per state, the argmax of ``effects`` over
     [`REPORTED_ACTIONS`][] (EasyPrompt 0, Repeat, Explain, Comfort); -1 where one of those cells is NaN
     (masked: too few rows). Ties go to the lowest-numbered action, as in
-    [`CausalPrior.from_cate`][crl_sb3.causal.prior.CausalPrior.from_cate].
+    [`CausalPrior.from_cate`][crl_sb3.priors.causal_prior.CausalPrior.from_cate].
 
     :param effects: ``(18, 6)`` effects vs EasyPrompt (column 0 = 0), NaN where masked
         ([`CateResult.effects`][crl_sb3.causal.effects.CateResult.effects]).

@@ -247,7 +247,7 @@ def run_dqn_protocol(
 
     :param method: ``rl``, ``dag``, ``crl_static`` or ``crl_dynamic``.
     :param seed: the run's seed (an integer >= 0).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag`` and the CRL methods (may be ``None``
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior]; required by ``dag`` and the CRL methods (may be ``None``
         for ``rl``).
     :param epochs: training epochs.
     :param episodes_per_epoch: training episodes per epoch.

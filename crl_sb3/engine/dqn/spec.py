@@ -164,7 +164,7 @@ class DQNRunSpec:
 
     :param method: a preset (``rl``, ``dag``, ``crl_static``, ``crl_dynamic``); ignored with ``schedule``.
     :param seed: the run's seed (its env, router, replay sampling, evaluations and initial weights).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior] table; needed when w_DAG > 0.
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior] table; needed when w_DAG > 0.
     :param epochs: training epochs.
     :param episodes_per_epoch: training episodes per epoch.
     :param eval_episodes: Monte-Carlo evaluation episodes per epoch and mode (0: none).
