@@ -229,7 +229,7 @@ class QLearning(RoutingMixin, OffPolicyAlgorithm):
         """
 
     def train(self, gradient_steps: int, batch_size: int = 1) -> None:
-        """Nothing to do: the TD update happens at every step in ``_store_transition``."""
+        """Nothing to do: the TD update happens at every step, in ``_crl_transition_stored``."""
 
 
 def _check_learning_rate(learning_rate: Any) -> None:
