@@ -376,7 +376,9 @@ def _write_review(
     (tmp / "report.md").write_text(write_report(cate, prior, graphs, scores, summary, linear, comparison, world))
 
 
-def _world_model_review(tmp: Path, df: pd.DataFrame, graphs: dict[str, CausalGraph], summary: dict[str, Any]) -> list[str]:
+def _world_model_review(
+    tmp: Path, df: pd.DataFrame, graphs: dict[str, CausalGraph], summary: dict[str, Any]
+) -> list[str]:
     """The causal world model on the identification graph (``world_model.json``) and its report section."""
     graph = graphs[summary["identification_graph"]]
     try:
