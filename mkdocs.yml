@@ -113,6 +113,7 @@ nav:
       - crl_sb3.calibration: api/calibration.md
       - crl_sb3.causal: api/causal.md
       - crl_sb3.world_model: api/world_model.md
+      - crl_sb3.priors: api/priors.md
       - crl_sb3.common: api/common.md
       - crl_sb3.qlearning: api/qlearning.md
       - crl_sb3.dqn: api/dqn.md

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.envs.metrics import METRICS, MODES
-from crl_sb3.envs.reference import oracle_prior
+from crl_sb3.priors import oracle_prior
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.config import load_config
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task

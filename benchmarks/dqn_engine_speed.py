@@ -22,9 +22,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from crl_sb3.common.prior import prior_actions
 from crl_sb3.engine.dqn import DQNRunSpec, run_dqn
-from crl_sb3.harness import oracle_prior
+from crl_sb3.priors import oracle_prior, prior_actions
 
 METHODS = ("rl", "dag", "crl_static", "crl_dynamic")
 #: env steps of one run of the paper's protocol (1,500 epochs x 30 episodes): the mean of the

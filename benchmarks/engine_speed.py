@@ -23,7 +23,7 @@ import numpy as np
 
 import crl_sb3  # noqa: F401  (registers the env)
 from crl_sb3.engine import RunSpec, run
-from crl_sb3.harness import oracle_prior
+from crl_sb3.priors import oracle_prior
 from crl_sb3.qlearning import QLearning
 
 

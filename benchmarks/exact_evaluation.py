@@ -17,10 +17,9 @@ import time
 
 import numpy as np
 
-from crl_sb3.common.prior import prior_actions
 from crl_sb3.engine import RunSpec, run
 from crl_sb3.engine.exact import ExactEvaluator, exact_curves, exact_final, greedy_policies, strategy_policy
-from crl_sb3.harness import resolve_prior
+from crl_sb3.priors import prior_actions, resolve_prior
 
 METHODS = ("rl", "dag", "crl_static", "crl_dynamic")
 

@@ -1,4 +1,5 @@
-"""The causal pipeline: transition data -> PC / LiNGAM graphs -> CATE table -> CausalPrior, on
+"""Causal learning from data: transition data -> PC / LiNGAM graphs -> CATE table (the prior built
+from it, and the ``discover`` pipeline, are in [`crl_sb3.priors`][]), on
 the RT env or on any env whose state is a tuple of named discrete factors
 ([`FactorSpec`][crl_sb3.causal.factored.FactorSpec]). The world models fitted along a graph are
 [`crl_sb3.world_model`][] (their names here are deprecated).
@@ -30,28 +31,15 @@ from crl_sb3.causal.factored import (
 from crl_sb3.causal.factored_collection import collect_factored_transitions
 from crl_sb3.causal.factored_effects import estimate_factored_cate
 from crl_sb3.causal.graph import CausalGraph, Edge, GraphScore
-from crl_sb3.causal.pipeline import FactoredDiscovery, discover_prior, run_discovery
-from crl_sb3.causal.prior import CausalPrior, CausalPriorError, load_overrides
-
-__getattr__ = moved(
-    __name__,
-    {
-        "crl_sb3.world_model": ["CausalWorldModel", "DynaModel", "FactoredWorldModel", "WorldModelError"],
-        "crl_sb3.reproduce.taxi": ["taxi_graph", "true_arrays"],
-    },
-)
 
 __all__ = [
     "COLUMNS",
     "CateResult",
     "CausalGraph",
-    "CausalPrior",
-    "CausalPriorError",
     "DatasetError",
     "Edge",
     "FactorSpec",
     "FactorSpecError",
-    "FactoredDiscovery",
     "GraphScore",
     "collect_factored_transitions",
     "collect_transitions",
@@ -59,16 +47,24 @@ __all__ = [
     "difference_in_means",
     "discover_lingam",
     "discover_pc",
-    "discover_prior",
     "estimate_cate",
     "estimate_factored_cate",
     "factored_schema",
     "load_dataset",
-    "load_overrides",
     "rt_factors",
-    "run_discovery",
     "save_dataset",
     "taxi_factors",
     "validate_dataset",
     "validate_factored_dataset",
 ]
+
+#: names that moved out of crl_sb3.causal (old paths removed in 0.3.0)
+__getattr__ = moved(
+    __name__,
+    {
+        "crl_sb3.priors.causal_prior": ["CausalPrior", "CausalPriorError", "load_overrides"],
+        "crl_sb3.priors.discover": ["FactoredDiscovery", "discover_prior", "run_discovery"],
+        "crl_sb3.world_model": ["CausalWorldModel", "DynaModel", "FactoredWorldModel", "WorldModelError"],
+        "crl_sb3.reproduce.taxi": ["taxi_graph", "true_arrays"],
+    },
+)

@@ -5,7 +5,7 @@ decodes into them (Gymnasium's Taxi: ``taxi_row, taxi_col, passenger_location, d
 through ``env.unwrapped.decode``; ours: ``RP, E, C``). From it follow the transition record's
 columns ([`factored_schema`][], checked by [`validate_factored_dataset`][]), the tiers of
 discovery (the factors at t, the action, the factors at t+1, the reward) and the states of the
-[`CausalPrior`][crl_sb3.causal.prior.CausalPrior]. The record itself is collected by
+[`CausalPrior`][crl_sb3.priors.causal_prior.CausalPrior]. The record itself is collected by
 [`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions].
 """
 

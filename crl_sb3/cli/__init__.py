@@ -43,14 +43,10 @@ COMMAND_EXTRAS = {
 INTERRUPTED = {"train": "nothing was saved: rerun the command (a training run does not resume)"}
 
 
-# the old cli.py's constants, now beside the commands that use them
-_TO_TRAIN = moved(__name__, "crl_sb3.cli.train", ["PRIOR_KEYWORDS", "WORLD_MODEL_KEYWORDS"])
-_TO_OPTIONS = moved(__name__, "crl_sb3.cli.options", ["FORCE_HELP"])
-
-
-def __getattr__(name: str) -> object:
-    """Forward the constants that moved to the command modules (deprecated)."""
-    return (_TO_OPTIONS if name == "FORCE_HELP" else _TO_TRAIN)(name)
+# the old cli.py's constants, now beside the commands that use them (deprecated)
+__getattr__ = moved(
+    __name__, {"crl_sb3.cli.train": ["PRIOR_KEYWORDS", "WORLD_MODEL_KEYWORDS"], "crl_sb3.cli.options": ["FORCE_HELP"]}
+)
 
 
 def _cut(message: str, limit: int = 2000) -> str:

@@ -49,7 +49,7 @@ def handle(args: argparse.Namespace) -> int:
     :param args: the parsed arguments.
     :return: the exit code.
     """
-    from crl_sb3.causal.pipeline import OUTPUTS, run_discovery  # the causal extra
+    from crl_sb3.priors.discover import OUTPUTS, run_discovery  # the causal extra
 
     # the folder checked and locked before any work, as reproduce does (run_discovery checks it again and
     # takes the same lock for its final write: it shares this one): a second discover on it is refused now

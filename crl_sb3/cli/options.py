@@ -13,7 +13,7 @@ from crl_sb3.cli import types
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.engine import RunSpec, run
 from crl_sb3.envs.patient import PERSONAS
-from crl_sb3.harness import resolve_prior
+from crl_sb3.priors import resolve_prior
 
 #: ``--force`` of the commands that write a folder (docs/outputs.md)
 FORCE_HELP = "write into a non-empty folder crl-sb3 did not write (its files are never deleted or overwritten)"

@@ -35,7 +35,7 @@ def handle(args: argparse.Namespace) -> int:
     :param args: the parsed arguments.
     :return: the exit code.
     """
-    from crl_sb3.causal.prior import CausalPrior  # the causal extra
+    from crl_sb3.priors.causal_prior import CausalPrior  # the causal extra
 
     target = args.out or args.world_model or args.prior
     args.on_interrupt = f"{target} is unchanged (it is replaced in one atomic step): rerun the command"

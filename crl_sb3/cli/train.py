@@ -17,12 +17,12 @@ from crl_sb3.cli import types
 from crl_sb3.cli.options import add_persona, add_seed
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import METHODS, MODEL_METHODS, get_method
-from crl_sb3.common.prior import Prior
 from crl_sb3.engine import RunSpec, run
 from crl_sb3.engine.tensorboard import write_curves
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import make_patient
-from crl_sb3.harness import make_model, resolve_prior, train
+from crl_sb3.harness import make_model, train
+from crl_sb3.priors import Prior, resolve_prior
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -224,7 +224,7 @@ def _dyna_world_model(args: argparse.Namespace) -> str | CausalWorldModel:
     if spec == "unfactored":
         return spec
     if spec == "discover":
-        from crl_sb3.harness import learned_world_model  # the causal extra
+        from crl_sb3.world_model.learn import learned_world_model  # the causal extra
 
         print("learning the world model's graph (20,000 random-policy steps, PC) ...", file=sys.stderr)
         return learned_world_model(args.persona, seed=args.seed)

@@ -7,17 +7,17 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.type_aliases import GymEnv
 
-from crl_sb3.causal.dyna_model import DynaModel, WorldModelSpec
 from crl_sb3.common.methods import get_method
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.spaces import is_rt_spaces
 from crl_sb3.qlearning.qlearning import QLearning
+from crl_sb3.world_model.dyna_counts import DynaModel, WorldModelSpec
 
 
 class DynaQ(QLearning):
     """[`QLearning`][crl_sb3.qlearning.QLearning] (the exact TD update after every real step, the
     CRL routing) plus ``planning_steps`` updates per real step sampled from a
-    [`CausalWorldModel`][crl_sb3.causal.world_model.CausalWorldModel] that it refits every
+    [`CausalWorldModel`][crl_sb3.world_model.CausalWorldModel] that it refits every
     ``refit_every`` episodes on its own transitions (see [`crl_sb3.causal.dyna_model`][]).
 
     The model starts empty: no planning before the first refit. With ``planning_steps=0`` the run
@@ -87,6 +87,7 @@ class DynaQ(QLearning):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
         alpha: float,
+        forced_next: np.ndarray,
     ) -> None:
         """Count each real step, plan ``planning_steps`` updates after it, refit every ``refit_every`` episodes."""
         model, q = self.dyna_model, self.q_table
@@ -95,7 +96,7 @@ class DynaQ(QLearning):
             info = infos[i]
             model.record(int(states[i]), int(actions[i]), int(next_states[i]),
                          bool(info.get("early_stop", False)), bool(info.get("new_trigger", False)), bool(dones[i]),
-                         bool(self._crl_forced_next[i] >= 0))  # fmt: skip
+                         bool(forced_next[i] >= 0))  # fmt: skip
             self.dyna_updates += model.plan(q, self.planning_steps, alpha, self.gamma, self._dyna_rng, forced)
             if dones[i]:
                 self._dyna_episodes += 1

@@ -326,7 +326,7 @@ def _evaluators(specs: Sequence[Any], cache: dict[tuple[Any, ...], ExactEvaluato
 
 
 def _prior_of(spec: Any) -> np.ndarray:
-    from crl_sb3.common.prior import prior_actions
+    from crl_sb3.priors import prior_actions
 
     return np.full(N_STATES, -1, dtype=np.int64) if spec.prior is None else prior_actions(spec.prior)
 

@@ -42,7 +42,7 @@ def reported_prior(effects: np.ndarray) -> np.ndarray:
     """The prior on the paper's reported actions: per state, the argmax of ``effects`` over
     [`REPORTED_ACTIONS`][] (EasyPrompt 0, Repeat, Explain, Comfort); -1 where one of those cells is NaN
     (masked: too few rows). Ties go to the lowest-numbered action, as in
-    [`CausalPrior.from_cate`][crl_sb3.causal.prior.CausalPrior.from_cate].
+    [`CausalPrior.from_cate`][crl_sb3.priors.causal_prior.CausalPrior.from_cate].
 
     :param effects: ``(18, 6)`` effects vs EasyPrompt (column 0 = 0), NaN where masked
         ([`CateResult.effects`][crl_sb3.causal.effects.CateResult.effects]).
@@ -163,8 +163,8 @@ def paper_table_prior() -> np.ndarray:
 
 def world_model_plan(graph: CausalGraph, data: pd.DataFrame) -> np.ndarray:
     """The multi-step prior: the planned policy of the causal world model fitted on ``data`` along
-    ``graph``, per state ([`planned_prior`][crl_sb3.causal.world_model.CausalWorldModel.planned_prior])."""
-    from crl_sb3.causal.world_model import CausalWorldModel
+    ``graph``, per state ([`planned_prior`][crl_sb3.world_model.CausalWorldModel.planned_prior])."""
+    from crl_sb3.world_model import CausalWorldModel
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # thin cells back off; the experiment reports them

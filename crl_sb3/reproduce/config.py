@@ -37,9 +37,9 @@ from typing_extensions import TypedDict
 
 from crl_sb3._checks import is_number
 from crl_sb3._io import read_text_file
+from crl_sb3.common.methods import DQN_DEFAULTS
 from crl_sb3.envs.patient import PERSONAS, known_personas
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.harness import DQN_DEFAULTS
 
 PositiveInt = Annotated[int, Field(strict=True, gt=0)]
 NonNegativeInt = Annotated[int, Field(strict=True, ge=0)]
@@ -288,7 +288,7 @@ def _check_factor_value(name: str, v: Any) -> None:
     if not is_number(v):
         raise ValueError(f"factor {name!r}: values must be numbers, got {v!r}")
     if name in RewardConfig.__dataclass_fields__:
-        RewardConfig(**{name: v})  # its own range check, now rather than when the sweep reaches it
+        RewardConfig(**{name: float(v)})  # its own range check, now rather than when the sweep reaches it
     bounds = {"learning_rate": (0.0, 1.0), "gamma": (0.0, 1.0), "exploration": (0.0, 1.0)}
     if name in bounds:
         lo, hi = bounds[name]

@@ -27,11 +27,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from crl_sb3 import ENV_ID, harness
 from crl_sb3._checks import is_int
 from crl_sb3.common.evaluation import EvalResult, evaluate
-from crl_sb3.common.methods import get_method
-from crl_sb3.common.prior import Prior, require_prior
+from crl_sb3.common.methods import get_method, require_prior
 from crl_sb3.common.routing import BRANCHES
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.spaces import N_STATES, state_indices
+from crl_sb3.priors import Prior
 
 #: make_model arguments that run_dqn_protocol sets itself (refused in ``dqn_kwargs``; the
 #: horizon is the protocol's episode budget).
@@ -248,7 +248,7 @@ def run_dqn_protocol(
 
     :param method: ``rl``, ``dag``, ``crl_static`` or ``crl_dynamic``.
     :param seed: the run's seed (an integer >= 0).
-    :param prior: a [`Prior`][crl_sb3.common.prior.Prior]; required by ``dag`` and the CRL methods (may be ``None``
+    :param prior: a [`Prior`][crl_sb3.priors.types.Prior]; required by ``dag`` and the CRL methods (may be ``None``
         for ``rl``).
     :param epochs: training epochs.
     :param episodes_per_epoch: training episodes per epoch.

@@ -23,7 +23,7 @@ from crl_sb3.common.methods import METHODS
 from crl_sb3.dqn.crl_dqn import CRLDQN
 from crl_sb3.dqn.crl_qrdqn import CRLQRDQN
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
-from crl_sb3.harness import resolve_prior
+from crl_sb3.priors import resolve_prior
 from crl_sb3.qlearning import QLearning
 
 _Zoo = TypeVar("_Zoo", bound="ZooArguments")

@@ -95,7 +95,7 @@ def check_rule(entry: Entry, observation_space: Any, action_space: Any, resolve:
 
 def check_prior(entry: Entry, needed: bool, observation_space: Any, action_space: Any, persona: str, rt: bool) -> None:
     """``prior``: a named prior on the RT env, a readable prior file, or a table that fits the env's spaces."""
-    from crl_sb3.common.prior import bind_prior
+    from crl_sb3.priors import bind_prior
 
     spec = entry.values.get("prior")
     method = entry.values.get("method", "rl")
@@ -127,7 +127,7 @@ def check_prior(entry: Entry, needed: bool, observation_space: Any, action_space
                 f"{what}: {echo(path)}.{hint} Give one of {', '.join(PRIOR_NAMES)}, the path of a prior.json "
                 "(written by `crl-sb3 discover`), or a list of one action per state (-1 = none)",
             )
-        from crl_sb3.harness import resolve_prior
+        from crl_sb3.priors import resolve_prior
 
         try:
             spec = resolve_prior(path, persona=persona)

@@ -26,11 +26,6 @@ MOVED = [
             "to_markdown",
         )
     ],
-    # causal/report.py (a name reproduce/report.py also has) -> causal/review.py
-    *[
-        ("crl_sb3.causal.report", name, "crl_sb3.causal.review")
-        for name in ("ACTION_TEXT", "VARIABLE_TEXT", "describe_state", "linear_section", "write_report")
-    ],
 ]
 
 

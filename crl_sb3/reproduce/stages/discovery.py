@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 
 from crl_sb3._io import atomic_write_json
-from crl_sb3.causal.pipeline import run_discovery
-from crl_sb3.common.prior import prior_actions
-from crl_sb3.harness import resolve_prior
+from crl_sb3.priors import prior_actions, resolve_prior
+from crl_sb3.priors.discover import run_discovery
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import cpu_count
 from crl_sb3.reproduce.stages.protocol import Context, DiscoveryResult, Results

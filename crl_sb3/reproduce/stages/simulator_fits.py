@@ -34,7 +34,7 @@ def ensemble_personas(cfg: ReproduceConfig) -> list[str]:
 
 def ensemble_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """One fit: its data, its learned prior, and every method's runs (as ``tabular_task``)."""
-    from crl_sb3.causal.pipeline import learned_prior
+    from crl_sb3.priors.discover import learned_prior
 
     prior = learned_prior(payload["persona"], steps=int(payload["steps"]), seed=int(payload["prior_seed"])).as_array()
     payload = {**payload, "prior": prior.tolist()}
