@@ -16,14 +16,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from crl_sb3.common.methods import get_method
-from crl_sb3.common.prior import Prior, prior_actions, require_prior
+from crl_sb3.common.methods import get_method, require_prior
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
+from crl_sb3.priors import Prior, prior_actions
 
 
 @dataclass(frozen=True)
@@ -165,8 +165,8 @@ def dyna_arrays(specs: Sequence[RunSpec]) -> tuple[np.ndarray, np.ndarray, np.nd
     fallback = np.full((N_STATES, 3), 1.0 / 3.0)
     planners = [i for i, s in enumerate(specs) if s.resolved_planning_steps() > 0]
     if planners:  # the causal extra: only when a run plans
-        from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE, template
-        from crl_sb3.causal.world_model import cell_codes
+        from crl_sb3.world_model.dyna_counts import UNIFORM_GIVE_CHOICE, template
+        from crl_sb3.world_model.rt_record import cell_codes
 
         cells = cell_codes()
         codes = np.stack([cells[v] for v in dk.VARIABLES])

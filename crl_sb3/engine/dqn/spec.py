@@ -9,13 +9,13 @@ from typing import Any
 
 import numpy as np
 
-from crl_sb3.common.methods import DQN_DEFAULTS, get_method
-from crl_sb3.common.prior import Prior, prior_actions, require_prior
+from crl_sb3.common.methods import DQN_DEFAULTS, get_method, require_prior
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.engine.engine import check_counts
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.priors import Prior, prior_actions
 
 #: SB3 ``DQN`` arguments the engine implements, with SB3's defaults where ``DQN_DEFAULTS`` is silent.
 SUPPORTED: dict[str, Any] = {
