@@ -61,7 +61,7 @@ MOVED = [
     ("crl_sb3.harness", "oracle_prior", "crl_sb3.priors.oracle"),
     ("crl_sb3.harness", "resolve_prior", "crl_sb3.priors.resolve"),
     ("crl_sb3.harness", "learned_prior", "crl_sb3.priors.discover"),
-    ("crl_sb3.harness", "learned_world_model", "crl_sb3.causal.pipeline"),
+    ("crl_sb3.harness", "learned_world_model", "crl_sb3.world_model.learn"),
 ]
 
 
