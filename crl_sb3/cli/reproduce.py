@@ -53,7 +53,7 @@ def handle(args: argparse.Namespace) -> int:
     """
     # the reproduce extra (pydantic, yaml, and the sb3, causal and engine extras)
     from crl_sb3.reproduce.config import load_config
-    from crl_sb3.reproduce.pipeline import reproduce
+    from crl_sb3.reproduce.driver import reproduce
 
     cfg = load_config(args.config)  # every value checked before any work starts
     if args.dqn_engine is not None and cfg.dqn is not None:
