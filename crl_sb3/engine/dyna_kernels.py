@@ -13,9 +13,13 @@ s') cell's code of every variable is ``codes[variable, cell]``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
+from crl_sb3.engine.layout import DYNA_ALPHA, DYNA_CHILDREN, DYNA_MIN_COUNT, DynaTables, Session
+from crl_sb3.engine.session_kernels import uniform
 from crl_sb3.envs.spaces import GIVE_CHOICE, N_ROBOT_ACTIONS, START_STATE
 
 VARIABLES: tuple[str, ...] = ("RP_t", "E_t", "C_t", "A_t", "RP_t1", "E_t1", "C_t1", "s_t", "s_t1")
@@ -24,6 +28,51 @@ SIZES = np.array([3, 3, 2, N_ROBOT_ACTIONS, 3, 3, 2, 18, 18], dtype=np.int64)
 MAX_PARENTS = 6
 #: Most (s, a) pairs a run can take: 18 states x 7 actions.
 MAX_PAIRS = 18 * 7
+
+
+class DynaState(NamedTuple):
+    """A run's Dyna state: its counts of real steps and the model last fitted on them.
+
+    :param counts: ``(18 * 6 * 18,)``, the robot steps per (s, a, s') cell, flat.
+    :param give_choice: ``(18, 3)``, the GiveChoice outcomes (stop, new trigger, continue) per state.
+    :param seen: ``(18, 7)`` bool, the (s, a) pairs taken.
+    :param pairs: ``(18 * 7, 2)`` int64, the taken pairs in the order first taken.
+    :param n_pairs: ``(1,)`` int64, how many.
+    :param transitions: ``(18, 6, 18)``, the fitted model's P[s, a, s'].
+    :param choice: ``(18, 3)``, its GiveChoice outcomes.
+    :param refits: ``(1,)`` int64, the refits so far.
+    :param forced: ``(18 * 6 * 18,)``, of each cell's steps, those after which the rule fired.
+    :param value: ``(18,)``, ``max_b Q(s, b)`` while planning.
+    """
+
+    counts: np.ndarray
+    give_choice: np.ndarray
+    seen: np.ndarray
+    pairs: np.ndarray
+    n_pairs: np.ndarray
+    transitions: np.ndarray
+    choice: np.ndarray
+    refits: np.ndarray
+    forced: np.ndarray
+    value: np.ndarray
+
+
+@njit(cache=True)
+def new_dyna(n_states, n_actions):
+    """A run's [`DynaState`][], empty (``new_dyna(0, 0)``: what a run that does not plan holds)."""
+    n_cells = n_states * N_ROBOT_ACTIONS * n_states
+    return DynaState(
+        np.zeros(n_cells),
+        np.zeros((n_states, 3)),
+        np.zeros((n_states, n_actions), dtype=np.bool_),
+        np.zeros((n_states * n_actions, 2), dtype=np.int64),
+        np.zeros(1, dtype=np.int64),
+        np.zeros((n_states, N_ROBOT_ACTIONS, n_states)),
+        np.zeros((n_states, 3)),
+        np.zeros(1, dtype=np.int64),
+        np.zeros(n_cells),
+        np.zeros(n_states),
+    )
 
 
 @njit(cache=True)
@@ -143,21 +192,43 @@ def values(q, value):
 
 @njit(cache=True)
 def record(dyna, s, a, s1, early_stop, new_trigger, done, fires_next):
-    """Count a real step (``DynaModel.record``): ``dyna = (counts, give_choice counts, seen, pairs,
-    n_pairs, the model's transitions, its GiveChoice outcomes, refits, forced counts)``."""
-    counts, give_choice, seen, pairs, n_pairs = dyna[0], dyna[1], dyna[2], dyna[3], dyna[4]
+    """Count a real step in the [`DynaState`][] ``dyna`` (``DynaModel.record``)."""
     if a != GIVE_CHOICE:
-        counts[(s * N_ROBOT_ACTIONS + a) * 18 + s1] += 1.0
+        dyna.counts[(s * N_ROBOT_ACTIONS + a) * 18 + s1] += 1.0
         if fires_next and not done:
-            dyna[8][(s * N_ROBOT_ACTIONS + a) * 18 + s1] += 1.0
+            dyna.forced[(s * N_ROBOT_ACTIONS + a) * 18 + s1] += 1.0
     elif early_stop:
-        give_choice[s, 0] += 1.0
+        dyna.give_choice[s, 0] += 1.0
     elif new_trigger:
-        give_choice[s, 1] += 1.0
+        dyna.give_choice[s, 1] += 1.0
     elif not done:
-        give_choice[s, 2] += 1.0
-    if not seen[s, a]:
-        seen[s, a] = True
-        pairs[n_pairs[0], 0] = s
-        pairs[n_pairs[0], 1] = a
-        n_pairs[0] += 1
+        dyna.give_choice[s, 2] += 1.0
+    if not dyna.seen[s, a]:
+        dyna.seen[s, a] = True
+        n = dyna.n_pairs[0]
+        dyna.pairs[n, 0] = s
+        dyna.pairs[n, 1] = a
+        dyna.n_pairs[0] = n + 1
+
+
+@njit(cache=True)
+def refit_run(dyna, tables: DynaTables, run, prob):
+    """Refit run ``run``'s model on its [`DynaState`][] ``dyna`` (a scratch ``prob`` of one entry per cell)."""
+    g = tables.graphs[run]
+    settings = tables.settings[run]
+    refit(dyna.counts, dyna.give_choice, tables.codes, tables.sizes, g[0], g[1:4], g[4], int(settings[DYNA_CHILDREN]),
+          settings[DYNA_ALPHA], settings[DYNA_MIN_COUNT], tables.fallback, prob, dyna.transitions, dyna.choice)  # fmt: skip
+    dyna.refits[0] += 1
+
+
+@njit(cache=True)
+def plan_steps(q, dyna, session: Session, k_plan, alpha, gamma, forced_bootstrap, x):
+    """``k_plan`` planning updates after a real step, once the model has been fitted; returns the advanced stream."""
+    if dyna.refits[0] > 0:
+        value = dyna.value
+        values(q, value)
+        for _ in range(k_plan):
+            x, u = uniform(x)
+            plan(q, value, dyna.transitions, dyna.choice, session.reward, session.events, dyna.pairs, dyna.n_pairs[0],
+                 alpha, gamma, u, dyna.counts, dyna.forced, forced_bootstrap)  # fmt: skip
+    return x

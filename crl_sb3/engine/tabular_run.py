@@ -12,18 +12,20 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
+from crl_sb3._checks import is_int
 from crl_sb3.common.methods import get_method
 from crl_sb3.common.prior import Prior, prior_actions, require_prior
 from crl_sb3.common.schedules import WeightSchedule
+from crl_sb3.engine.kernel_inputs import dyna_arrays, session_models, tabular_runs
+from crl_sb3.engine.layout import TabularOutputs, TabularRuns
 from crl_sb3.envs.metrics import METRICS, MODES
-from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
+from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
+from crl_sb3.envs.spaces import N_ACTIONS, N_STATES
 
 
 @dataclass(frozen=True)
@@ -121,66 +123,9 @@ def check_counts(
     for names, minimum in ((positive, 1), (non_negative, 0)):
         for name in names:
             v = getattr(spec, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+            if not is_int(v) or v < minimum:
                 bound = "a positive integer" if minimum == 1 else "an integer >= 0"
                 raise ValueError(f"{where}: {name} must be {bound}, got {v!r}")
-
-
-ModelArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
-
-
-def compile_models(specs: Sequence[Any]) -> tuple[dict[tuple[str, RewardConfig], int], ModelArrays]:
-    """One compiled session model per distinct (persona, reward) of ``specs``: the index of each and
-    the kernels' arrays ``cum (models, 18, 6, 18)``, ``choice_cum (models, 18, 3)``, ``reward
-    (models, 18, 7)`` and ``events (models, 3)`` (delta, lambda_stop, lambda_goal)."""
-    models: dict[tuple[str, RewardConfig], int] = {}
-    for s in specs:
-        models.setdefault((s.persona, s.reward or RewardConfig()), len(models))
-    cum = np.zeros((len(models), N_STATES, N_ROBOT_ACTIONS, N_STATES))
-    choice_cum = np.zeros((len(models), N_STATES, 3))
-    reward = np.zeros((len(models), N_STATES, N_ACTIONS))
-    events = np.zeros((len(models), 3))
-    for (persona, rc), k in models.items():
-        cum[k], choice_cum[k] = make_patient(persona).cumulative_tables()
-        reward[k] = rc.state_table()
-        events[k] = (rc.delta, rc.lambda_stop, rc.lambda_goal)
-    return models, (cum, choice_cum, reward, events)
-
-
-def prior_tables(specs: Sequence[Any]) -> np.ndarray:
-    """``(runs, 18)``: each run's prior action per state (-1: no suggestion, in every state without a prior)."""
-    no_prior = np.full(N_STATES, -1, dtype=np.int64)
-    return np.stack([no_prior if s.prior is None else prior_actions(s.prior) for s in specs])
-
-
-def dyna_arrays(specs: Sequence[RunSpec]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The kernels' form of each Dyna run's world model (zeros for the others): ``graphs (runs, 5, 6)``,
-    ``settings (runs, 3)``, and the cells' codes, the variables' sizes and the GiveChoice fallback."""
-    from crl_sb3.engine import dyna_kernels as dk
-
-    n = len(specs)
-    graphs = np.full((n, 5, dk.MAX_PARENTS), -1, dtype=np.int64)
-    settings = np.zeros((n, 3))
-    codes: np.ndarray = np.zeros((len(dk.VARIABLES), N_STATES * N_ROBOT_ACTIONS * N_STATES), dtype=np.int64)
-    fallback = np.full((N_STATES, 3), 1.0 / 3.0)
-    planners = [i for i, s in enumerate(specs) if s.resolved_planning_steps() > 0]
-    if planners:  # the causal extra: only when a run plans
-        from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE, template
-        from crl_sb3.causal.world_model import cell_codes
-
-        cells = cell_codes()
-        codes = np.stack([cells[v] for v in dk.VARIABLES])
-        fallback = UNIFORM_GIVE_CHOICE.copy()
-        for i in planners:
-            model = template(specs[i].world_model, specs[i].reward or RewardConfig())
-            parents = model.parents_of()
-            graphs[i, 4, :] = 0
-            for j, (child, ps) in enumerate(parents.items()):
-                graphs[i, 0, j] = dk.VARIABLES.index(child)
-                graphs[i, 1 + j, : len(ps)] = [dk.VARIABLES.index(p) for p in ps]
-                graphs[i, 4, j] = len(ps)
-            settings[i] = (float(model.alpha), float(model.min_count), len(parents))
-    return graphs, settings, codes, dk.SIZES.copy(), fallback
 
 
 def _validate(specs: Sequence[RunSpec]) -> None:
@@ -194,7 +139,7 @@ def _validate(specs: Sequence[RunSpec]) -> None:
         check_counts(spec, where)
         if spec.eval_epochs is not None:
             e = spec.eval_epochs
-            if isinstance(e, bool) or not isinstance(e, (int, np.integer)) or e < 0:
+            if not is_int(e) or e < 0:
                 raise ValueError(f"{where}: eval_epochs must be None or an integer >= 0, got {e!r}")
         if not (0 < spec.learning_rate <= 1) or not math.isfinite(spec.learning_rate):
             raise ValueError(f"{where}: learning_rate must be in (0, 1], got {spec.learning_rate!r}")
@@ -203,7 +148,7 @@ def _validate(specs: Sequence[RunSpec]) -> None:
         if spec.bootstrap not in ("forced", "max"):
             raise ValueError(f"{where}: bootstrap must be 'forced' or 'max', got {spec.bootstrap!r}")
         k = spec.planning_steps
-        if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0):
+        if k is not None and (not is_int(k) or k < 0):
             raise ValueError(f"{where}: planning_steps must be None or an integer >= 0, got {k!r}")
         require_prior(schedule, spec.prior, where)
         prior_actions(spec.prior)  # validates it
@@ -217,7 +162,7 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     """
     import numba  # the engine extra: imported when a batch runs, not with crl_sb3.engine
 
-    from crl_sb3.engine import kernels
+    from crl_sb3.engine import tabular_kernels as kernels
 
     specs = list(specs)
     _validate(specs)
@@ -225,75 +170,55 @@ def run(specs: Sequence[RunSpec], n_threads: int | None = None) -> BatchResult:
     if len(epochs) != 1:
         raise ValueError(f"all runs of a batch need the same number of epochs, got {sorted(epochs)}")
     n_epochs = epochs.pop()
-    models, (cum, choice_cum, reward, events) = compile_models(specs)
+    models, sessions = session_models(specs)
+    runs = tabular_runs(specs, models)
     n = len(specs)
-    priors = prior_tables(specs)
-    schedules = np.array(
-        [[sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end] for sc in (s.resolved_schedule() for s in specs)],
-        dtype=float,
+    out = TabularOutputs(
+        q=np.zeros((n, N_STATES, N_ACTIONS)),
+        evaluation=np.zeros((n, n_epochs, len(MODES), len(METRICS))),
+        steps=np.zeros(n, dtype=np.int64),
+        final=np.zeros((n, len(MODES), len(METRICS))),
+        greedy=np.zeros((n, n_epochs, N_STATES), dtype=np.int8),
     )
-    hyper = np.array([[s.learning_rate, s.gamma] for s in specs], dtype=float)
-    ints = np.array(
-        [
-            [
-                s.epochs,
-                s.episodes_per_epoch,
-                s.eval_episodes,
-                0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg,
-                0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf,
-                s.max_rounds,
-                s.n_triggers,
-                1 if s.bootstrap == "forced" else 0,
-                models[(s.persona, s.reward or RewardConfig())],
-                s.final_episodes,
-                s.epochs if s.eval_epochs is None else min(s.eval_epochs, s.epochs),
-                s.resolved_planning_steps(),
-            ]
-            for s in specs
-        ],
-        dtype=np.int64,
-    )
-    dyna_graphs, dyna_settings, codes, sizes, fallback = dyna_arrays(specs)
-    seeds = np.stack([np.random.SeedSequence(int(s.seed)).generate_state(2, dtype=np.uint64) for s in specs])
-    q_out = np.zeros((n, N_STATES, N_ACTIONS))
-    eval_out = np.zeros((n, n_epochs, len(MODES), len(METRICS)))
-    steps_out = np.zeros(n, dtype=np.int64)
-    final_out = np.zeros((n, len(MODES), len(METRICS)))
-    greedy_out = np.zeros((n, n_epochs, N_STATES), dtype=np.int8)
-    is_neg = IS_NEG.astype(np.bool_)  # the rule's conditions, for the kernels' twin of next_streaks
-    is_conf = IS_CONFUSED.astype(np.bool_)
+    # runs that plan and runs that do not run through separate compiled variants (a run's results
+    # depend on its own row only): the runs without Dyna do not pay for its branches
+    plans = np.array([s.resolved_planning_steps() > 0 for s in specs])
+    planners = np.flatnonzero(plans)
+    others = np.flatnonzero(~plans)
     previous = numba.get_num_threads()
     available = int(getattr(numba.config, "NUMBA_NUM_THREADS"))  # noqa: B009  (not in numba's stubs)
     numba.set_num_threads(min(n_threads or available, available))
     start = time.perf_counter()
     try:
-        kernels.run_batch(
-            cum,
-            choice_cum,
-            reward,
-            is_neg,
-            is_conf,
-            events,
-            priors,
-            schedules,
-            hyper,
-            ints,
-            seeds,
-            q_out,
-            eval_out,
-            steps_out,
-            final_out,
-            greedy_out,
-            dyna_graphs,
-            dyna_settings,
-            codes,
-            sizes,
-            fallback,
-        )
+        if len(others) == n:
+            kernels.run_batch(sessions, runs, out)
+        elif len(planners) == n:
+            kernels.run_batch_dyna(sessions, runs, dyna_arrays(specs), out)
+        else:
+            part = _rows(out, others)
+            kernels.run_batch(sessions, _rows(runs, others), part)
+            _scatter(out, others, part)
+            part = _rows(out, planners)
+            kernels.run_batch_dyna(sessions, _rows(runs, planners), dyna_arrays([specs[i] for i in planners]), part)
+            _scatter(out, planners, part)
     finally:
         numba.set_num_threads(previous)
     seconds = time.perf_counter() - start
     for i, s in enumerate(specs):
         if s.eval_episodes > 0 and s.eval_epochs is not None and s.eval_epochs < n_epochs:
-            eval_out[i, s.eval_epochs :] = np.nan  # not evaluated
-    return BatchResult(specs, q_out, eval_out, steps_out, final_out, greedy_out, seconds, {"threads": n_threads})
+            out.evaluation[i, s.eval_epochs :] = np.nan  # not evaluated
+    return BatchResult(specs, out.q, out.evaluation, out.steps, out.final, out.greedy, seconds, {"threads": n_threads})
+
+
+Rows = TypeVar("Rows", TabularRuns, TabularOutputs)
+
+
+def _rows(bundle: Rows, rows: np.ndarray) -> Rows:
+    """The bundle's runs ``rows`` (contiguous copies)."""
+    return type(bundle)(*(np.ascontiguousarray(a[rows]) for a in bundle))
+
+
+def _scatter(out: TabularOutputs, rows: np.ndarray, part: TabularOutputs) -> None:
+    """Write the results of the runs ``rows`` (``part``) into ``out``."""
+    for whole, some in zip(out, part):
+        whole[rows] = some

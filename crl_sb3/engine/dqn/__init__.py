@@ -9,7 +9,7 @@ through the harness (``docs/performance.md``, ``tests/engine/test_dqn_engine.py`
 ``sb3`` extra (torch) and the ``engine`` extra (numba).
 """
 
-from crl_sb3.engine.dqn.engine import run_dqn
+from crl_sb3.engine.dqn.dqn_run import run_dqn
 from crl_sb3.engine.dqn.spec import DQNBatchResult, DQNHyperparameters, DQNRunSpec
 
 __all__ = ["DQNBatchResult", "DQNHyperparameters", "DQNRunSpec", "run_dqn"]

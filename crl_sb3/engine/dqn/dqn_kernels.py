@@ -1,7 +1,7 @@
 """Numba kernels of the batched DQN engine: every run's env, rule, router and replay buffer.
 
 ``collect`` advances all runs of a batch by one rollout (``train_freq`` steps) in lockstep with
-the tabular engine's own kernels (``crl_sb3.engine.kernels``): ``session_step`` (the env's step,
+the tabular engine's session kernels ([`crl_sb3.engine.session_kernels`][]): ``session_step`` (the env's step,
 the rule twin's streaks, the SplitMix64 streams) and ``route_unforced`` (``Router.route``: safety
 first, then RL / DAG / random by one coin); the executed action is the stored one. The
 learner's greedy action per state comes in as a table: a Q-network on ``Discrete(18)``
@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from crl_sb3.engine.kernels import _evaluate, _uniform, route_unforced, rule_fires, session_step
+from crl_sb3.engine.layout import W_DAG_END, W_DAG_START, W_RL_END, W_RL_START, Limits, SessionModels
+from crl_sb3.engine.session_kernels import _uniform, evaluate, route_unforced, rule_fires, session_of, session_step
 from crl_sb3.envs.spaces import GIVE_CHOICE, START_STATE
 
 START = START_STATE
@@ -26,16 +27,17 @@ I_PER_EPOCH, I_TOTAL, I_K_NEG, I_K_CONF, I_MAX_ROUNDS, I_TRIGGERS, I_MODEL, I_BU
 N_INT_COLUMNS = 8
 
 
+@njit(cache=True, inline="always")
+def run_limits(ints, i) -> Limits:
+    """Run ``i``'s rule and session limits."""
+    return Limits(ints[i, I_K_NEG], ints[i, I_K_CONF], ints[i, I_MAX_ROUNDS], ints[i, I_TRIGGERS])
+
+
 @njit(cache=True)
 def collect(
     n_steps,
     greedy,
-    cum,
-    choice_cum,
-    reward,
-    is_neg,
-    is_conf,
-    events,
+    models: SessionModels,
     priors,
     schedules,
     ints,
@@ -61,29 +63,27 @@ def collect(
         took[i] = 0
         if st[i, S_ACTIVE] == 0:
             continue
-        p = ints[i, I_MODEL]
-        k_neg, k_conf = ints[i, I_K_NEG], ints[i, I_K_CONF]
-        max_rounds, n_triggers = ints[i, I_MAX_ROUNDS], ints[i, I_TRIGGERS]
+        session = session_of(models, ints[i, I_MODEL])
+        limits = run_limits(ints, i)
         total = ints[i, I_TOTAL]
         size = ints[i, I_BUFFER]
-        r_state = rng[i]
+        x = rng[i, 0]
         for _ in range(n_steps):
             s = st[i, S_STATE]
             neg, conf = st[i, S_NEG], st[i, S_CONF]
             # the router at the progress of the episodes done (constant within an episode)
             progress = st[i, S_EPISODES] / total
-            w_rl = schedules[i, 0] + progress * (schedules[i, 2] - schedules[i, 0])
-            w_dag = schedules[i, 1] + progress * (schedules[i, 3] - schedules[i, 1])
-            if rule_fires(neg, conf, k_neg, k_conf):
+            w_rl = schedules[i, W_RL_START] + progress * (schedules[i, W_RL_END] - schedules[i, W_RL_START])
+            w_dag = schedules[i, W_DAG_START] + progress * (schedules[i, W_DAG_END] - schedules[i, W_DAG_START])
+            if rule_fires(neg, conf, limits.k_neg, limits.k_conf):
                 a = GIVE_CHOICE
             else:
-                a = route_unforced(priors[i, s], w_rl, w_dag, r_state)
+                a, x = route_unforced(priors[i, s], w_rl, w_dag, x)
                 if a < 0:
                     a = greedy[i, s]
-            s1, r, done, _, rnd, triggers, neg, conf = session_step(
-                cum[p], choice_cum[p], reward[p], is_neg, is_conf, events[p], s, a,
-                st[i, S_ROUND], st[i, S_TRIGGERS], neg, conf, max_rounds, n_triggers, r_state,
-            )  # fmt: skip
+            s1, r, done, _, rnd, triggers, neg, conf, x = session_step(
+                session, limits, s, a, st[i, S_ROUND], st[i, S_TRIGGERS], neg, conf, x
+            )
             st[i, S_ROUND] = rnd
             st[i, S_TRIGGERS] = triggers
             pos = st[i, S_POS]
@@ -108,8 +108,8 @@ def collect(
                 st[i, S_CONF] = 0
                 if st[i, S_EPISODES] % ints[i, I_PER_EPOCH] == 0:
                     epoch = st[i, S_EPISODES] // ints[i, I_PER_EPOCH] - 1
-                    for x in range(greedy.shape[1]):
-                        epoch_greedy[i, epoch, x] = greedy[i, x]
+                    for state in range(greedy.shape[1]):
+                        epoch_greedy[i, epoch, state] = greedy[i, state]
                 if st[i, S_EPISODES] >= total:
                     st[i, S_ACTIVE] = 0
                     break
@@ -117,6 +117,7 @@ def collect(
                 st[i, S_STATE] = s1
                 st[i, S_NEG] = neg
                 st[i, S_CONF] = conf
+        rng[i, 0] = x
 
 
 @njit(cache=True)
@@ -150,12 +151,7 @@ def sample(rng, st, ints, idx, obs, actions, rewards, next_obs, dones, out_obs, 
 def evaluate_tables(
     greedy,
     weights,
-    cum,
-    choice_cum,
-    reward,
-    is_neg,
-    is_conf,
-    events,
+    models: SessionModels,
     priors,
     ints,
     rng,
@@ -165,11 +161,12 @@ def evaluate_tables(
     """The paper's Monte-Carlo evaluation of greedy tables ``greedy[i, e]`` in both modes.
 
     ``weights[i, e]``: the (w_RL, w_DAG) of the strategy mode; ``out[i, e, mode]``: the metrics
-    row (``crl_sb3.engine.kernels._evaluate``).
+    row ([`evaluate`][crl_sb3.engine.session_kernels.evaluate]).
     """
     n_runs, n_epochs, n_states = greedy.shape
     for i in prange(n_runs):
-        p = ints[i, I_MODEL]
+        session = session_of(models, ints[i, I_MODEL])
+        limits = run_limits(ints, i)
         q = np.zeros((n_states, GIVE_CHOICE + 1))
         r_state = rng[i]
         for e in range(n_epochs):
@@ -177,23 +174,5 @@ def evaluate_tables(
             for s in range(n_states):
                 q[s, greedy[i, e, s]] = 1.0  # the table's action is the argmax
             for mode in range(2):
-                _evaluate(
-                    q,
-                    cum[p],
-                    choice_cum[p],
-                    reward[p],
-                    is_neg,
-                    is_conf,
-                    events[p],
-                    priors[i],
-                    r_state,
-                    mode,
-                    weights[i, e, 0],
-                    weights[i, e, 1],
-                    ints[i, I_K_NEG],
-                    ints[i, I_K_CONF],
-                    ints[i, I_MAX_ROUNDS],
-                    ints[i, I_TRIGGERS],
-                    n_episodes,
-                    out[i, e, mode],
-                )
+                evaluate(q, session, limits, priors[i], r_state, mode, weights[i, e, 0], weights[i, e, 1], n_episodes,
+                         out[i, e, mode])  # fmt: skip

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from crl_sb3._checks import is_int
 from crl_sb3.engine.dqn.spec import DQNBatchResult, DQNHyperparameters, DQNRunSpec, validate_specs
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
@@ -52,7 +53,7 @@ def run_dqn(
     given = hyperparameters
     hp = given if isinstance(given, DQNHyperparameters) else DQNHyperparameters.from_kwargs(given)
     threads = 1 if n_threads is None else n_threads
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+    if not is_int(threads) or threads < 1:
         raise ValueError(f"n_threads must be a positive integer, got {n_threads!r}")
     previous = (th.get_num_threads(), numba.get_num_threads())
     th.set_num_threads(threads)

@@ -3,7 +3,7 @@
 [`LockstepEnvs`][] holds every run's compiled patient arrays, its rule, router and episode
 counters, its random streams and its preallocated replay buffer (torch tensors the kernels write
 into: the integers of a transition side by side, the rewards apart), and advances them all by
-one rollout with ``kernels.collect``.
+one rollout with ``dqn_kernels.collect``.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import numpy as np
 import torch as th
 
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.engine.dqn import kernels as k
+from crl_sb3.engine.dqn import dqn_kernels as k
 from crl_sb3.engine.dqn.spec import DQNHyperparameters, DQNRunSpec
-from crl_sb3.engine.engine import compile_models, prior_tables
+from crl_sb3.engine.kernel_inputs import prior_tables, rule_ks, schedule_table, session_models
+from crl_sb3.engine.layout import SessionModels
 from crl_sb3.envs.reward import RewardConfig
-from crl_sb3.envs.rule import IS_CONFUSED, IS_NEG
 from crl_sb3.envs.spaces import N_STATES, START_STATE
 
 #: The replay buffer's columns, in ``ReplayBatch`` order.
@@ -43,10 +43,7 @@ class LockstepEnvs:
     Build it with [`build`][crl_sb3.engine.dqn.lockstep.LockstepEnvs.build].
     """
 
-    cum: np.ndarray
-    choice_cum: np.ndarray
-    reward: np.ndarray
-    events: np.ndarray
+    models: SessionModels
     priors: np.ndarray
     schedules: np.ndarray
     ints: np.ndarray
@@ -64,23 +61,17 @@ class LockstepEnvs:
     def build(cls, specs: list[DQNRunSpec], hp: DQNHyperparameters) -> LockstepEnvs:
         """The batch of ``specs`` (validated) with ``hp``'s buffer and minibatch sizes."""
         n = len(specs)
-        models, (cum, choice_cum, reward, events) = compile_models(specs)
+        index, models = session_models(specs)
         priors = prior_tables(specs)
-        schedules = np.array(
-            [
-                [sc.w_rl_start, sc.w_dag_start, sc.w_rl_end, sc.w_dag_end]
-                for sc in (s.resolved_schedule() for s in specs)
-            ]
-        )
+        schedules = schedule_table(specs)
         ints = np.zeros((n, k.N_INT_COLUMNS), dtype=np.int64)
         for i, s in enumerate(specs):
             ints[i, k.I_PER_EPOCH] = s.episodes_per_epoch
             ints[i, k.I_TOTAL] = s.epochs * s.episodes_per_epoch
-            ints[i, k.I_K_NEG] = 0 if s.rule is None or s.rule.k_neg is None else s.rule.k_neg
-            ints[i, k.I_K_CONF] = 0 if s.rule is None or s.rule.k_conf is None else s.rule.k_conf
+            ints[i, k.I_K_NEG], ints[i, k.I_K_CONF] = rule_ks(s.rule)
             ints[i, k.I_MAX_ROUNDS] = s.max_rounds
             ints[i, k.I_TRIGGERS] = s.n_triggers
-            ints[i, k.I_MODEL] = models[(s.persona, s.reward or RewardConfig())]
+            ints[i, k.I_MODEL] = index[(s.persona, s.reward or RewardConfig())]
             ints[i, k.I_BUFFER] = hp.buffer_size
         streams = np.stack([run_streams(s.seed) for s in specs])
         env_rng, replay_rng, eval_rng = (np.ascontiguousarray(streams[:, j : j + 1]) for j in range(3))
@@ -94,7 +85,7 @@ class LockstepEnvs:
         rewards = th.zeros((n, hp.buffer_size), dtype=th.float32)  # SB3 stores float32 rewards
         buffers = (records[:, :, 0], records[:, :, 1], rewards, records[:, :, 2], records[:, :, 3])
         return cls(
-            cum, choice_cum, reward, events, priors, schedules, ints, env_rng, replay_rng, eval_rng,
+            models, priors, schedules, ints, env_rng, replay_rng, eval_rng,
             [int(x >> np.uint64(1)) for x in streams[:, 3]], state, buffers,
             np.zeros((n, specs[0].epochs, N_STATES), dtype=np.int64), np.zeros(n, dtype=np.int64), hp.batch_size,
         )  # fmt: skip
@@ -123,8 +114,7 @@ class LockstepEnvs:
         ``greedy`` ``(runs, 18)``; returns the steps each run took (fewer where its budget ended)."""
         table = np.ascontiguousarray(greedy, dtype=np.int64)
         obs, actions, rewards, next_obs, dones = (b.numpy() for b in self.buffers)
-        k.collect(int(n_steps), table, self.cum, self.choice_cum, self.reward, IS_NEG, IS_CONFUSED, self.events,
-                  self.priors, self.schedules, self.ints, self.env_rng, self.state,
+        k.collect(int(n_steps), table, self.models, self.priors, self.schedules, self.ints, self.env_rng, self.state,
                   obs, actions, rewards, next_obs, dones, self.epoch_greedy, self.took)  # fmt: skip
         return self.took.copy()
 
@@ -150,7 +140,6 @@ class LockstepEnvs:
         from crl_sb3.envs.metrics import METRICS, MODES
 
         out = np.zeros((*greedy.shape[:2], len(MODES), len(METRICS)))
-        k.evaluate_tables(np.ascontiguousarray(greedy, dtype=np.int64), np.ascontiguousarray(weights), self.cum,
-                          self.choice_cum, self.reward, IS_NEG, IS_CONFUSED, self.events, self.priors, self.ints,
-                          self.eval_rng, int(episodes), out)  # fmt: skip
+        k.evaluate_tables(np.ascontiguousarray(greedy, dtype=np.int64), np.ascontiguousarray(weights), self.models,
+                          self.priors, self.ints, self.eval_rng, int(episodes), out)  # fmt: skip
         return out

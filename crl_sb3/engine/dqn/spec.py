@@ -12,7 +12,8 @@ import numpy as np
 from crl_sb3.common.methods import DQN_DEFAULTS, get_method
 from crl_sb3.common.prior import Prior, prior_actions, require_prior
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.engine.engine import check_counts
+from crl_sb3._checks import is_finite_number, is_int
+from crl_sb3.engine.tabular_run import check_counts
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
@@ -106,7 +107,7 @@ class DQNHyperparameters:
                 f"the batched DQN engine's Adam takes optimizer_kwargs {sorted(ADAM_KWARGS)}, got {odd_adam}"
             )
         arch = policy_kwargs.get("net_arch", [64, 64])
-        if not isinstance(arch, (list, tuple)) or not all(_is_int(h, 1) for h in arch):
+        if not isinstance(arch, (list, tuple)) or not all((is_int(h) and h >= 1) for h in arch):
             raise ValueError(f"net_arch must be a list of positive layer sizes, got {arch!r}")
         train_freq = v["train_freq"]
         if isinstance(train_freq, (tuple, list)):
@@ -114,24 +115,24 @@ class DQNHyperparameters:
                 raise ValueError(f"the batched DQN engine updates every n steps; train_freq {train_freq!r} is not")
             train_freq = train_freq[0]
         lr = v["learning_rate"]
-        if callable(lr) or not _is_float(lr) or not 0 < lr < math.inf:
+        if callable(lr) or not is_finite_number(lr) or not 0 < lr < math.inf:
             raise ValueError(f"learning_rate must be a positive number (no schedules), got {lr!r}")
         bounds = (("buffer_size", 1), ("learning_starts", 0), ("batch_size", 1), ("target_update_interval", 1))
         for name, minimum in bounds:
-            if not _is_int(v[name], minimum):
+            if not (is_int(v[name]) and v[name] >= minimum):
                 raise ValueError(f"{name} must be an integer >= {minimum}, got {v[name]!r}")
-        if not _is_int(train_freq, 1):
+        if not (is_int(train_freq) and train_freq >= 1):
             raise ValueError(f"train_freq must be a positive integer, got {train_freq!r}")
         gradient_steps = v["gradient_steps"]
         if gradient_steps == -1:
             gradient_steps = train_freq  # SB3: as many as env steps
-        if not _is_int(gradient_steps, 1):
+        if not (is_int(gradient_steps) and gradient_steps >= 1):
             raise ValueError(f"gradient_steps must be a positive integer or -1, got {v['gradient_steps']!r}")
-        if not _is_float(v["tau"]) or not 0 < v["tau"] <= 1:
+        if not is_finite_number(v["tau"]) or not 0 < v["tau"] <= 1:
             raise ValueError(f"tau must be in (0, 1], got {v['tau']!r}")
-        if not _is_float(v["gamma"]) or not 0 <= v["gamma"] <= 1:
+        if not is_finite_number(v["gamma"]) or not 0 <= v["gamma"] <= 1:
             raise ValueError(f"gamma must be in [0, 1], got {v['gamma']!r}")
-        if not _is_float(v["max_grad_norm"]) or not v["max_grad_norm"] > 0:
+        if not is_finite_number(v["max_grad_norm"]) or not v["max_grad_norm"] > 0:
             raise ValueError(f"max_grad_norm must be positive, got {v['max_grad_norm']!r}")
         return cls(
             float(lr),
@@ -147,15 +148,6 @@ class DQNHyperparameters:
             tuple(int(h) for h in arch),
             {k: tuple(x) if k == "betas" else x for k, x in adam.items()},
         )
-
-
-def _is_int(value: Any, minimum: int) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and bool(value >= minimum)
-
-
-def _is_float(value: Any) -> bool:
-    numeric = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    return bool(numeric and math.isfinite(value))
 
 
 @dataclass(frozen=True)

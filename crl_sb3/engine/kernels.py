@@ -1,0 +1,23 @@
+"""Deprecated: the session kernels are ``crl_sb3.engine.session_kernels``, the tabular ones ``crl_sb3.engine.tabular_kernels``."""
+
+from crl_sb3._deprecated import moved
+
+_SESSION = [
+    "GIVE_CHOICE", "START", "N_ROBOT", "M_RETURN", "M_GT150", "M_LT50", "M_LENGTH", "M_GE40", "M_OVERRIDES",
+    "M_STOPS", "N_METRICS", "rule_fires", "rule_next_streaks", "route_unforced", "session_step",
+]  # fmt: skip
+_FORWARD = {
+    name: moved(__name__, new, names)
+    for new, names in {
+        "crl_sb3.engine.session_kernels": _SESSION,
+        "crl_sb3.engine.tabular_kernels": ["run_batch", "td_update"],
+        "crl_sb3.engine.dyna_kernels": ["new_dyna"],
+    }.items()
+    for name in names
+}
+
+
+def __getattr__(name: str) -> object:
+    if name not in _FORWARD:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _FORWARD[name](name)
