@@ -2,7 +2,7 @@
 
 A prior says, per state, which action domain knowledge suggests (or none). Everything that
 routes through it -- [`QLearning`][crl_sb3.qlearning.QLearning], [`CRLDQN`][crl_sb3.dqn.CRLDQN],
-[`wrap`][crl_sb3.dqn.crl_dqn.wrap], the batch engine's [`RunSpec`][crl_sb3.engine.engine.RunSpec],
+[`wrap`][crl_sb3.dqn.crl_dqn.wrap], the batch engine's [`RunSpec`][crl_sb3.engine.tabular_run.RunSpec],
 ``harness.make_model`` -- accepts a [`Prior`][]:
 
 * an object with ``as_array() -> np.ndarray`` ([`PriorLike`][]), such as the causal pipeline's

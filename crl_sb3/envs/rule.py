@@ -9,7 +9,7 @@ The rule has one home, this module, in three forms that the tests hold equal: th
 [`next_streaks`][] and [`GiveChoiceRule.fires`][] (the env's ``info`` streaks, the rollout of
 [`rollout`][crl_sb3.envs.rollout.rollout]), the vectorized [`SafetyTracker`][] (one pair of
 counters per env of a VecEnv, for the SB3 learners), and the numba twin in
-[`crl_sb3.engine.kernels`][] (the compiled batch engine, which cannot call Python).
+[`crl_sb3.engine.session_kernels`][] (the compiled batch engine, which cannot call Python).
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ from numba import njit, prange
 
 
 @njit(cache=True, parallel=True)
-def resampled_iqm(indices, order, ranked, cut, out):  # pragma: no cover - numba
+def resampled_iqm(indices, order, ranked, cut, out):
     """IQMs ``out (tasks, batch)`` of the resamples ``indices (batch, n)`` (seed indices) of the
     ``(n, tasks)`` scores whose sorted values are ``ranked (tasks, n)`` (+inf replaced by a finite
     stand-in), in the seed order ``order (tasks, n)``; ``cut`` values are trimmed at each end."""

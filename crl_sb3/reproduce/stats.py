@@ -5,7 +5,7 @@ probability of improvement with its bootstrap interval, as defined by the paper 
 [rliable](https://github.com/google-research/rliable); the bootstrap itself is ``scipy.stats.bootstrap``
 (``method="percentile"``), with vectorized statistics and bounded memory. The sample-efficiency figures (jumpstart,
 episodes to a threshold, area under the curve, final performance) reduce a ``(seeds, epochs)`` curve of one
-per-epoch metric ([`crl_sb3.engine.engine.BatchResult.metric`][]) to one number per seed. Everything is numpy in
+per-epoch metric ([`crl_sb3.engine.tabular_run.BatchResult.metric`][]) to one number per seed. Everything is numpy in
 and out.
 
 The bootstrap is deterministic given ``seed``: every call draws its resampling indices from its own

@@ -109,7 +109,7 @@ def learner_curves(payload: Mapping[str, Any], data: pd.DataFrame) -> dict[str, 
     on the first ``logged_rows`` rows. ``dyna``: Dyna-Q refitting a model along the same graph on its
     own transitions every epoch, from nothing.
     """
-    from crl_sb3.engine.engine import RunSpec, run
+    from crl_sb3.engine import RunSpec, run
     from crl_sb3.engine.exact import exact_curves
 
     graph, rows = payload["learner_graph"], int(payload["logged_rows"])

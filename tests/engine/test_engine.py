@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from crl_sb3.engine import RunSpec, run
-from crl_sb3.engine.kernels import td_update
+from crl_sb3.engine.tabular_kernels import td_update
 from crl_sb3.envs.reference import session_model
 from crl_sb3.envs.rule import SafetyTracker
 from crl_sb3.envs.spaces import state_indices

@@ -1,9 +1,9 @@
-"""The numba twin of the GiveChoice rule (engine/kernels.py) equals the rule of envs/rule.py."""
+"""The numba twin of the GiveChoice rule (engine/session_kernels.py) equals the rule of envs/rule.py."""
 
 import numpy as np
 import pytest
 
-from crl_sb3.engine import kernels
+from crl_sb3.engine import session_kernels as kernels
 from crl_sb3.envs.metrics import METRICS
 from crl_sb3.envs.rule import IS_CONFUSED, IS_NEG, GiveChoiceRule, SafetyTracker, next_streaks
 from crl_sb3.envs.spaces import GIVE_CHOICE, N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE

@@ -21,7 +21,7 @@ from numba import njit, prange
 
 
 @njit(cache=True, fastmath=True)
-def _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):  # pragma: no cover - numba
+def _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):
     n_layers = fan_in.shape[0]
     prev = acts[0:1].reshape((1, 1))
     for k in range(n_layers):
@@ -47,14 +47,14 @@ def _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):  #
 
 
 @njit(cache=True, parallel=True)
-def forward(n_runs, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):  # pragma: no cover - numba
+def forward(n_runs, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):
     """Every run's layers on every observation into ``acts``."""
     for r in prange(n_runs):
         _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs)
 
 
 @njit(cache=True, fastmath=True)
-def _sum_squares(x):  # pragma: no cover - numba
+def _sum_squares(x):
     acc = np.float32(0.0)
     for t in range(x.shape[0]):
         acc += x[t] * x[t]
@@ -82,7 +82,7 @@ def _backward_run(
     gamma,
     max_grad_norm,
     losses,
-):  # pragma: no cover - numba
+):
     n_layers = fan_in.shape[0]
     last = n_layers - 1
     nq = fan_out[last]
@@ -162,7 +162,7 @@ def backward(
     gamma,
     max_grad_norm,
     losses,
-):  # pragma: no cover - numba
+):
     """Every run's clipped gradient of its mean Huber loss on its minibatch into ``grad`` (the
     activations ``acts`` are the forward pass of the current parameters, ``target_max`` the
     target networks' best value per observation); the losses into ``losses``."""
@@ -176,7 +176,7 @@ def backward(
 @njit(cache=True, parallel=True, fastmath=False)
 def adam(
     param, grad, exp_avg, exp_avg_sq, max_exp_avg_sq, step, lr, beta1, beta2, eps, weight_decay, amsgrad
-):  # pragma: no cover - numba
+):
     """One step of ``torch.optim.Adam`` (its documented algorithm, as its fused CPU kernel
     computes it: scalars in double, the element-wise update in float32) on flat ``float32`` arrays;
     ``step`` is the step's number (from 1)."""
