@@ -22,8 +22,8 @@ from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE
 from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.causal.world_model import CausalWorldModel
 from crl_sb3.dyna import DynaQ
-from crl_sb3.engine import dyna_kernels as dk
 from crl_sb3.engine import RunSpec, run
+from crl_sb3.engine import dyna_kernels as dk
 from crl_sb3.engine.kernel_inputs import dyna_arrays
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.truth import ground_truth_graph

@@ -216,8 +216,9 @@ def refit_run(dyna, tables: DynaTables, run, prob):
     """Refit run ``run``'s model on its [`DynaState`][] ``dyna`` (a scratch ``prob`` of one entry per cell)."""
     g = tables.graphs[run]
     settings = tables.settings[run]
-    refit(dyna.counts, dyna.give_choice, tables.codes, tables.sizes, g[0], g[1:4], g[4], int(settings[DYNA_CHILDREN]),
-          settings[DYNA_ALPHA], settings[DYNA_MIN_COUNT], tables.fallback, prob, dyna.transitions, dyna.choice)  # fmt: skip
+    children, alpha, min_count = int(settings[DYNA_CHILDREN]), settings[DYNA_ALPHA], settings[DYNA_MIN_COUNT]
+    refit(dyna.counts, dyna.give_choice, tables.codes, tables.sizes, g[0], g[1:4], g[4], children, alpha, min_count,
+          tables.fallback, prob, dyna.transitions, dyna.choice)  # fmt: skip
     dyna.refits[0] += 1
 
 

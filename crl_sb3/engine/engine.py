@@ -1,4 +1,4 @@
-"""Deprecated: the batch engine's run is ``crl_sb3.engine.tabular_run``; the arrays it builds, ``crl_sb3.engine.kernel_inputs``."""
+"""Deprecated: the batch engine is ``crl_sb3.engine.tabular_run``, its arrays ``crl_sb3.engine.kernel_inputs``."""
 
 from crl_sb3._deprecated import moved
 

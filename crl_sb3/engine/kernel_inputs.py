@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from crl_sb3.common.prior import prior_actions
-from crl_sb3.engine import layout as L
+from crl_sb3.engine import layout
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import IS_CONFUSED, IS_NEG, GiveChoiceRule
@@ -40,10 +40,11 @@ def compile_models(specs: Sequence[Any]) -> tuple[dict[tuple[str, RewardConfig],
     return models, (cum, choice_cum, reward, events)
 
 
-def session_models(specs: Sequence[Any]) -> tuple[dict[tuple[str, RewardConfig], int], L.SessionModels]:
+def session_models(specs: Sequence[Any]) -> tuple[dict[tuple[str, RewardConfig], int], layout.SessionModels]:
     """[`compile_models`][] as the kernels' bundle, with the rule's conditions (the twin of ``next_streaks``)."""
     models, (cum, choice_cum, reward, events) = compile_models(specs)
-    return models, L.SessionModels(cum, choice_cum, reward, events, IS_NEG.astype(np.bool_), IS_CONFUSED.astype(np.bool_))
+    is_neg, is_conf = IS_NEG.astype(np.bool_), IS_CONFUSED.astype(np.bool_)
+    return models, layout.SessionModels(cum, choice_cum, reward, events, is_neg, is_conf)
 
 
 def prior_tables(specs: Sequence[Any]) -> np.ndarray:
@@ -67,23 +68,23 @@ def schedule_table(specs: Sequence[Any]) -> np.ndarray:
     )
 
 
-def tabular_runs(specs: Sequence[RunSpec], models: dict[tuple[str, RewardConfig], int]) -> L.TabularRuns:
+def tabular_runs(specs: Sequence[RunSpec], models: dict[tuple[str, RewardConfig], int]) -> layout.TabularRuns:
     """The settings of tabular runs (validated), with ``models`` the index of [`session_models`][]."""
-    ints = np.zeros((len(specs), L.N_INT_COLUMNS), dtype=np.int64)
+    ints = np.zeros((len(specs), layout.N_INT_COLUMNS), dtype=np.int64)
     for i, s in enumerate(specs):
         row = ints[i]
-        row[L.EPOCHS] = s.epochs
-        row[L.PER_EPOCH] = s.episodes_per_epoch
-        row[L.EVAL_EPISODES] = s.eval_episodes
-        row[L.K_NEG], row[L.K_CONF] = rule_ks(s.rule)
-        row[L.MAX_ROUNDS] = s.max_rounds
-        row[L.N_TRIGGERS] = s.n_triggers
-        row[L.FORCED_BOOTSTRAP] = 1 if s.bootstrap == "forced" else 0
-        row[L.MODEL] = models[(s.persona, s.reward or RewardConfig())]
-        row[L.FINAL_EPISODES] = s.final_episodes
-        row[L.EVAL_EPOCHS] = s.epochs if s.eval_epochs is None else min(s.eval_epochs, s.epochs)
-        row[L.PLANNING_STEPS] = s.resolved_planning_steps()
-    return L.TabularRuns(
+        row[layout.EPOCHS] = s.epochs
+        row[layout.PER_EPOCH] = s.episodes_per_epoch
+        row[layout.EVAL_EPISODES] = s.eval_episodes
+        row[layout.K_NEG], row[layout.K_CONF] = rule_ks(s.rule)
+        row[layout.MAX_ROUNDS] = s.max_rounds
+        row[layout.N_TRIGGERS] = s.n_triggers
+        row[layout.FORCED_BOOTSTRAP] = 1 if s.bootstrap == "forced" else 0
+        row[layout.MODEL] = models[(s.persona, s.reward or RewardConfig())]
+        row[layout.FINAL_EPISODES] = s.final_episodes
+        row[layout.EVAL_EPOCHS] = s.epochs if s.eval_epochs is None else min(s.eval_epochs, s.epochs)
+        row[layout.PLANNING_STEPS] = s.resolved_planning_steps()
+    return layout.TabularRuns(
         priors=prior_tables(specs),
         schedules=schedule_table(specs),
         hyper=np.array([[s.learning_rate, s.gamma] for s in specs], dtype=float),
@@ -92,7 +93,7 @@ def tabular_runs(specs: Sequence[RunSpec], models: dict[tuple[str, RewardConfig]
     )
 
 
-def dyna_arrays(specs: Sequence[RunSpec]) -> L.DynaTables:
+def dyna_arrays(specs: Sequence[RunSpec]) -> layout.DynaTables:
     """The kernels' form of each Dyna run's world model (zeros for the others): ``graphs (runs, 5, 6)``,
     ``settings (runs, 3)``, and the cells' codes, the variables' sizes and the GiveChoice fallback."""
     from crl_sb3.engine import dyna_kernels as dk
@@ -119,6 +120,4 @@ def dyna_arrays(specs: Sequence[RunSpec]) -> L.DynaTables:
                 graphs[i, 1 + j, : len(ps)] = [dk.VARIABLES.index(p) for p in ps]
                 graphs[i, 4, j] = len(ps)
             settings[i] = (float(model.alpha), float(model.min_count), len(parents))
-    return L.DynaTables(graphs, settings, codes, dk.SIZES.copy(), fallback)
-
-
+    return layout.DynaTables(graphs, settings, codes, dk.SIZES.copy(), fallback)

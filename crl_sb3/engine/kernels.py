@@ -1,4 +1,4 @@
-"""Deprecated: the session kernels are ``crl_sb3.engine.session_kernels``, the tabular ones ``crl_sb3.engine.tabular_kernels``."""
+"""Deprecated: the kernels are ``crl_sb3.engine.session_kernels`` and ``crl_sb3.engine.tabular_kernels``."""
 
 from crl_sb3._deprecated import moved
 

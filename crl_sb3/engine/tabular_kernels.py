@@ -43,16 +43,15 @@ from crl_sb3.engine.layout import (
     TabularRuns,
 )
 from crl_sb3.engine.session_kernels import (
-    GIVE_CHOICE,
-    N_ROBOT,
-    START,
     evaluate,
     greedy_action,
+    own_session,
     route_unforced,
     rule_fires,
-    own_session,
     session_step,
 )
+from crl_sb3.envs.spaces import GIVE_CHOICE, START_STATE
+from crl_sb3.envs.spaces import N_ROBOT_ACTIONS as N_ROBOT
 
 
 @njit(cache=True, inline="always")
@@ -88,7 +87,7 @@ def _train_episode(q, session: Session, limits: Limits, prior, w_rl, w_dag, alph
                    plans, k_plan, dyna: DynaState):  # fmt: skip
     """One routed training session: every step's TD update and, with ``plans`` (a constant),
     Dyna's count of the step and its ``k_plan`` planning updates. Returns ``(length, x)``."""
-    s = START
+    s = START_STATE
     rnd = 0
     triggers = 1
     neg = 0

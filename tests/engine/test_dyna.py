@@ -8,10 +8,10 @@ import pytest
 from crl_sb3.causal.dyna_model import UNIFORM_GIVE_CHOICE, DynaModel
 from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.causal.world_model import CausalWorldModel, cell_codes
-from crl_sb3.engine import dyna_kernels as dk
 from crl_sb3.engine import RunSpec, run
-from crl_sb3.engine.kernel_inputs import dyna_arrays
+from crl_sb3.engine import dyna_kernels as dk
 from crl_sb3.engine.exact import ExactEvaluator, exact_curves, greedy_policies
+from crl_sb3.engine.kernel_inputs import dyna_arrays
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.truth import ground_truth_graph

@@ -15,7 +15,7 @@ MOVED = [
 ] + [
     ("crl_sb3.engine.kernels", name, "crl_sb3.engine.session_kernels")
     for name in ("GIVE_CHOICE", "START", "N_ROBOT", "M_RETURN", "M_OVERRIDES", "N_METRICS", "rule_fires",
-                 "rule_next_streaks", "route_unforced", "session_step")  # fmt: skip
+                 "rule_next_streaks", "route_unforced", "session_step")
 ] + [
     ("crl_sb3.engine.kernels", "run_batch", "crl_sb3.engine.tabular_kernels"),
     ("crl_sb3.engine.kernels", "td_update", "crl_sb3.engine.tabular_kernels"),

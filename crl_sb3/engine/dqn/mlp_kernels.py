@@ -174,9 +174,7 @@ def backward(
 
 
 @njit(cache=True, parallel=True, fastmath=False)
-def adam(
-    param, grad, exp_avg, exp_avg_sq, max_exp_avg_sq, step, lr, beta1, beta2, eps, weight_decay, amsgrad
-):
+def adam(param, grad, exp_avg, exp_avg_sq, max_exp_avg_sq, step, lr, beta1, beta2, eps, weight_decay, amsgrad):
     """One step of ``torch.optim.Adam`` (its documented algorithm, as its fused CPU kernel
     computes it: scalars in double, the element-wise update in float32) on flat ``float32`` arrays;
     ``step`` is the step's number (from 1)."""

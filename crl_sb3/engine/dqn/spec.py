@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
+from crl_sb3._checks import is_finite_number, is_int
 from crl_sb3.common.methods import DQN_DEFAULTS, get_method
 from crl_sb3.common.prior import Prior, prior_actions, require_prior
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3._checks import is_finite_number, is_int
 from crl_sb3.engine.tabular_run import check_counts
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.reward import RewardConfig
