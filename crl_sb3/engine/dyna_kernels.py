@@ -33,16 +33,16 @@ MAX_PAIRS = 18 * 7
 class DynaState(NamedTuple):
     """A run's Dyna state: its counts of real steps and the model last fitted on them.
 
-    :param counts: ``(18 * 6 * 18,)``, the robot steps per (s, a, s') cell, flat.
-    :param give_choice: ``(18, 3)``, the GiveChoice outcomes (stop, new trigger, continue) per state.
-    :param seen: ``(18, 7)`` bool, the (s, a) pairs taken.
-    :param pairs: ``(18 * 7, 2)`` int64, the taken pairs in the order first taken.
-    :param n_pairs: ``(1,)`` int64, how many.
-    :param transitions: ``(18, 6, 18)``, the fitted model's P[s, a, s'].
-    :param choice: ``(18, 3)``, its GiveChoice outcomes.
-    :param refits: ``(1,)`` int64, the refits so far.
-    :param forced: ``(18 * 6 * 18,)``, of each cell's steps, those after which the rule fired.
-    :param value: ``(18,)``, ``max_b Q(s, b)`` while planning.
+    :ivar counts: ``(18 * 6 * 18,)``, the robot steps per (s, a, s') cell, flat.
+    :ivar give_choice: ``(18, 3)``, the GiveChoice outcomes (stop, new trigger, continue) per state.
+    :ivar seen: ``(18, 7)`` bool, the (s, a) pairs taken.
+    :ivar pairs: ``(18 * 7, 2)`` int64, the taken pairs in the order first taken.
+    :ivar n_pairs: ``(1,)`` int64, how many.
+    :ivar transitions: ``(18, 6, 18)``, the fitted model's P[s, a, s'].
+    :ivar choice: ``(18, 3)``, its GiveChoice outcomes.
+    :ivar refits: ``(1,)`` int64, the refits so far.
+    :ivar forced: ``(18 * 6 * 18,)``, of each cell's steps, those after which the rule fired.
+    :ivar value: ``(18,)``, ``max_b Q(s, b)`` while planning.
     """
 
     counts: np.ndarray

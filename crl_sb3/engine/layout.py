@@ -45,12 +45,12 @@ DYNA_ALPHA, DYNA_MIN_COUNT, DYNA_CHILDREN = range(3)
 class SessionModels(NamedTuple):
     """Every compiled session model of a batch, one per distinct (persona, reward), on a leading model axis.
 
-    :param cum: ``(models, 18, 6, 18)``, the cumulative next-state distribution of each robot action.
-    :param choice_cum: ``(models, 18, 3)``, the cumulative GiveChoice outcomes (stop, new trigger, continue).
-    :param reward: ``(models, 18, 7)``, the state reward of reaching ``s'`` by action ``a``.
-    :param events: ``(models, 3)``, the event terms (``DELTA``, ``LAMBDA_STOP``, ``LAMBDA_GOAL``).
-    :param is_neg: ``(18,)`` bool, the states that extend the rule's Neg streak.
-    :param is_conf: ``(18,)`` bool, the states that extend its confusion streak.
+    :ivar cum: ``(models, 18, 6, 18)``, the cumulative next-state distribution of each robot action.
+    :ivar choice_cum: ``(models, 18, 3)``, the cumulative GiveChoice outcomes (stop, new trigger, continue).
+    :ivar reward: ``(models, 18, 7)``, the state reward of reaching ``s'`` by action ``a``.
+    :ivar events: ``(models, 3)``, the event terms (``DELTA``, ``LAMBDA_STOP``, ``LAMBDA_GOAL``).
+    :ivar is_neg: ``(18,)`` bool, the states that extend the rule's Neg streak.
+    :ivar is_conf: ``(18,)`` bool, the states that extend its confusion streak.
     """
 
     cum: np.ndarray
@@ -75,10 +75,10 @@ class Session(NamedTuple):
 class Limits(NamedTuple):
     """A run's rule and session limits (a ``k`` of 0 turns that part of the rule off).
 
-    :param k_neg: consecutive Neg turns that force GiveChoice.
-    :param k_conf: consecutive confused turns that force GiveChoice.
-    :param max_rounds: the round cap of a session.
-    :param n_triggers: the memory triggers of a session.
+    :ivar k_neg: consecutive Neg turns that force GiveChoice.
+    :ivar k_conf: consecutive confused turns that force GiveChoice.
+    :ivar max_rounds: the round cap of a session.
+    :ivar n_triggers: the memory triggers of a session.
     """
 
     k_neg: int
@@ -90,11 +90,11 @@ class Limits(NamedTuple):
 class TabularRuns(NamedTuple):
     """The settings of a batch of tabular runs, one row per run.
 
-    :param priors: ``(runs, 18)`` int64, the prior's action per state (-1: no suggestion).
-    :param schedules: ``(runs, 4)``, the routing weights (``W_RL_START`` ... ``W_DAG_END``).
-    :param hyper: ``(runs, 2)``, ``ALPHA`` and ``GAMMA``.
-    :param ints: ``(runs, N_INT_COLUMNS)`` int64, the integer settings (``EPOCHS`` ... ``PLANNING_STEPS``).
-    :param seeds: ``(runs, 2)`` uint64, the streams' seeds (``TRAIN_STREAM``, ``EVAL_STREAM``).
+    :ivar priors: ``(runs, 18)`` int64, the prior's action per state (-1: no suggestion).
+    :ivar schedules: ``(runs, 4)``, the routing weights (``W_RL_START`` ... ``W_DAG_END``).
+    :ivar hyper: ``(runs, 2)``, ``ALPHA`` and ``GAMMA``.
+    :ivar ints: ``(runs, N_INT_COLUMNS)`` int64, the integer settings (``EPOCHS`` ... ``PLANNING_STEPS``).
+    :ivar seeds: ``(runs, 2)`` uint64, the streams' seeds (``TRAIN_STREAM``, ``EVAL_STREAM``).
     """
 
     priors: np.ndarray
@@ -107,11 +107,11 @@ class TabularRuns(NamedTuple):
 class TabularOutputs(NamedTuple):
     """What a batch of tabular runs writes, one row per run.
 
-    :param q: ``(runs, 18, 7)``, the final Q-tables.
-    :param evaluation: ``(runs, epochs, 2 modes, 7 metrics)``.
-    :param steps: ``(runs,)`` int64, the training steps.
-    :param final: ``(runs, 2 modes, 7 metrics)``, the final evaluation.
-    :param greedy: ``(runs, epochs, 18)`` int8, each epoch's greedy robot action per state.
+    :ivar q: ``(runs, 18, 7)``, the final Q-tables.
+    :ivar evaluation: ``(runs, epochs, 2 modes, 7 metrics)``.
+    :ivar steps: ``(runs,)`` int64, the training steps.
+    :ivar final: ``(runs, 2 modes, 7 metrics)``, the final evaluation.
+    :ivar greedy: ``(runs, epochs, 18)`` int8, each epoch's greedy robot action per state.
     """
 
     q: np.ndarray
@@ -124,12 +124,12 @@ class TabularOutputs(NamedTuple):
 class DynaTables(NamedTuple):
     """The world model each Dyna run refits (zeros for the runs that do not plan).
 
-    :param graphs: ``(runs, 5, MAX_PARENTS)`` int64: row 0 the children's variable indices, rows
+    :ivar graphs: ``(runs, 5, MAX_PARENTS)`` int64: row 0 the children's variable indices, rows
         1-3 each child's parents, row 4 how many parents each has (``dyna_kernels.VARIABLES``).
-    :param settings: ``(runs, 3)``: ``DYNA_ALPHA``, ``DYNA_MIN_COUNT``, ``DYNA_CHILDREN``.
-    :param codes: ``(variables, cells)`` int64, each (s, a, s') cell's code of every variable.
-    :param sizes: ``(variables,)`` int64, each variable's number of values.
-    :param fallback: ``(18, 3)``, the GiveChoice outcomes before one is seen.
+    :ivar settings: ``(runs, 3)``: ``DYNA_ALPHA``, ``DYNA_MIN_COUNT``, ``DYNA_CHILDREN``.
+    :ivar codes: ``(variables, cells)`` int64, each (s, a, s') cell's code of every variable.
+    :ivar sizes: ``(variables,)`` int64, each variable's number of values.
+    :ivar fallback: ``(18, 3)``, the GiveChoice outcomes before one is seen.
     """
 
     graphs: np.ndarray
