@@ -86,8 +86,9 @@ def rule_fires(neg: int, conf: int, k_neg: int, k_conf: int) -> bool:
 @njit(cache=True, inline="always")
 def rule_next_streaks(neg: int, conf: int, a: int, s1: int, is_neg: np.ndarray, is_conf: np.ndarray) -> tuple[int, int]:
     """The compiled [`next_streaks`][crl_sb3.envs.rule.next_streaks]: the streaks after action ``a`` led to ``s1``."""
-    robot = a != GIVE_CHOICE  # GiveChoice resets both streaks
-    return (neg + 1 if robot and is_neg[s1] else 0), (conf + 1 if robot and is_conf[s1] else 0)
+    if a == GIVE_CHOICE:
+        return 0, 0
+    return (neg + 1 if is_neg[s1] else 0), (conf + 1 if is_conf[s1] else 0)
 
 
 @njit(cache=True, inline="always")

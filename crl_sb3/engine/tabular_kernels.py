@@ -122,14 +122,13 @@ def _weights(schedule, progress):
 
 
 @njit(cache=True, inline="always")
-def _protocol(i, models: SessionModels, runs: TabularRuns, out: TabularOutputs, tables: DynaTables, plans):
+def _protocol(i, session: Session, runs: TabularRuns, out: TabularOutputs, tables: DynaTables, plans):
     """Run ``i``'s protocol: epochs of training sessions, after each the greedy policy, the
     Dyna refit (with ``plans``) and the evaluation in both modes; then the final evaluation."""
     ints = runs.ints[i]
     epochs, per_epoch, n_eval = ints[EPOCHS], ints[PER_EPOCH], ints[EVAL_EPISODES]
     limits = Limits(ints[K_NEG], ints[K_CONF], ints[MAX_ROUNDS], ints[N_TRIGGERS])
     forced_bootstrap = ints[FORCED_BOOTSTRAP] == 1
-    session = own_session(models, ints[MODEL])
     schedule, prior = runs.schedules[i], runs.priors[i]
     alpha, gamma = runs.hyper[i, ALPHA], runs.hyper[i, GAMMA]
     x = np.uint64(runs.seeds[i, TRAIN_STREAM])
@@ -177,15 +176,27 @@ def _no_tables():
 # The prange loops below call these two as functions, not inlined: numba 0.68 drops the writes
 # to a named tuple's arrays made in a prange body (``out.steps[i] = ...``), not those in a callee.
 @njit(cache=True)
+def _run_on(i, session: Session, runs: TabularRuns, out: TabularOutputs):
+    """Run ``i``'s protocol on its own ``session``, compiled without Dyna's branches."""
+    _protocol(i, session, runs, out, _no_tables(), False)
+
+
+@njit(cache=True)
+def _run_dyna_on(i, session: Session, runs: TabularRuns, tables: DynaTables, out: TabularOutputs):
+    """Run ``i``'s protocol on its own ``session`` with Dyna's counts, planning updates and refits."""
+    _protocol(i, session, runs, out, tables, True)
+
+
+@njit(cache=True)
 def _run(i, models: SessionModels, runs: TabularRuns, out: TabularOutputs):
-    """Run ``i``'s protocol, compiled without Dyna's branches."""
-    _protocol(i, models, runs, out, _no_tables(), False)
+    """Run ``i``'s protocol without Dyna, on a copy of its session model (``own_session``)."""
+    _run_on(i, own_session(models, runs.ints[i, MODEL]), runs, out)
 
 
 @njit(cache=True)
 def _run_dyna(i, models: SessionModels, runs: TabularRuns, tables: DynaTables, out: TabularOutputs):
-    """Run ``i``'s protocol with Dyna's counts, planning updates and refits."""
-    _protocol(i, models, runs, out, tables, True)
+    """Run ``i``'s protocol with Dyna, on a copy of its session model."""
+    _run_dyna_on(i, own_session(models, runs.ints[i, MODEL]), runs, tables, out)
 
 
 @njit(cache=True, parallel=True)
