@@ -122,8 +122,8 @@ def test_the_learners_that_plan_run_on_the_engine_from_the_seeds_own_data():
     j_star = SessionModel(make_patient("default")).optimal().value
     assert (out["learner_curves"] <= j_star + 1e-9).all()
     # crl_model's prior is the plan of the model fitted on those 800 rows: its first epoch already beats rl's
-    from crl_sb3.engine.engine import RunSpec, run
     from crl_sb3.engine.exact import exact_curves
+    from crl_sb3.engine.tabular_run import RunSpec, run
 
     rl = exact_curves(run([RunSpec("rl", seed=5, epochs=6, eval_episodes=0)])).metrics[0, :, 0, 0]
     assert out["learner_curves"][0, 0] > rl[0]
