@@ -1,0 +1,132 @@
+"""Reading one track's statistics for the claims: intervals, comparisons, and the evidence lines they print.
+
+A curve claim's test takes a [`Judge`][] and the [`Criteria`][crl_sb3.reproduce.claims.criteria.Criteria]
+and returns its verdict and evidence. The two tests most claims share are here: [`Dominance`][] (one
+method against every other) and [`Pair`][] (one method against another); the claims with parts of
+their own are in [`crl_sb3.reproduce.claims.curve_judgments`][].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from crl_sb3.reproduce.analysis import Analysis
+from crl_sb3.reproduce.claims.criteria import NEW, STAT_TEXT, Criteria
+from crl_sb3.reproduce.claims.verdicts import NAMES, any_verdict, majority_verdict
+
+#: How each execution mode is named in the evidence lines.
+MODE_TEXT = {"rl_only": "RL-only", "strategy": "strategy-consistent"}
+#: a claim's verdict and its evidence lines
+Judgement = tuple[str, list[str]]
+
+
+class Judge:
+    """The statistics of one track of an analysis, as the claims read them.
+
+    :param analysis: the main track's statistics.
+    :param track: the track judged (``tabular``, ``tabular@10``, ``dqn``).
+    """
+
+    def __init__(self, analysis: Analysis, track: str) -> None:
+        self.a, self.t = analysis, track
+        self.methods = analysis.tracks[track].methods
+
+    def iv(self, m: str, mode: str, metric: str, stat: str) -> tuple[float, float, float]:
+        return self.a.interval(self.t, m, mode, metric, stat)
+
+    def fmt(self, m: str, mode: str, metric: str, stat: str) -> str:
+        point, lo, hi = self.iv(m, mode, metric, stat)
+        f = "{:.1%}" if metric.startswith(("share", "occupancy")) else "{:,.1f}"
+        return f"{NAMES[m]} {f.format(point)} [{f.format(lo)}, {f.format(hi)}]"
+
+    def better(self, a: str, b: str, mode: str, metric: str, stat: str) -> tuple[bool, str]:
+        p, lo, hi = self.a.poi(self.t, a, b, mode, metric, stat)
+        return lo > 0.5, f"P({NAMES[a]} > {NAMES[b]}) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
+
+    def listing(self, mode: str, metric: str, stat: str) -> str:
+        """Every method's IQM and interval on one statistic."""
+        return "; ".join(self.fmt(m, mode, metric, stat) for m in self.methods)
+
+    def against(
+        self, anchor: str, mode: str, metric: str, stat: str, anchor_better: bool
+    ) -> tuple[list[bool], list[str]]:
+        """``anchor`` compared with every other method: P(anchor > m), or P(m > anchor)."""
+        checks, texts = [], []
+        for m in self.methods:
+            if m == anchor:
+                continue
+            ok, text = (
+                self.better(anchor, m, mode, metric, stat)
+                if anchor_better
+                else self.better(m, anchor, mode, metric, stat)
+            )
+            checks.append(ok)
+            texts.append(text)
+        return checks, texts
+
+    def has(self, *methods: str) -> bool:
+        return all(m in self.methods for m in methods)
+
+    def final_line(self, mode: str, metric: str) -> list[str]:
+        """The final policies' exact values (reported beside the window), if computed for every seed."""
+        if not all(self.a.has_score(self.t, m, mode, metric, "final_exact") for m in self.methods):
+            return []
+        return [f"reported, not judged -- {STAT_TEXT['final_exact']}: " + self.listing(mode, metric, "final_exact")]
+
+
+#: A curve claim's test: the track's judge and the criteria -> its verdict and evidence.
+Test = Callable[[Judge, Criteria], Judgement]
+
+
+@dataclass(frozen=True)
+class Dominance:
+    """``anchor`` against every other method on the return: each comparison is one check.
+
+    :param anchor: the method compared with every other.
+    :param mode: the execution mode.
+    :param part: which part of the curve judges it (``early``, ``all``, ``final``).
+    :param anchor_better: P(anchor > m) (else P(m > anchor)).
+    :param marked: each comparison says ``(shown)`` / ``(not shown)``, and one shown comparison
+        makes the claim partly reproduced (else at least half must be).
+    """
+
+    anchor: str
+    mode: str
+    part: str
+    anchor_better: bool = True
+    marked: bool = False
+
+    def __call__(self, j: Judge, c: Criteria) -> Judgement:
+        stat = c.stat(self.part)
+        checks, texts = j.against(self.anchor, self.mode, "mean_return", stat, self.anchor_better)
+        if self.marked:
+            texts = [t + (" (shown)" if ok else " (not shown)") for ok, t in zip(checks, texts, strict=True)]
+        ev = [f"{STAT_TEXT[stat]}, {MODE_TEXT[self.mode]} return: " + j.listing(self.mode, "mean_return", stat), *texts]
+        if c.name == NEW and self.part == "final":
+            ev += j.final_line(self.mode, "mean_return")
+        return (any_verdict(checks) if self.marked else majority_verdict(checks)), ev
+
+
+@dataclass(frozen=True)
+class Pair:
+    """``a`` better than ``b`` on the RL-only return: one check.
+
+    :param a: the method claimed better.
+    :param b: the one it is compared with.
+    :param stat: a part of the curve (``early``, ``all``, ``final``) or a statistic judged under every criteria.
+    :param note: follows the statistic's name in the listing line.
+    """
+
+    a: str
+    b: str
+    stat: str
+    note: str = ", RL-only return"
+
+    def __call__(self, j: Judge, c: Criteria) -> Judgement:
+        stat = c.stat(self.stat)
+        ok, text = j.better(self.a, self.b, "rl_only", "mean_return", stat)
+        return majority_verdict([ok]), [
+            f"{STAT_TEXT[stat]}{self.note}: " + j.listing("rl_only", "mean_return", stat),
+            text,
+        ]

@@ -1,0 +1,63 @@
+"""A claim as the report shows it, the verdict words and the rules that turn checks into a verdict."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from crl_sb3.reproduce.claims.criteria import NEW
+
+REPRODUCED, PARTLY, NOT = "reproduced", "partly reproduced", "not reproduced"
+#: How each method is named in titles and evidence lines.
+NAMES = {"rl": "RL", "dag": "DAG-only", "crl_static": "CRL-Static", "crl_dynamic": "CRL-Dynamic"}
+
+
+@dataclass
+class Claim:
+    """One claim: the paper's words, our verdict, the evidence (one line per criterion) and its figures."""
+
+    key: str
+    title: str
+    paper: str
+    verdict: str
+    evidence: list[str] = field(default_factory=list)
+    figures: list[str] = field(default_factory=list)
+    track: str = "tabular"
+    criteria: str = NEW
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "key": self.key,
+            "title": self.title,
+            "track": self.track,
+            "criteria": self.criteria,
+            "paper": self.paper,
+            "verdict": self.verdict,
+            "evidence": self.evidence,
+            "figures": self.figures,
+        }
+
+
+def majority_verdict(checks: list[bool]) -> str:
+    """Reproduced when every check holds, partly when at least half (and one) do."""
+    met = sum(checks)
+    return REPRODUCED if met == len(checks) else (PARTLY if met * 2 >= len(checks) and met > 0 else NOT)
+
+
+def any_verdict(checks: list[bool]) -> str:
+    """Reproduced when every check holds, partly when any does."""
+    return REPRODUCED if all(checks) else (PARTLY if any(checks) else NOT)
+
+
+def track_label(track: str) -> str:
+    """`` (DQN track)``, `` (10 seeds)`` or nothing, for a claim's title."""
+    if track.startswith("dqn"):
+        return " (DQN track)"
+    if "@" in track:
+        return f" ({track.split('@')[1]} seeds)"
+    return ""
+
+
+def figure_path(track: str, name: str) -> str:
+    """A track's figure, as the report links it (every seed count shares the full track's figures)."""
+    return f"figures/{track.split('@')[0]}_{name}.png"
