@@ -280,7 +280,7 @@ def test_a_folder_is_not_a_config(tmp_path):
 
 
 def test_yaml_merge_keys_may_still_override():
-    from crl_sb3.reproduce.config import _unique_key_loader
+    from crl_sb3.reproduce.config.loading import _unique_key_loader
 
     doc = yaml.load("base: &b {x: 1, y: 2}\nother:\n  <<: *b\n  x: 3\n", Loader=_unique_key_loader())
     assert doc["other"] == {"x": 3, "y": 2}
