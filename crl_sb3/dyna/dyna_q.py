@@ -18,7 +18,7 @@ class DynaQ(QLearning):
     """[`QLearning`][crl_sb3.qlearning.QLearning] (the exact TD update after every real step, the
     CRL routing) plus ``planning_steps`` updates per real step sampled from a
     [`CausalWorldModel`][crl_sb3.world_model.CausalWorldModel] that it refits every
-    ``refit_every`` episodes on its own transitions (see [`crl_sb3.causal.dyna_model`][]).
+    ``refit_every`` episodes on its own transitions (see [`crl_sb3.world_model.dyna_counts`][]).
 
     The model starts empty: no planning before the first refit. With ``planning_steps=0`` the run
     is ``QLearning``'s, step for step (the planning draws come from their own random stream).

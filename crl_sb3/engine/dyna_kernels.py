@@ -1,7 +1,7 @@
 """Numba kernels of the engine's Dyna: the online refit of the world model and the planning updates.
 
-They mirror [`crl_sb3.causal.dyna_model.DynaModel`][] (the reference): [`refit`][] is
-[`CausalWorldModel.fit_counts`][crl_sb3.world_model.CausalWorldModel.fit_counts] on the
+They mirror [`crl_sb3.world_model.dyna_counts.DynaModel`][] (the reference): [`refit`][] is
+[`CausalWorldModel.fit_counts`][crl_sb3.world_model.session_head.CausalWorldModel.fit_counts] on the
 same counts -- the same Dirichlet smoothing, the same backoff to a prefix of the parents, the
 conditionals multiplied in the same order -- and [`plan`][] is ``DynaModel.plan``'s update.
 ``tests/engine/test_dyna.py`` holds the compiled refit to the reference's arrays, bit for bit.

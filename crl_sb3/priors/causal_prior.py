@@ -8,7 +8,7 @@ a suggestion) wins over the estimate. Saved as JSON with a schema version.
 
 A prior is over the RT env's 18 states and six robot actions, or over any env's states and
 actions (``states=`` / ``actions=``, e.g. from
-[`estimate_factored_cate`][crl_sb3.causal.effects.estimate_factored_cate]): then its file has
+[`estimate_factored_cate`][crl_sb3.causal.factored_effects.estimate_factored_cate]): then its file has
 one more field, ``"space": {"states": [...], "actions": [...]}``, and
 [`as_array`][crl_sb3.priors.causal_prior.CausalPrior.as_array] has one entry per state (-1: no
 suggestion) -- the contract the CRL routers take.

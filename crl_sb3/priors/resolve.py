@@ -32,7 +32,7 @@ def resolve_prior(
         prior), ``"oracle"`` (the tabular model's best action:
         [`oracle_prior`][crl_sb3.priors.oracle.oracle_prior]), or the path of a ``prior.json``
         ([`CausalPrior.load`][crl_sb3.priors.causal_prior.CausalPrior.load]) or of a ``world_model.json``
-        (the discover folder's, [`CausalWorldModel.load`][crl_sb3.world_model.CausalWorldModel.load]).
+        (the discover folder's, [`CausalWorldModel.load`][crl_sb3.world_model.session_head.CausalWorldModel.load]).
     :param persona: the patient persona the prior is learned or computed for.
     :param seed: the causal pipeline's seed (``"discover"``, ``"world_model"``).
     :return: a ``CausalPrior`` or ``CausalWorldModel`` (both ``PriorLike``), or 18 action indices (``"oracle"``).

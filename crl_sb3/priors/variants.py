@@ -163,7 +163,7 @@ def paper_table_prior() -> np.ndarray:
 
 def world_model_plan(graph: CausalGraph, data: pd.DataFrame) -> np.ndarray:
     """The multi-step prior: the planned policy of the causal world model fitted on ``data`` along
-    ``graph``, per state ([`planned_prior`][crl_sb3.world_model.CausalWorldModel.planned_prior])."""
+    ``graph``, per state ([`planned_prior`][crl_sb3.world_model.session_head.CausalWorldModel.planned_prior])."""
     from crl_sb3.world_model import CausalWorldModel
 
     with warnings.catch_warnings():

@@ -255,7 +255,7 @@ def run_dqn_protocol(
     :param eval_episodes: episodes per mode of the evaluation after each epoch.
     :param final_episodes: episodes per mode of the final evaluation (at progress 1).
     :param persona: the patient persona of the training and eval envs.
-    :param dqn_kwargs: DQN arguments over [`DQN_DEFAULTS`][crl_sb3.harness.DQN_DEFAULTS] (and ``device="cpu"``).
+    :param dqn_kwargs: DQN arguments over [`DQN_DEFAULTS`][crl_sb3.common.methods.DQN_DEFAULTS] (and ``device="cpu"``).
     :param tensorboard_log: TensorBoard folder (``None``: no TensorBoard). Per-epoch scalars at
         x = epoch (``crl/eval/<mode>/<metric>``, ``crl/w_rl``, ``crl/w_dag``), the final evaluation
         as ``crl/final/<mode>/<metric>`` at x = ``epochs``; SB3's own keys stay at x = timesteps.

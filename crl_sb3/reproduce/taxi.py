@@ -127,7 +127,7 @@ def taxi_experiment(
     :param alpha: the models' smoothing, or several (one row each).
     :param min_count: the models' backoff threshold.
     :param env_mask: collect with Taxi's action mask (the default of
-        [`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]):
+        [`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions]):
         the uniform policy draws among the actions that change the state, so the data never shows
         an illegal pickup or drop-off or a move into a wall, and the plans choose among the
         masked actions too (the mask Taxi gives in ``info["action_mask"]``; a plan over all six

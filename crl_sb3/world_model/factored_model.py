@@ -198,7 +198,7 @@ class FactoredWorldModel:
     # -- fitting --------------------------------------------------------------------------------
     def fit(self, df: pd.DataFrame) -> FactoredWorldModel:
         """Fit the transition, reward and termination models on a factored record ``df``
-        ([`collect_factored_transitions`][crl_sb3.causal.factored.collect_factored_transitions]).
+        ([`collect_factored_transitions`][crl_sb3.causal.factored_collection.collect_factored_transitions]).
 
         The fit reads the counts of the record per ``(s, a, s')``: the rows, their summed reward,
         the rows that terminate and the rows that show whether they do; [`fit_counts`][] fits

@@ -45,7 +45,7 @@ class _PolicyKwargs(TypedDict, total=False):
 
 @with_config(_STRICT_DICT)
 class DQNHyperparameters(TypedDict, total=False):
-    """``dqn.hyperparameters``: overrides of ``crl_sb3.harness.DQN_DEFAULTS``, with SB3 DQN's meanings."""
+    """``dqn.hyperparameters``: overrides of ``crl_sb3.common.methods.DQN_DEFAULTS``, with SB3 DQN's meanings."""
 
     learning_rate: Annotated[float, Field(gt=0.0, le=1.0)]
     gamma: Annotated[float, Field(gt=0.0, le=1.0)]
@@ -84,7 +84,7 @@ class DQNSection(Section):
     episodes_per_epoch: Episodes
     eval_episodes: Episodes
     final_episodes: Episodes
-    #: overrides of ``crl_sb3.harness.DQN_DEFAULTS``
+    #: overrides of ``crl_sb3.common.methods.DQN_DEFAULTS``
     hyperparameters: DQNHyperparameters = Field(default_factory=lambda: DQNHyperparameters())
 
     @field_validator("hyperparameters", mode="before")

@@ -47,7 +47,7 @@ dqn:                      # the paper's full budget on the batched DQN engine (d
   episodes_per_epoch: 30
   eval_episodes: 30       # the paper's Monte-Carlo evaluation per epoch and mode (the verdicts use the exact values)
   final_episodes: 100
-  hyperparameters: {}     # overrides of crl_sb3.harness.DQN_DEFAULTS
+  hyperparameters: {}     # overrides of crl_sb3.common.methods.DQN_DEFAULTS
 
 sweep:                    # one factor at a time around the settings above
   enabled: true

@@ -1,5 +1,5 @@
 # RL Zoo hyperparameters of CRLDQN (crl_sb3.CRLDQN) on ReminiscenceTherapy-v0: DQN's values of
-# crl_sb3.harness.DQN_DEFAULTS, and the CRL keys (docs/zoo.md). No exploration keys: the router's
+# crl_sb3.common.methods.DQN_DEFAULTS, and the CRL keys (docs/zoo.md). No exploration keys: the router's
 # random branch explores (DQN's epsilon arguments are accepted and ignored).
 #   python -m crl_sb3.zoo train --algo crl_dqn --env ReminiscenceTherapy-v0
 ReminiscenceTherapy-v0:

@@ -1,5 +1,5 @@
 # RL Zoo hyperparameters of CRLQRDQN (crl_sb3.dqn.crl_qrdqn.CRLQRDQN) on ReminiscenceTherapy-v0:
-# DQN's values of crl_sb3.harness.DQN_DEFAULTS, QR-DQN's quantiles, and the CRL keys (docs/zoo.md).
+# DQN's values of crl_sb3.common.methods.DQN_DEFAULTS, QR-DQN's quantiles, and the CRL keys (docs/zoo.md).
 #   python -m crl_sb3.zoo train --algo crl_qrdqn --env ReminiscenceTherapy-v0
 ReminiscenceTherapy-v0:
   n_timesteps: !!float 2e4

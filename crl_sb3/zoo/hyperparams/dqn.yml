@@ -1,5 +1,5 @@
 # RL Zoo hyperparameters of SB3's plain DQN on ReminiscenceTherapy-v0 (no router, no safety rule:
-# see docs/zoo.md). The values of experiments/rl_zoo/dqn.yml and crl_sb3.harness.DQN_DEFAULTS.
+# see docs/zoo.md). The values of experiments/rl_zoo/dqn.yml and crl_sb3.common.methods.DQN_DEFAULTS.
 #   python -m crl_sb3.zoo train --algo dqn --env ReminiscenceTherapy-v0
 ReminiscenceTherapy-v0:
   n_timesteps: !!float 2e4

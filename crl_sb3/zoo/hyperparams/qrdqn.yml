@@ -1,5 +1,5 @@
 # RL Zoo hyperparameters of sb3-contrib's plain QR-DQN on ReminiscenceTherapy-v0 (no router, no
-# safety rule: see docs/zoo.md); DQN's values (crl_sb3.harness.DQN_DEFAULTS), QR-DQN's quantiles.
+# safety rule: see docs/zoo.md); DQN's values (crl_sb3.common.methods.DQN_DEFAULTS), QR-DQN's quantiles.
 #   python -m crl_sb3.zoo train --algo qrdqn --env ReminiscenceTherapy-v0
 ReminiscenceTherapy-v0:
   n_timesteps: !!float 2e4
