@@ -170,6 +170,8 @@ def _as_unprivileged(argv: list[str], home: Path) -> subprocess.CompletedProcess
             pytest.skip("running as root without setpriv: a read-only folder is writable")
         prefix = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
     env = {**ENV, "HOME": str(home), "NUMBA_CACHE_DIR": str(home / "numba")}
+    if prefix:  # coverage's subprocess measurement would write its data where this user may not
+        env = {k: v for k, v in env.items() if not k.startswith("COVERAGE_PROCESS_")}
     return subprocess.run(
         [*prefix, sys.executable, "-m", "crl_sb3", *argv],
         env=env,
