@@ -2,18 +2,4 @@
 
 from crl_sb3._deprecated import moved
 
-__getattr__ = moved(
-    __name__,
-    "crl_sb3.deploy.conversation",
-    [
-        "INTERRUPTED",
-        "SESSION_PREFIX",
-        "TRANSCRIPT_FILES",
-        "Transcript",
-        "interactive_session",
-        "new_session_folder",
-        "simulate_session",
-        "summarize",
-        "to_markdown",
-    ],
-)
+__getattr__ = moved(__name__, "crl_sb3.deploy.conversation")

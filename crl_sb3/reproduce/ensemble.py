@@ -2,18 +2,4 @@
 
 from crl_sb3._deprecated import moved
 
-__getattr__ = moved(
-    __name__,
-    "crl_sb3.reproduce.stages.simulator_fits",
-    [
-        "ARRAYS",
-        "ensemble_personas",
-        "ensemble_task",
-        "fit_config",
-        "fit_payloads",
-        "fit_runs",
-        "holds_table",
-        "judge_ensemble",
-        "run_ensemble",
-    ],
-)
+__getattr__ = moved(__name__, "crl_sb3.reproduce.stages.simulator_fits", also=["ARRAYS", "ensemble_task"])
