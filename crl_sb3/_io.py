@@ -200,6 +200,25 @@ def parse_json(text: str) -> Any:
     return json.loads(text, object_pairs_hook=_unique_keys)
 
 
+def existing_file(
+    path: str | os.PathLike[str], expected: str, missing: str, error: type[ValueError] = ValueError
+) -> Path:
+    """``path`` as a ``Path``, checked to name a file (a user's input, about to be read).
+
+    :param path: the file.
+    :param expected: what the file should be, for the folder message (``"a dataset file (.csv)"``).
+    :param missing: what it is, for the not-found message (``"dataset"``).
+    :param error: the ``ValueError`` subclass to raise for a folder (the caller's own error type).
+    :raises FileNotFoundError: ``<missing> not found: <path>`` when nothing is there.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: is a folder, expected {expected}")
+    if not path.is_file():
+        raise FileNotFoundError(f"{missing} not found: {path}")
+    return path
+
+
 def read_text_file(path: str | os.PathLike[str], expected: str, error: type[ValueError] = ValueError) -> str:
     """The text of a file a user named, decoded as UTF-8 (a leading byte-order mark is dropped).
 

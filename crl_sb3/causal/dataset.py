@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from crl_sb3._checks import is_int
-from crl_sb3._io import atomic_write, read_text_file
+from crl_sb3._io import atomic_write, existing_file, read_text_file
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.rollout import rollout
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
@@ -293,12 +293,8 @@ def load_dataset(path: str | os.PathLike[str], schema: Schema | None = None) -> 
 
     :param schema: as in [`validate_dataset`][] (default: the RT record).
     """
-    path = Path(path)
     expected = "a dataset file (.parquet or .csv)"
-    if path.is_dir():
-        raise DatasetError(f"{path}: is a folder, expected {expected}")
-    if not path.is_file():
-        raise FileNotFoundError(f"dataset not found: {path}")
+    path = existing_file(path, expected, "dataset", DatasetError)
     try:
         if path.suffix == ".parquet":
             df = pd.read_parquet(path)

@@ -54,10 +54,8 @@ from crl_sb3.envs.spaces import (
     N_ROBOT_ACTIONS,
     N_STATES,
     START_STATE,
-    STATE_C,
-    STATE_E,
+    STATE_FACTORS,
     STATE_LABELS,
-    STATE_RP,
 )
 
 POLICY_TABLE_SCHEMA = 1
@@ -410,7 +408,7 @@ def _all_observations(model: Any) -> np.ndarray:
     space = getattr(model, "observation_space", None)
     nvec = getattr(space, "nvec", None)
     if nvec is not None:  # MultiDiscrete([3, 3, 2]): [RP, E + 1, C]
-        return np.stack([STATE_RP, STATE_E + 1, STATE_C], axis=1).astype(np.int64)
+        return STATE_FACTORS.copy()
     return np.arange(N_STATES, dtype=np.int64)
 
 

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from crl_sb3._io import atomic_save_npz, atomic_write_text, json_kind, read_json_file
+from crl_sb3._io import atomic_save_npz, atomic_write_text, existing_file, json_kind, read_json_file
 from crl_sb3.envs.patient_params import PARAM_LIMIT, PARAM_NAMES, PARAM_SPECS, ParamSpec, PatientParams, perturbed
 from crl_sb3.envs.personas import (
     ENSEMBLE_PERSONAS,
@@ -52,8 +52,8 @@ from crl_sb3.envs.spaces import (
     START_STATE,
     STATE_C,
     STATE_E,
+    STATE_FACTORS,
     STATE_LABELS,
-    STATE_RP,
 )
 
 #: GiveChoice outcomes, in the column order of ``PatientModel.give_choice``.
@@ -248,7 +248,7 @@ def compile_params(params: PatientParams, name: str = "custom") -> PatientModel:
     :param name: a label for the result.
     """
     f = factor_tables(params)
-    rp, e, c = STATE_RP, STATE_E + 1, STATE_C
+    rp, e, c = STATE_FACTORS.T
     # joint[s, a, c', rp', e'] = P(c'|c,a) P(rp'|rp,e,c',a) P(e'|e,c',rp',a)
     pc = f.confusion[c]  # (s, a, c')
     prp = f.relevance[rp, e]  # (s, c', a, rp')
@@ -322,12 +322,8 @@ def load_table(path: str | os.PathLike[str]) -> PatientModel:
 
     :param path: the file.
     """
-    path = Path(path)
     expected = "a transition table (.json or .npz)"
-    if path.is_dir():
-        raise ValueError(f"{path}: is a folder, expected {expected}")
-    if not path.is_file():
-        raise FileNotFoundError(f"transition table not found: {path}")
+    path = existing_file(path, expected, "transition table")
     if path.suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as data:

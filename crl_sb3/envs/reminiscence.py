@@ -30,17 +30,14 @@ from crl_sb3.envs.spaces import (
     N_ROBOT_ACTIONS,
     N_STATES,
     START_STATE,
-    STATE_C,
-    STATE_E,
+    STATE_FACTORS,
     STATE_LABELS,
-    STATE_RP,
     validate_action,
 )
 from crl_sb3.envs.truth import GroundTruthGraph, ground_truth_graph
 
-_RP = tuple(int(x) for x in STATE_RP)
-_E = tuple(int(x) for x in STATE_E)
-_C = tuple(int(x) for x in STATE_C)
+#: per state, ``(RP, E + 1, C)`` as plain ints (what the step and the render read)
+_FACTORS = tuple(tuple(int(x) for x in row) for row in STATE_FACTORS)
 _RELEVANCE_TEXT = ("no response", "irrelevant response", "relevant response")
 _EMOTION_TEXT = ("negative", "neutral", "positive")
 _RELEVANCE_RGB = ((170, 170, 170), (240, 200, 80), (80, 180, 90))
@@ -285,7 +282,7 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         s = self._state
         if self.observation_mode == "discrete":
             return s
-        return np.array([_RP[s], _E[s] + 1, _C[s]], dtype=np.int64)
+        return np.array(_FACTORS[s], dtype=np.int64)
 
     def _info(self) -> dict[str, Any]:
         return {
@@ -350,9 +347,9 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
         at_cap = self._round >= self.max_rounds and not early_stop
         if at_cap:
             goal = True
-        rp, e, c = _RP[s_next], _E[s_next], _C[s_next]
+        rp, e1, c = _FACTORS[s_next]
         resp = r.response(rp, a)
-        emo = r.emotion(e)
+        emo = r.emotion(e1 - 1)
         conf = r.confusion(c)
         ev_new = r.delta if new_trigger else 0.0
         ev_stop = r.lambda_stop if early_stop else 0.0
@@ -396,18 +393,19 @@ class ReminiscenceTherapyEnv(gym.Env[Any, int]):
             gym.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'human'")
             return None
         s = self._state
+        rp, e1, c = _FACTORS[s]
         if self.render_mode == "rgb_array":
             image = np.full((48, 240, 3), 255, dtype=np.uint8)
-            image[2:38, 4:76] = _RELEVANCE_RGB[_RP[s]]
-            image[2:38, 84:156] = _EMOTION_RGB[_E[s] + 1]
-            image[2:38, 164:236] = _CONFUSION_RGB[_C[s]]
+            image[2:38, 4:76] = _RELEVANCE_RGB[rp]
+            image[2:38, 84:156] = _EMOTION_RGB[e1]
+            image[2:38, 164:236] = _CONFUSION_RGB[c]
             image[42:46, 4 : 4 + int(232 * self._round / self.max_rounds)] = (60, 60, 60)
             return image
         last = "-" if self._last_action is None else ACTION_NAMES[self._last_action]
         text = (
             f"round {self._round:2d}/{self.max_rounds} | picture {self._triggers}/{self.n_triggers} | "
-            f"{STATE_LABELS[s]:<10} ({_RELEVANCE_TEXT[_RP[s]]}, {_EMOTION_TEXT[_E[s] + 1]}, "
-            f"{'confused' if _C[s] else 'not confused'}) | last action {last} | "
+            f"{STATE_LABELS[s]:<10} ({_RELEVANCE_TEXT[rp]}, {_EMOTION_TEXT[e1]}, "
+            f"{'confused' if c else 'not confused'}) | last action {last} | "
             f"reward {self._last_reward:+.2f} | streaks neg {self._neg} conf {self._conf}"
         )
         if self.render_mode == "ansi":

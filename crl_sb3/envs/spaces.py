@@ -116,7 +116,9 @@ START_STATE: int = encode(Relevance.NR, Emotion.Neu, Confusion.No)
 STATE_RP: np.ndarray = np.array([i // 6 for i in range(N_STATES)], dtype=np.int64)
 STATE_E: np.ndarray = np.array([(i % 6) // 2 - 1 for i in range(N_STATES)], dtype=np.int64)
 STATE_C: np.ndarray = np.array([i % 2 for i in range(N_STATES)], dtype=np.int64)
-for _a in (STATE_RP, STATE_E, STATE_C):
+#: Each state's factored observation ``[RP, E + 1, C]`` (what ``MultiDiscrete([3, 3, 2])`` shows), shape ``(18, 3)``.
+STATE_FACTORS: np.ndarray = np.stack([STATE_RP, STATE_E + 1, STATE_C], axis=1)
+for _a in (STATE_RP, STATE_E, STATE_C, STATE_FACTORS):
     _a.setflags(write=False)
 
 

@@ -36,6 +36,7 @@ programming (``crl_sb3.mdp``; the env's time limit is the horizon) into a non-st
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -45,7 +46,6 @@ from crl_sb3.causal.factored import FactorSpec, factored_state_index, validate_f
 from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.mdp import FinitePlan, MDPArrays, check_distribution, finite_horizon_dp
 from crl_sb3.world_model.tables import (
-    UNFACTORED,
     Backoff,
     WorldModelError,
     backoff_estimate,
@@ -53,6 +53,7 @@ from crl_sb3.world_model.tables import (
     check_acyclic,
     check_tables,
     checked_parents,
+    parents_mapping,
     smoothed_table,
     topological,
     unfactored_graph,
@@ -80,23 +81,7 @@ def factored_parents(factors: FactorSpec, graph: CausalGraph | Mapping[str, Sequ
     """
     record = factors.variables
     children = (*factors.columns_t1, REWARD)
-    if isinstance(graph, CausalGraph):
-        if set(graph.nodes) != set(record):
-            raise WorldModelError(
-                f"the graph is over {list(graph.nodes)}, not this env's record variables {list(record)}"
-            )
-        raw: dict[str, list[str]] = {c: [] for c in children}
-        for e in graph.edges:
-            source, target = e.source, e.target
-            if e.kind == "undirected" and source in factors.columns_t1 and target in factors.columns_t1:
-                source, target = sorted((source, target), key=record.index)
-            if target in raw and (e.kind == "directed" or target in factors.columns_t1):
-                raw[target].append(source)
-        mapping: Mapping[str, Sequence[str]] = raw
-    elif isinstance(graph, Mapping):
-        mapping = graph
-    else:
-        raise TypeError(f"graph must be a CausalGraph, a mapping child -> parents or {UNFACTORED!r}, got {graph!r}")
+    mapping = parents_mapping(graph, partial(_edge_parents, factors))
     tiers = factors.tiers
     unknown = sorted(str(k) for k in mapping if k not in tiers)
     if unknown:
@@ -110,6 +95,21 @@ def factored_parents(factors: FactorSpec, graph: CausalGraph | Mapping[str, Sequ
     parents = checked_parents(mapping, children, record, tiers)
     check_acyclic(parents, factors.columns_t1, "t+1 factors")
     return parents
+
+
+def _edge_parents(factors: FactorSpec, graph: CausalGraph) -> dict[str, list[str]]:
+    """The parents of every ``<factor>_t1`` and of ``Reward`` along the edges of ``graph`` (unchecked)."""
+    record = factors.variables
+    if set(graph.nodes) != set(record):
+        raise WorldModelError(f"the graph is over {list(graph.nodes)}, not this env's record variables {list(record)}")
+    raw: dict[str, list[str]] = {c: [] for c in (*factors.columns_t1, REWARD)}
+    for e in graph.edges:
+        source, target = e.source, e.target
+        if e.kind == "undirected" and source in factors.columns_t1 and target in factors.columns_t1:
+            source, target = sorted((source, target), key=record.index)
+        if target in raw and (e.kind == "directed" or target in factors.columns_t1):
+            raw[target].append(source)
+    return raw
 
 
 class FactoredWorldModel:

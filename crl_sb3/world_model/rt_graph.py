@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 
 from crl_sb3.causal.graph import TIERS, CausalGraph
 from crl_sb3.world_model.rt_record import CHILDREN, VALUES
-from crl_sb3.world_model.tables import UNFACTORED, Parents, WorldModelError, check_acyclic, checked_parents
+from crl_sb3.world_model.tables import Parents, WorldModelError, check_acyclic, checked_parents, parents_mapping
 
 
 def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
@@ -24,25 +24,7 @@ def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
     :raises WorldModelError: a graph over other variables, an edge back in time, a parent that is
         not a record variable, or a cycle among the t+1 variables.
     """
-    if isinstance(graph, CausalGraph):
-        unknown = sorted(set(graph.nodes) - set(TIERS))
-        if unknown or set(TIERS) - set(graph.nodes):
-            raise WorldModelError(
-                f"the graph is over {list(graph.nodes)}, not the RT record's variables {list(TIERS)}; "
-                "fit a factored env's model from its own FactorSpec"
-            )
-        raw: dict[str, list[str]] = {c: [] for c in CHILDREN}
-        for e in graph.edges:
-            if e.target in CHILDREN and e.source != "Reward":
-                source, target = e.source, e.target
-                if e.kind == "undirected" and source in CHILDREN:
-                    source, target = sorted((source, target), key=CHILDREN.index)
-                raw[target].append(source)
-        mapping: Mapping[str, Sequence[str]] = raw
-    elif isinstance(graph, Mapping):
-        mapping = graph
-    else:
-        raise TypeError(f"graph must be a CausalGraph, a mapping child -> parents or {UNFACTORED!r}, got {graph!r}")
+    mapping = parents_mapping(graph, _edge_parents)
     back = sorted(set(mapping) & {n for n, tier in TIERS.items() if tier < 2})
     if back:
         raise WorldModelError(
@@ -55,3 +37,21 @@ def graph_parents(graph: CausalGraph | Mapping[str, Sequence[str]]) -> Parents:
     parents = checked_parents(mapping, CHILDREN, tuple(VALUES))
     check_acyclic(parents)
     return parents
+
+
+def _edge_parents(graph: CausalGraph) -> dict[str, list[str]]:
+    """The parents of each t+1 variable along the edges of a graph over the RT record (unchecked)."""
+    unknown = sorted(set(graph.nodes) - set(TIERS))
+    if unknown or set(TIERS) - set(graph.nodes):
+        raise WorldModelError(
+            f"the graph is over {list(graph.nodes)}, not the RT record's variables {list(TIERS)}; "
+            "fit a factored env's model from its own FactorSpec"
+        )
+    raw: dict[str, list[str]] = {c: [] for c in CHILDREN}
+    for e in graph.edges:
+        if e.target in CHILDREN and e.source != "Reward":
+            source, target = e.source, e.target
+            if e.kind == "undirected" and source in CHILDREN:
+                source, target = sorted((source, target), key=CHILDREN.index)
+            raw[target].append(source)
+    return raw

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.world_model.rt_record import CHILDREN, VALUES
 
 #: The unfactored model's one "child": the whole next state, given the state and the action.
@@ -156,6 +157,22 @@ def unfactored_graph(graph: str) -> None:
     """
     if graph != UNFACTORED:
         raise WorldModelError(f"graph must be a CausalGraph, a mapping or {UNFACTORED!r}, got {graph!r}")
+
+
+def parents_mapping(
+    graph: CausalGraph | Mapping[str, Sequence[str]], from_graph: Callable[[CausalGraph], Mapping[str, Sequence[str]]]
+) -> Mapping[str, Sequence[str]]:
+    """A world model's graph as a mapping ``child -> parents``, not yet validated.
+
+    :param graph: a [`CausalGraph`][crl_sb3.causal.graph.CausalGraph] (read by ``from_graph``, the
+        model's own reading of its edges) or a mapping ``child -> parents`` (taken as it is).
+    :raises TypeError: for anything else.
+    """
+    if isinstance(graph, CausalGraph):
+        return from_graph(graph)
+    if isinstance(graph, Mapping):
+        return graph
+    raise TypeError(f"graph must be a CausalGraph, a mapping child -> parents or {UNFACTORED!r}, got {graph!r}")
 
 
 # ------------------------------------------------------------------------------------ counting
