@@ -33,7 +33,6 @@ from crl_sb3.causal.dataset import (
     dataset_hash,
     load_dataset,
     save_dataset,
-    validate_dataset,
 )
 from crl_sb3.causal.discovery import discover_lingam, discover_pc
 from crl_sb3.causal.effects import MIN_COUNT, CateResult, estimate_cate
@@ -255,7 +254,7 @@ def run_discovery(
     try:
         t = stage("collect")
         if data is not None:
-            df = validate_dataset(load_dataset(data))
+            df = load_dataset(data)  # validated on load
             try:
                 check_forced(df)  # a 'forced' column that contradicts the rule: refused before any work
             except DatasetError as exc:
