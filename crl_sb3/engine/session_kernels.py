@@ -84,11 +84,17 @@ def rule_fires(neg: int, conf: int, k_neg: int, k_conf: int) -> bool:
 
 
 @njit(cache=True, inline="always")
-def rule_next_streaks(neg: int, conf: int, a: int, s1: int, is_neg: np.ndarray, is_conf: np.ndarray) -> tuple[int, int]:
-    """The compiled [`next_streaks`][crl_sb3.envs.rule.next_streaks]: the streaks after action ``a`` led to ``s1``."""
+def streaks_after(neg: int, conf: int, a: int, neg_state: bool, conf_state: bool) -> tuple[int, int]:
+    """The streaks after action ``a`` led to a state that is (or is not) Neg and confused."""
     if a == GIVE_CHOICE:
         return 0, 0
-    return (neg + 1 if is_neg[s1] else 0), (conf + 1 if is_conf[s1] else 0)
+    return (neg + 1 if neg_state else 0), (conf + 1 if conf_state else 0)
+
+
+@njit(cache=True, inline="always")
+def rule_next_streaks(neg: int, conf: int, a: int, s1: int, is_neg: np.ndarray, is_conf: np.ndarray) -> tuple[int, int]:
+    """The compiled [`next_streaks`][crl_sb3.envs.rule.next_streaks]: the streaks after action ``a`` led to ``s1``."""
+    return streaks_after(neg, conf, a, is_neg[s1], is_conf[s1])
 
 
 @njit(cache=True, inline="always")
@@ -167,17 +173,21 @@ def session_step(session: Session, limits: Limits, s, a, rnd, triggers, neg, con
                 new_trigger = True
             else:
                 all_used = True
+    # every read of ``session`` after the branches sits in this one block, so that the reference
+    # count the inlined call takes on its arrays is dropped here and the compiler prunes the pair
+    r = session.reward[s1, a]
+    delta, stop_term, goal_term = session.events[DELTA], session.events[LAMBDA_STOP], session.events[LAMBDA_GOAL]
+    neg_state, conf_state = session.is_neg[s1], session.is_conf[s1]
     rnd += 1
-    neg, conf = rule_next_streaks(neg, conf, a, s1, session.is_neg, session.is_conf)
+    neg, conf = streaks_after(neg, conf, a, neg_state, conf_state)
     at_cap = rnd >= limits.max_rounds and not early_stop
     goal = all_used or at_cap
-    r = session.reward[s1, a]
     if new_trigger:
-        r += session.events[DELTA]
+        r += delta
     if early_stop:
-        r += session.events[LAMBDA_STOP]
+        r += stop_term
     if goal:
-        r += session.events[LAMBDA_GOAL]
+        r += goal_term
     return s1, r, early_stop or goal, early_stop, rnd, triggers, neg, conf, x
 
 
