@@ -201,7 +201,7 @@ def greedy_action(q: np.ndarray, s: int) -> int:
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def eval_episode(q, session: Session, limits: Limits, prior, mode, w_rl, w_dag, x):
     """One session without learning. ``mode``: 0 rl-only (greedy + rule), 1 routed.
 
