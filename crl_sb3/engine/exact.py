@@ -32,7 +32,27 @@ from crl_sb3.envs.patient import PatientModel, make_patient
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
 from crl_sb3.envs.session import SessionModel, SessionRules
-from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES, START_STATE
+from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
+from crl_sb3.mdp.compiled_layout import (
+    HIGH,
+    LOW,
+    N_SHARES,
+    N_VALUES,
+    S_ABOVE,
+    S_BELOW,
+    S_MEAN,
+    S_SECOND,
+    V_EXHAUSTED,
+    V_FORCED,
+    V_GOAL,
+    V_LENGTH,
+    V_LENGTH2,
+    V_LONG,
+    V_RETURN,
+    V_STOP,
+    compiled_episode,
+    share_layout,
+)
 
 #: The metrics [`exact_curves`][] fills per epoch; the return shares are left NaN there (their
 #: exact distribution costs about a second per policy) and filled for final policies.
@@ -129,19 +149,12 @@ class ExactEvaluator:
         max_rounds: int = 50,
     ) -> None:
         self.model = SessionModel(make_patient(persona), reward, SessionRules(n_triggers, max_rounds, rule))
-        m = self.model
-        self._events = np.array([m.reward.delta, m.reward.lambda_stop, m.reward.lambda_goal])
-        self._next_n = m.next_n.astype(np.int64)
-        self._next_c = m.next_c.astype(np.int64)
-        self._forced = m.forced.astype(np.bool_)
-        self._kernel = np.ascontiguousarray(m.kernel)
-        self._give_choice = np.ascontiguousarray(m.patient.give_choice)
+        self._episode = compiled_episode(self.model.arrays)
+        self._layout = share_layout(self._episode)
         self._values: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._shares: dict[bytes, tuple[float, float, float, float, float]] = {}
-        everything = np.concatenate([m.table.ravel(), self._events, [HIGH_RETURN, LOW_RETURN]])
+        everything = np.concatenate([self.model.table.ravel(), self._episode.events, [HIGH_RETURN, LOW_RETURN]])
         self.unit = lattice_unit(everything)
-        self._slots, self._slot_state = _occupiable(m)
-        self._group_of, self._group_rep = _reward_groups(m.table)
 
     @staticmethod
     def _check(policies: np.ndarray) -> np.ndarray:
@@ -165,48 +178,32 @@ class ExactEvaluator:
         missing = [key for key in dict.fromkeys(keys) if key not in self._values]
         if missing:
             batch = np.stack([np.frombuffer(key).reshape(N_STATES, N_ACTIONS) for key in missing])
-            out = np.zeros((len(batch), k.N_VALUES))
+            out = np.zeros((len(batch), N_VALUES))
             visits = np.zeros((len(batch), N_STATES))
-            m = self.model
-            k.session_values(
-                self._kernel,
-                self._give_choice,
-                m.table,
-                self._events,
-                batch,
-                self._next_n,
-                self._next_c,
-                self._forced,
-                m.rules.n_triggers,
-                m.rules.max_rounds,
-                LONG_EPISODE,
-                START_STATE,
-                out,
-                visits,
-            )
+            k.session_values(self._episode, batch, self.model.rules.n_triggers, LONG_EPISODE, out, visits)
             for key, row, v in zip(missing, out, visits):
                 self._values[key] = (row, v)
         rows = np.stack([self._values[key][0] for key in keys])
         metrics = np.full((len(keys), len(METRICS)), np.nan)
-        metrics[:, METRICS.index("mean_return")] = rows[:, k.V_RETURN]
-        metrics[:, METRICS.index("mean_length")] = rows[:, k.V_LENGTH]
-        metrics[:, METRICS.index("share_length_ge_40")] = rows[:, k.V_LONG]
-        metrics[:, METRICS.index("override_rate")] = rows[:, k.V_FORCED]
-        metrics[:, METRICS.index("early_stop_rate")] = rows[:, k.V_STOP]
+        metrics[:, METRICS.index("mean_return")] = rows[:, V_RETURN]
+        metrics[:, METRICS.index("mean_length")] = rows[:, V_LENGTH]
+        metrics[:, METRICS.index("share_length_ge_40")] = rows[:, V_LONG]
+        metrics[:, METRICS.index("override_rate")] = rows[:, V_FORCED]
+        metrics[:, METRICS.index("early_stop_rate")] = rows[:, V_STOP]
         error: np.ndarray = np.zeros(len(keys))
         return_var: np.ndarray = np.full(len(keys), np.nan)
         if shares:
-            share_rows = self.shares(pis, exhausted=rows[:, k.V_EXHAUSTED])
+            share_rows = self.shares(pis, exhausted=rows[:, V_EXHAUSTED])
             metrics[:, METRICS.index("share_return_gt_150")] = share_rows[:, 0]
             metrics[:, METRICS.index("share_return_lt_50")] = share_rows[:, 1]
             error, return_var = share_rows[:, 2], share_rows[:, 4]
         return ExactValues(
             metrics,
-            rows[:, k.V_GOAL],
-            rows[:, k.V_EXHAUSTED],
+            rows[:, V_GOAL],
+            rows[:, V_EXHAUSTED],
             np.stack([self._values[key][1] for key in keys]),
             error,
-            rows[:, k.V_LENGTH2] - rows[:, k.V_LENGTH] ** 2,
+            rows[:, V_LENGTH2] - rows[:, V_LENGTH] ** 2,
             return_var,
         )
 
@@ -234,68 +231,21 @@ class ExactEvaluator:
         if missing:
             idx = [unique[key] for key in missing]
             count = np.where(np.asarray(exhausted)[idx] > SHARE_TOLERANCE, self.model.rules.n_triggers, 0)
-            m = self.model
             unit = self.unit
-            table = np.round(m.table / unit).astype(np.int64)
-            events = np.round(self._events / unit).astype(np.int64)
-            thresholds = np.array([round(HIGH_RETURN / unit), round(LOW_RETURN / unit)], dtype=np.int64)
-            out = np.zeros((len(idx), 4))
-            k.return_shares_many(
-                self._kernel,
-                self._give_choice,
-                table,
-                events,
-                pis[idx],
-                self._next_n,
-                self._next_c,
-                self._forced,
-                self._slots,
-                self._slot_state,
-                self._group_of,
-                self._group_rep,
-                count.astype(np.int64),
-                m.rules.max_rounds,
-                thresholds,
-                START_STATE,
-                out,
+            episode = self._episode._replace(  # the rewards in lattice units
+                table=np.round(self._episode.table / unit).astype(np.int64),
+                events=np.round(self._episode.events / unit).astype(np.int64),
             )
+            thresholds = np.zeros(2, dtype=np.int64)
+            thresholds[HIGH], thresholds[LOW] = round(HIGH_RETURN / unit), round(LOW_RETURN / unit)
+            out = np.zeros((len(idx), N_SHARES))
+            k.return_shares_many(episode, self._layout, pis[idx], count.astype(np.int64), thresholds, out)
             for key, row, c, i in zip(missing, out, count, idx):
-                mean, second = row[2] * unit, row[3] * unit**2
+                mean, second = row[S_MEAN] * unit, row[S_SECOND] * unit**2
                 bound = 0.0 if c else float(np.asarray(exhausted)[i])
-                self._shares[key] = (float(row[0]), float(row[1]), bound, float(mean), float(second - mean**2))
+                above, below = float(row[S_ABOVE]), float(row[S_BELOW])
+                self._shares[key] = (above, below, bound, float(mean), float(second - mean**2))
         return np.array([self._shares[key] for key in keys])
-
-
-def _occupiable(model: SessionModel) -> tuple[np.ndarray, np.ndarray]:
-    """The ``(n, c, s)`` a session can be in: a streak is non-zero only in a state of its kind.
-
-    Returns ``slots[n, c, s]`` (a compact number, -1 where never occupied) and the list of them.
-    """
-    n_dim, c_dim = model.forced.shape
-    slots = np.full((n_dim, c_dim, N_STATES), -1, dtype=np.int64)
-    listed: list[tuple[int, int, int]] = []
-    for n in range(n_dim):
-        for c in range(c_dim):
-            for s in range(N_STATES):
-                if (n == 0 or IS_NEG[s]) and (c == 0 or IS_CONFUSED[s]):
-                    slots[n, c, s] = len(listed)
-                    listed.append((n, c, s))
-    return slots, np.array(listed, dtype=np.int64)
-
-
-def _reward_groups(table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Robot actions grouped by their reward column (a move to s' then has one shift per group)."""
-    group_of = np.zeros(N_ROBOT_ACTIONS, dtype=np.int64)
-    reps: list[int] = []
-    for a in range(N_ROBOT_ACTIONS):
-        for g, rep in enumerate(reps):
-            if np.array_equal(table[:, a], table[:, rep]):
-                group_of[a] = g
-                break
-        else:
-            group_of[a] = len(reps)
-            reps.append(a)
-    return group_of, np.array(reps, dtype=np.int64)
 
 
 def _spec_model_key(spec: Any) -> tuple[Any, ...]:

@@ -5,11 +5,13 @@ Both propagate a stationary policy forward through a whole episode of
 confusion streak, s)``), as [`evaluate`][crl_sb3.mdp.augmented.evaluate] does (the reference;
 ``tests/engine/test_exact.py`` holds the kernels to it), one policy per thread. The choice is the
 last action (``policy.shape[1] - 1``), the choice outcomes are the columns of
-[`crl_sb3.mdp.augmented`][] and ``start`` is the start state. Mass is only carried where it is
+[`crl_sb3.mdp.augmented`][] and ``episode.start`` is the start state. Mass is only carried where it is
 non-zero: in the RT session a state's streaks are non-zero only in Neg or confused states, so of
 the 162 ``(n, c, s)`` combinations only 36 are ever occupied.
 
-numba is the engine extra: only the engine imports this module.
+The kernels take their arrays bundled ([`CompiledEpisode`][crl_sb3.mdp.compiled_layout.CompiledEpisode],
+[`ShareLayout`][crl_sb3.mdp.compiled_layout.ShareLayout]) and name their columns, both from
+[`crl_sb3.mdp.compiled_layout`][]. numba is the engine extra: only the engine imports this module.
 
 **Return shares on the reward lattice.** Every reward term of the paper is a multiple of 0.05,
 so a return is too, and its distribution is a finite list of probabilities on that lattice.
@@ -22,38 +24,52 @@ so the two differ by at most that probability, which [`session_values`][] gives 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
 from crl_sb3.mdp.augmented import CONTINUE, NEW_LEVEL, STOP
+from crl_sb3.mdp.compiled_layout import (
+    DELTA,
+    HIGH,
+    LAMBDA_GOAL,
+    LAMBDA_STOP,
+    LOW,
+    N_SHARES,
+    N_VALUES,
+    S_ABOVE,
+    S_BELOW,
+    S_MEAN,
+    S_SECOND,
+    SLOT_C,
+    SLOT_N,
+    SLOT_S,
+    V_EXHAUSTED,
+    V_FORCED,
+    V_GOAL,
+    V_LENGTH,
+    V_LENGTH2,
+    V_LONG,
+    V_RETURN,
+    V_STOP,
+    CompiledEpisode,
+    ShareLayout,
+)
 
 P_STOP, P_NEW, P_CONTINUE = STOP, NEW_LEVEL, CONTINUE
-#: columns of ``session_values``' output
-V_RETURN, V_LENGTH, V_STOP, V_GOAL, V_EXHAUSTED, V_LONG, V_FORCED, V_LENGTH2 = range(8)
-N_VALUES = 8
 
 
 @njit(cache=True)
-def _session_values_one(
-    kernel,
-    give_choice,
-    table,
-    events,
-    policy,
-    next_n,
-    next_c,
-    forced,
-    n_triggers,
-    max_rounds,
-    long_episode,
-    start,
-    out,
-    visits,
-):
+def _session_values_one(episode: CompiledEpisode, policy, n_triggers, long_episode, out, visits):
+    """[`session_values`][] of one policy into ``out`` and ``visits``."""
+    kernel, give_choice, table, events = episode.kernel, episode.choice, episode.table, episode.events
+    next_n, next_c, forced = episode.next_n, episode.next_c, episode.forced
+    start, max_rounds = episode.start, episode.max_rounds
     n_states = kernel.shape[0]
     choice = policy.shape[1] - 1  # the last action; the robot actions are 0 .. choice - 1
     n_dim, c_dim = forced.shape
-    delta, lam_stop, lam_goal = events[0], events[1], events[2]
+    delta, lam_stop, lam_goal = events[DELTA], events[LAMBDA_STOP], events[LAMBDA_GOAL]
     # the policy's robot actions folded into one transition matrix and one expected reward per state
     m_robot = np.zeros((n_states, n_states))
     r_robot = np.zeros(n_states)
@@ -142,136 +158,103 @@ def _session_values_one(
 
 
 @njit(cache=True, parallel=True)
-def session_values(
-    kernel,
-    give_choice,
-    table,
-    events,
-    policies,
-    next_n,
-    next_c,
-    forced,
-    n_triggers,
-    max_rounds,
-    long_episode,
-    start,
-    out,
-    visits,
-):
+def session_values(episode: CompiledEpisode, policies, n_triggers, long_episode, out, visits):
     """Exact values of every policy ``policies[i]`` (``(18, 7)`` probabilities) into ``out[i]``.
 
     ``out[i]``: expected return, expected length, P(stop), P(goal), P(a trigger asked for after
-    the last one), P(length >= ``long_episode``), forced share of rounds, E[length^2] (columns ``V_*``);
-    ``visits[i]``: expected visits per state at decision time; ``start``: the start state.
+    the last one), P(length >= ``long_episode``), forced share of rounds, E[length^2] (columns
+    ``V_*``, ``N_VALUES`` of them); ``visits[i]``: expected visits per state at decision time;
+    ``n_triggers``: the triggers of a session.
     """
     for i in prange(policies.shape[0]):
-        _session_values_one(
-            kernel,
-            give_choice,
-            table,
-            events,
-            policies[i],
-            next_n,
-            next_c,
-            forced,
-            n_triggers,
-            max_rounds,
-            long_episode,
-            start,
-            out[i],
-            visits[i],
-        )
+        _session_values_one(episode, policies[i], n_triggers, long_episode, out[i], visits[i])
+
+
+class _Lattice(NamedTuple):
+    """The alive mass of every augmented state on the return lattice, with its support ``[lo, hi]``."""
+
+    mass: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
 
 
 @njit(cache=True)
-def _push(nxt, nlo, nhi, y, src, lo, hi, p, shift):
-    """Add ``p * src[lo:hi+1]``, shifted by ``shift`` lattice points, to row ``y`` of ``nxt``; widen its support."""
-    dst = nxt[y]
+def _empty_lattice(size, width):
+    return _Lattice(np.zeros((size, width)), np.full(size, width, dtype=np.int64), np.full(size, -1, dtype=np.int64))
+
+
+@njit(cache=True)
+def _push(nxt: _Lattice, y, cur: _Lattice, x, p, shift):
+    """Add ``p * cur.mass[x]`` over its support, shifted by ``shift`` lattice points, to row ``y``
+    of ``nxt``; widen that row's support."""
+    src, lo, hi = cur.mass[x], cur.lo[x], cur.hi[x]
+    dst = nxt.mass[y]
     for j in range(lo, hi + 1):
         dst[j + shift] += p * src[j]
-    nlo[y] = min(nlo[y], lo + shift)
-    nhi[y] = max(nhi[y], hi + shift)
+    nxt.lo[y] = min(nxt.lo[y], lo + shift)
+    nxt.hi[y] = max(nxt.hi[y], hi + shift)
 
 
 @njit(cache=True)
-def _terminate(row, lo, hi, p, offset, high, low, acc):
-    """Mass ``p * row[j]`` ends with return ``offset + j``: add it to the shares and the mean."""
-    for j in range(lo, hi + 1):
+def _terminate(cur: _Lattice, x, p, offset, thresholds, acc):
+    """Mass ``p * cur.mass[x, j]`` ends with return ``offset + j``: add it to the shares and the mean."""
+    row = cur.mass[x]
+    high, low = thresholds[HIGH], thresholds[LOW]
+    for j in range(cur.lo[x], cur.hi[x] + 1):
         m = p * row[j]
         if m == 0.0:
             continue
         ret = offset + j
         if ret > high:
-            acc[0] += m
+            acc[S_ABOVE] += m
         if ret < low:
-            acc[1] += m
-        acc[2] += m * ret
-        acc[3] += m * ret * ret
+            acc[S_BELOW] += m
+        acc[S_MEAN] += m * ret
+        acc[S_SECOND] += m * ret * ret
 
 
 @njit(cache=True)
-def return_shares(
-    kernel,
-    give_choice,
-    table,
-    events,
-    policy,
-    next_n,
-    next_c,
-    forced,
-    slots,
-    slot_state,
-    group_of,
-    group_rep,
-    n_triggers,
-    max_rounds,
-    thresholds,
-    start,
-    acc,
-):
-    """``acc = [P(R > high), P(R < low), E[R], E[R^2]]`` with rewards and thresholds in lattice units.
+def return_shares(episode: CompiledEpisode, layout: ShareLayout, policy, n_triggers, thresholds, acc):
+    """``acc = [P(R > high), P(R < low), E[R], E[R^2]]`` (columns ``S_*``) in lattice units.
 
-    ``table[s', a]``, ``events = (delta, lambda_stop, lambda_goal)`` and ``thresholds = (high,
-    low)`` are integers; ``start`` is the start state;
-    ``n_triggers = 0`` drops the trigger count (see the module docstring).
-    ``slots[n, c, s]`` numbers the occupiable ``(n, c, s)`` (-1: never occupied), ``slot_state``
-    lists them; robot actions with the same reward column share a group (``group_of``, one
-    representative each in ``group_rep``): their moves to one s' are one shifted add.
+    ``episode.table`` and ``episode.events`` are integers (lattice units), and so are
+    ``thresholds`` (columns ``HIGH``, ``LOW``); ``n_triggers = 0`` drops the trigger count (see
+    the module docstring). Robot actions with the same reward column share a group
+    (``layout.group_of``): their moves to one s' are one shifted add.
     """
+    kernel, give_choice, table, events = episode.kernel, episode.choice, episode.table, episode.events
+    next_n, next_c, forced = episode.next_n, episode.next_c, episode.forced
+    start, max_rounds = episode.start, episode.max_rounds
+    slots, slot_state, group_of, group_rep = layout.slots, layout.slot_state, layout.group_of, layout.group_rep
     n_states = kernel.shape[0]
     choice = policy.shape[1] - 1  # the last action; the robot actions are 0 .. choice - 1
     count = n_triggers > 0
     n_t = n_triggers if count else 1
     n_slots = slot_state.shape[0]
     n_groups = group_rep.shape[0]
-    delta, lam_stop, lam_goal = events[0], events[1], events[2]
+    delta, lam_stop, lam_goal = events[DELTA], events[LAMBDA_STOP], events[LAMBDA_GOAL]
     mid = table[start, choice] + delta
     amin = min(table.min(), mid)  # per alive round the reward lies in [amin, amax]
     amax = max(table.max(), mid)
     width = max_rounds * (amax - amin) + 1
     size = n_t * n_slots
-    cur = np.zeros((size, width))
-    nxt = np.zeros((size, width))
-    lo = np.full(size, width, dtype=np.int64)
-    hi = np.full(size, -1, dtype=np.int64)
-    nlo = np.full(size, width, dtype=np.int64)
-    nhi = np.full(size, -1, dtype=np.int64)
-    high, low = thresholds[0], thresholds[1]
+    cur = _empty_lattice(size, width)
+    nxt = _empty_lattice(size, width)
     pg = np.zeros(n_groups)
     first = slots[0, 0, start]
-    cur[first, 0] = 1.0  # first trigger, no streaks, the start state; index 0 is a return of 0
-    lo[first] = 0
-    hi[first] = 0
+    cur.mass[first, 0] = 1.0  # first trigger, no streaks, the start state; index 0 is a return of 0
+    cur.lo[first] = 0
+    cur.hi[first] = 0
     acc[:] = 0.0
     for h in range(max_rounds):
         last = h == max_rounds - 1
         base = h * amin  # the return of lattice index 0 at the start of round h
         for x in range(size):
-            if hi[x] < lo[x]:
+            if cur.hi[x] < cur.lo[x]:
                 continue
             t = x // n_slots
-            n, c, s = slot_state[x % n_slots, 0], slot_state[x % n_slots, 1], slot_state[x % n_slots, 2]
-            row = cur[x]
+            slot = slot_state[x % n_slots]
+            n, c, s = slot[SLOT_N], slot[SLOT_C], slot[SLOT_S]
             fires = forced[n, c]
             if not fires:
                 for s1 in range(n_states):
@@ -286,82 +269,62 @@ def return_shares(
                             continue
                         r = table[s1, group_rep[g]]
                         if last:  # the cap: the session completes
-                            _terminate(row, lo[x], hi[x], p, base + r + lam_goal, high, low, acc)
+                            _terminate(cur, x, p, base + r + lam_goal, thresholds, acc)
                             continue
                         y = t * n_slots + slots[next_n[n, s1], next_c[c, s1], s1]
-                        shift = r - amin
-                        _push(nxt, nlo, nhi, y, row, lo[x], hi[x], p, shift)
+                        _push(nxt, y, cur, x, p, r - amin)
             w = 1.0 if fires else policy[s, choice]
             if w <= 0.0:
                 continue
             g3 = give_choice[s]
             stay = table[s, choice]
             if g3[P_STOP] > 0:
-                _terminate(row, lo[x], hi[x], w * g3[P_STOP], base + stay + lam_stop, high, low, acc)
+                _terminate(cur, x, w * g3[P_STOP], base + stay + lam_stop, thresholds, acc)
             if g3[P_NEW] > 0:
                 if count and t + 1 >= n_triggers:  # a new trigger after the last one completes the session
-                    _terminate(row, lo[x], hi[x], w * g3[P_NEW], base + stay + lam_goal, high, low, acc)
+                    _terminate(cur, x, w * g3[P_NEW], base + stay + lam_goal, thresholds, acc)
                 elif last:  # a new trigger on the last round: its bonus, then the cap
-                    _terminate(row, lo[x], hi[x], w * g3[P_NEW], base + mid + lam_goal, high, low, acc)
+                    _terminate(cur, x, w * g3[P_NEW], base + mid + lam_goal, thresholds, acc)
                 else:
                     y = ((t + 1) if count else 0) * n_slots + first
-                    shift = mid - amin
-                    _push(nxt, nlo, nhi, y, row, lo[x], hi[x], w * g3[P_NEW], shift)
+                    _push(nxt, y, cur, x, w * g3[P_NEW], mid - amin)
             if g3[P_CONTINUE] > 0:
                 if last:
-                    _terminate(row, lo[x], hi[x], w * g3[P_CONTINUE], base + stay + lam_goal, high, low, acc)
+                    _terminate(cur, x, w * g3[P_CONTINUE], base + stay + lam_goal, thresholds, acc)
                 else:
                     y = t * n_slots + slots[0, 0, s]
-                    shift = stay - amin
-                    _push(nxt, nlo, nhi, y, row, lo[x], hi[x], w * g3[P_CONTINUE], shift)
+                    _push(nxt, y, cur, x, w * g3[P_CONTINUE], stay - amin)
         for x in range(size):  # the next round's mass becomes current; clear the old over its support
-            if hi[x] >= lo[x]:
-                cur[x, lo[x] : hi[x] + 1] = 0.0
+            if cur.hi[x] >= cur.lo[x]:
+                cur.mass[x, cur.lo[x] : cur.hi[x] + 1] = 0.0
         cur, nxt = nxt, cur
-        lo, nlo = nlo, lo
-        hi, nhi = nhi, hi
-        nlo[:] = width
-        nhi[:] = -1
+        nxt.lo[:] = width
+        nxt.hi[:] = -1
 
 
 @njit(cache=True, parallel=True)
-def return_shares_many(
-    kernel,
-    give_choice,
-    table,
-    events,
-    policies,
-    next_n,
-    next_c,
-    forced,
-    slots,
-    slot_state,
-    group_of,
-    group_rep,
-    n_triggers,
-    max_rounds,
-    thresholds,
-    start,
-    out,
-):
-    """[`return_shares`][] of every policy (``n_triggers[i]``: 0 drops the count for policy ``i``)."""
+def return_shares_many(episode: CompiledEpisode, layout: ShareLayout, policies, n_triggers, thresholds, out):
+    """[`return_shares`][] of every policy into ``out[i]`` (``n_triggers[i]``: 0 drops the count for policy ``i``)."""
     for i in prange(policies.shape[0]):
-        return_shares(
-            kernel,
-            give_choice,
-            table,
-            events,
-            policies[i],
-            next_n,
-            next_c,
-            forced,
-            slots,
-            slot_state,
-            group_of,
-            group_rep,
-            n_triggers[i],
-            max_rounds,
-            thresholds,
-            start,
-            out[i],
-        )
+        return_shares(episode, layout, policies[i], n_triggers[i], thresholds, out[i])
+
+
+__all__ = [
+    "N_SHARES",
+    "N_VALUES",
+    "S_ABOVE",
+    "S_BELOW",
+    "S_MEAN",
+    "S_SECOND",
+    "V_EXHAUSTED",
+    "V_FORCED",
+    "V_GOAL",
+    "V_LENGTH",
+    "V_LENGTH2",
+    "V_LONG",
+    "V_RETURN",
+    "V_STOP",
+    "return_shares",
+    "return_shares_many",
+    "session_values",
+]

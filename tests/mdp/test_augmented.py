@@ -51,18 +51,14 @@ def test_batched_rejects_bad_shapes():
 def test_compiled_equals_numpy():
     compiled = pytest.importorskip("crl_sb3.mdp.compiled")
     from crl_sb3.envs.metrics import LONG_EPISODE
+    from crl_sb3.mdp.compiled_layout import compiled_episode
 
     model = SessionModel(make_patient("default"))
     a = model.arrays
     policies = np.stack([random_policy(), np.random.default_rng(2).dirichlet(np.ones(N_ACTIONS), size=18)])
     out = np.zeros((len(policies), compiled.N_VALUES))
     visits = np.zeros((len(policies), a.n_states))
-    events = np.array([a.delta, a.lambda_stop, a.lambda_goal])
-    compiled.session_values(
-        np.ascontiguousarray(a.kernel), np.ascontiguousarray(a.choice), a.table, events, policies,
-        a.next_n.astype(np.int64), a.next_c.astype(np.int64), a.forced, a.n_levels, a.horizon,
-        LONG_EPISODE, a.start, out, visits,
-    )  # fmt: skip
+    compiled.session_values(compiled_episode(a), policies, a.n_levels, LONG_EPISODE, out, visits)
     for row, v, pi in zip(out, visits, policies):
         ref = augmented.evaluate(a, pi)
         assert row[compiled.V_RETURN] == pytest.approx(ref.expected_return, rel=1e-10)
