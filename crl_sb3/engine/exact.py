@@ -33,26 +33,8 @@ from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, IS_CONFUSED, IS_NEG, GiveChoiceRule
 from crl_sb3.envs.session import SessionModel, SessionRules
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
-from crl_sb3.mdp.compiled_layout import (
-    HIGH,
-    LOW,
-    N_SHARES,
-    N_VALUES,
-    S_ABOVE,
-    S_BELOW,
-    S_MEAN,
-    S_SECOND,
-    V_EXHAUSTED,
-    V_FORCED,
-    V_GOAL,
-    V_LENGTH,
-    V_LENGTH2,
-    V_LONG,
-    V_RETURN,
-    V_STOP,
-    compiled_episode,
-    share_layout,
-)
+from crl_sb3.mdp import compiled_layout as cols
+from crl_sb3.mdp.compiled_layout import compiled_episode, share_layout
 
 #: The metrics [`exact_curves`][] fills per epoch; the return shares are left NaN there (their
 #: exact distribution costs about a second per policy) and filled for final policies.
@@ -178,32 +160,32 @@ class ExactEvaluator:
         missing = [key for key in dict.fromkeys(keys) if key not in self._values]
         if missing:
             batch = np.stack([np.frombuffer(key).reshape(N_STATES, N_ACTIONS) for key in missing])
-            out = np.zeros((len(batch), N_VALUES))
+            out = np.zeros((len(batch), cols.N_VALUES))
             visits = np.zeros((len(batch), N_STATES))
             k.session_values(self._episode, batch, self.model.rules.n_triggers, LONG_EPISODE, out, visits)
             for key, row, v in zip(missing, out, visits):
                 self._values[key] = (row, v)
         rows = np.stack([self._values[key][0] for key in keys])
         metrics = np.full((len(keys), len(METRICS)), np.nan)
-        metrics[:, METRICS.index("mean_return")] = rows[:, V_RETURN]
-        metrics[:, METRICS.index("mean_length")] = rows[:, V_LENGTH]
-        metrics[:, METRICS.index("share_length_ge_40")] = rows[:, V_LONG]
-        metrics[:, METRICS.index("override_rate")] = rows[:, V_FORCED]
-        metrics[:, METRICS.index("early_stop_rate")] = rows[:, V_STOP]
+        metrics[:, METRICS.index("mean_return")] = rows[:, cols.V_RETURN]
+        metrics[:, METRICS.index("mean_length")] = rows[:, cols.V_LENGTH]
+        metrics[:, METRICS.index("share_length_ge_40")] = rows[:, cols.V_LONG]
+        metrics[:, METRICS.index("override_rate")] = rows[:, cols.V_FORCED]
+        metrics[:, METRICS.index("early_stop_rate")] = rows[:, cols.V_STOP]
         error: np.ndarray = np.zeros(len(keys))
         return_var: np.ndarray = np.full(len(keys), np.nan)
         if shares:
-            share_rows = self.shares(pis, exhausted=rows[:, V_EXHAUSTED])
+            share_rows = self.shares(pis, exhausted=rows[:, cols.V_EXHAUSTED])
             metrics[:, METRICS.index("share_return_gt_150")] = share_rows[:, 0]
             metrics[:, METRICS.index("share_return_lt_50")] = share_rows[:, 1]
             error, return_var = share_rows[:, 2], share_rows[:, 4]
         return ExactValues(
             metrics,
-            rows[:, V_GOAL],
-            rows[:, V_EXHAUSTED],
+            rows[:, cols.V_GOAL],
+            rows[:, cols.V_EXHAUSTED],
             np.stack([self._values[key][1] for key in keys]),
             error,
-            rows[:, V_LENGTH2] - rows[:, V_LENGTH] ** 2,
+            rows[:, cols.V_LENGTH2] - rows[:, cols.V_LENGTH] ** 2,
             return_var,
         )
 
@@ -237,13 +219,13 @@ class ExactEvaluator:
                 events=np.round(self._episode.events / unit).astype(np.int64),
             )
             thresholds = np.zeros(2, dtype=np.int64)
-            thresholds[HIGH], thresholds[LOW] = round(HIGH_RETURN / unit), round(LOW_RETURN / unit)
-            out = np.zeros((len(idx), N_SHARES))
+            thresholds[cols.HIGH], thresholds[cols.LOW] = round(HIGH_RETURN / unit), round(LOW_RETURN / unit)
+            out = np.zeros((len(idx), cols.N_SHARES))
             k.return_shares_many(episode, self._layout, pis[idx], count.astype(np.int64), thresholds, out)
             for key, row, c, i in zip(missing, out, count, idx):
-                mean, second = row[S_MEAN] * unit, row[S_SECOND] * unit**2
+                mean, second = row[cols.S_MEAN] * unit, row[cols.S_SECOND] * unit**2
                 bound = 0.0 if c else float(np.asarray(exhausted)[i])
-                above, below = float(row[S_ABOVE]), float(row[S_BELOW])
+                above, below = float(row[cols.S_ABOVE]), float(row[cols.S_BELOW])
                 self._shares[key] = (above, below, bound, float(mean), float(second - mean**2))
         return np.array([self._shares[key] for key in keys])
 

@@ -36,8 +36,6 @@ from crl_sb3.mdp.compiled_layout import (
     LAMBDA_GOAL,
     LAMBDA_STOP,
     LOW,
-    N_SHARES,
-    N_VALUES,
     S_ABOVE,
     S_BELOW,
     S_MEAN,
@@ -56,6 +54,7 @@ from crl_sb3.mdp.compiled_layout import (
     CompiledEpisode,
     ShareLayout,
 )
+from crl_sb3.mdp.compiled_layout import N_VALUES as N_VALUES  # re-exported: the size of session_values' output
 
 P_STOP, P_NEW, P_CONTINUE = STOP, NEW_LEVEL, CONTINUE
 
@@ -307,24 +306,3 @@ def return_shares_many(episode: CompiledEpisode, layout: ShareLayout, policies, 
     """[`return_shares`][] of every policy into ``out[i]`` (``n_triggers[i]``: 0 drops the count for policy ``i``)."""
     for i in prange(policies.shape[0]):
         return_shares(episode, layout, policies[i], n_triggers[i], thresholds, out[i])
-
-
-__all__ = [
-    "N_SHARES",
-    "N_VALUES",
-    "S_ABOVE",
-    "S_BELOW",
-    "S_MEAN",
-    "S_SECOND",
-    "V_EXHAUSTED",
-    "V_FORCED",
-    "V_GOAL",
-    "V_LENGTH",
-    "V_LENGTH2",
-    "V_LONG",
-    "V_RETURN",
-    "V_STOP",
-    "return_shares",
-    "return_shares_many",
-    "session_values",
-]

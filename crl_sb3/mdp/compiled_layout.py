@@ -124,33 +124,3 @@ def share_layout(episode: CompiledEpisode) -> ShareLayout:
             group_of[a] = len(reps)
             reps.append(a)
     return ShareLayout(slots, np.array(listed, dtype=np.int64), group_of, np.array(reps, dtype=np.int64))
-
-
-__all__ = [
-    "DELTA",
-    "HIGH",
-    "LAMBDA_GOAL",
-    "LAMBDA_STOP",
-    "LOW",
-    "N_SHARES",
-    "N_VALUES",
-    "SLOT_C",
-    "SLOT_N",
-    "SLOT_S",
-    "S_ABOVE",
-    "S_BELOW",
-    "S_MEAN",
-    "S_SECOND",
-    "V_EXHAUSTED",
-    "V_FORCED",
-    "V_GOAL",
-    "V_LENGTH",
-    "V_LENGTH2",
-    "V_LONG",
-    "V_RETURN",
-    "V_STOP",
-    "CompiledEpisode",
-    "ShareLayout",
-    "compiled_episode",
-    "share_layout",
-]
