@@ -35,6 +35,8 @@ HorizonUnit = Literal["timesteps", "episodes"]
 HORIZON_UNITS: tuple[str, ...] = ("timesteps", "episodes")
 #: ``rule=`` default: the GiveChoice rule on the RT env, the env's own mask (if any) elsewhere
 AUTO_RULE = "auto"
+#: the CRL arguments of a routed learner's constructor, as [`RoutedSetup`][]'s ``_crl_configure`` takes them
+CRL_ARGUMENTS: tuple[str, ...] = ("method", "prior", "schedule", "rule", "rl_epsilon", "horizon", "horizon_unit")
 
 
 def check_horizon(horizon: Any, unit: Any) -> tuple[int | None, HorizonUnit]:
@@ -287,6 +289,7 @@ class RoutedSetup:
 
 __all__ = [
     "AUTO_RULE",
+    "CRL_ARGUMENTS",
     "HORIZON_UNITS",
     "HorizonUnit",
     "PriorSlot",

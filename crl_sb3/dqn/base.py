@@ -11,10 +11,17 @@ import torch as th
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from crl_sb3.common.routed import RoutingMixin
-from crl_sb3.common.routing_setup import AUTO_RULE, HorizonUnit, check_env_spaces
-from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.envs.safety import Rule
-from crl_sb3.priors.types import Prior
+from crl_sb3.common.routing_setup import CRL_ARGUMENTS, check_env_spaces
+
+
+def init_arguments(frame: dict[str, Any]) -> dict[str, Any]:
+    """The arguments of an ``__init__``, by name, from its ``locals()`` taken first thing (before any
+    other local exists): what a public class passes on to [`RoutedQNetwork`][] whole.
+
+    :param frame: the ``locals()`` of the ``__init__``.
+    :return: its parameters and their values (without ``self`` and ``super()``'s ``__class__``).
+    """
+    return {name: value for name, value in frame.items() if name not in ("self", "__class__")}
 
 
 class TorchQValues:
@@ -41,7 +48,8 @@ class RoutedQNetwork(TorchQValues, RoutingMixin):
     """The CRL arguments, no epsilon-greedy, saving: the base of ``CRLDQN`` and ``CRLQRDQN``.
 
     Put in front of the algorithm class (``class CRLDQN(RoutedQNetwork, DQN)``); the public
-    classes list the algorithm's arguments and pass them here as ``algorithm_kwargs``.
+    classes list the algorithm's arguments and the CRL ones, and pass them all here by name
+    (``super().__init__(**init_arguments(locals()))``).
     """
 
     def __init__(
@@ -50,16 +58,19 @@ class RoutedQNetwork(TorchQValues, RoutingMixin):
         env: GymEnv | str | None,
         learning_rate: float | Schedule,
         *,
-        method: str | None = "rl",
-        prior: Prior = None,
-        schedule: WeightSchedule | None = None,
-        rule: Rule | str = AUTO_RULE,
-        rl_epsilon: float = 0.0,
-        horizon: int | None = None,
-        horizon_unit: HorizonUnit = "timesteps",
         _init_setup_model: bool = True,
         **algorithm_kwargs: Any,
     ) -> None:
+        """Build the algorithm from its arguments, then the CRL set-up from the CRL ones.
+
+        :param policy: the policy, as the algorithm's.
+        :param env: the environment or its id.
+        :param learning_rate: the learning rate or its schedule.
+        :param _init_setup_model: build the networks now (SB3's ``load`` passes ``False``).
+        :param algorithm_kwargs: the algorithm's other arguments, and the CRL ones
+            ([`CRL_ARGUMENTS`][crl_sb3.common.routing_setup.CRL_ARGUMENTS], each given), taken out here.
+        """
+        crl = {name: algorithm_kwargs.pop(name) for name in CRL_ARGUMENTS}
         if algorithm_kwargs.get("n_steps", 1) == 1:  # n-step returns came with SB3 2.7: older ones lack the argument
             algorithm_kwargs.pop("n_steps", None)
         space = getattr(env, "action_space", None)
@@ -69,7 +80,7 @@ class RoutedQNetwork(TorchQValues, RoutingMixin):
         super().__init__(policy, cast(GymEnv, env), learning_rate, _init_setup_model=False, **algorithm_kwargs)  # type: ignore[call-arg]
         if env is not None:
             check_env_spaces(self.observation_space, self.action_space)  # type: ignore[attr-defined]
-        self._crl_configure(method, prior, schedule, rule, rl_epsilon, self.seed, horizon, horizon_unit)  # type: ignore[attr-defined]
+        self._crl_configure(**crl, seed=self.seed)  # type: ignore[attr-defined]
         if _init_setup_model:
             self._setup_model()  # type: ignore[attr-defined]
 

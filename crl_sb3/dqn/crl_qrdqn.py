@@ -13,7 +13,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from crl_sb3.common.routing_setup import AUTO_RULE, HorizonUnit
 from crl_sb3.common.schedules import WeightSchedule
-from crl_sb3.dqn.base import RoutedQNetwork
+from crl_sb3.dqn.base import RoutedQNetwork, init_arguments
 from crl_sb3.envs.safety import Rule
 from crl_sb3.priors.types import Prior
 
@@ -111,41 +111,8 @@ class CRLQRDQN(RoutedQNetwork, QRDQN):
         horizon: int | None = None,
         horizon_unit: HorizonUnit = "timesteps",
     ) -> None:
-        super().__init__(
-            policy,
-            env,
-            learning_rate,
-            method=method,
-            prior=prior,
-            schedule=schedule,
-            rule=rule,
-            rl_epsilon=rl_epsilon,
-            horizon=horizon,
-            horizon_unit=horizon_unit,
-            _init_setup_model=_init_setup_model,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
-            tau=tau,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            replay_buffer_class=replay_buffer_class,
-            replay_buffer_kwargs=replay_buffer_kwargs,
-            optimize_memory_usage=optimize_memory_usage,
-            n_steps=n_steps,
-            target_update_interval=target_update_interval,
-            exploration_fraction=exploration_fraction,
-            exploration_initial_eps=exploration_initial_eps,
-            exploration_final_eps=exploration_final_eps,
-            max_grad_norm=max_grad_norm,
-            stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log,
-            policy_kwargs=policy_kwargs,
-            verbose=verbose,
-            seed=seed,
-            device=device,
-        )
+        # every argument by name, first thing: RoutedQNetwork tells the CRL ones from the algorithm's
+        super().__init__(**init_arguments(locals()))
 
 
 __all__ = ["CRLQRDQN"]
