@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 from crl_sb3._outdir import check_output_dir
 from crl_sb3.cli import types
-from crl_sb3.cli.options import FORCE_HELP, add_policy, policy_table
+from crl_sb3.cli.options import add_force, add_policy, policy_table
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 
 if TYPE_CHECKING:
@@ -51,7 +51,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default="results/chat",
         help="the folder of the sessions: each session writes a new session-YYYYmmdd-HHMMSS-NNN folder in it",
     )
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+    add_force(p)
     p.set_defaults(func=handle)
 
 

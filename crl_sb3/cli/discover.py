@@ -11,7 +11,7 @@ from typing import Any
 
 from crl_sb3._outdir import BOOKKEEPING, check_output_dir, folder_lock
 from crl_sb3.cli import types
-from crl_sb3.cli.options import FORCE_HELP, add_persona, add_seed
+from crl_sb3.cli.options import add_force, add_persona, add_seed
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -39,7 +39,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--jobs", type=types.int_at_least(1), default=os.cpu_count() or 1, help="parallel jobs for the refuters"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+    add_force(p)
     p.set_defaults(func=handle)
 
 

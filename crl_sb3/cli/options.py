@@ -1,5 +1,5 @@
-"""What several commands share: the ``--persona``, ``--seed`` and ``--policy`` flags, and how a file
-is recognised as one the package wrote."""
+"""What several commands share: the ``--persona``, ``--seed``, ``--policy`` and ``--force`` flags, and
+how a file is recognised as one the package wrote."""
 
 from __future__ import annotations
 
@@ -17,6 +17,17 @@ from crl_sb3.priors import resolve_prior
 
 #: ``--force`` of the commands that write a folder (docs/outputs.md)
 FORCE_HELP = "write into a non-empty folder crl-sb3 did not write (its files are never deleted or overwritten)"
+
+
+def add_force(parser: argparse.ArgumentParser, file: str | None = None) -> None:
+    """``--force``: write where crl-sb3 did not write before.
+
+    :param parser: the command's parser.
+    :param file: the one file the command writes, as its help names it (``"an --out file"``);
+        ``None``: the command writes a folder ([`FORCE_HELP`][]).
+    """
+    help_text = FORCE_HELP if file is None else f"replace {file} crl-sb3 did not write"
+    parser.add_argument("--force", action="store_true", help=help_text)
 
 
 def add_persona(

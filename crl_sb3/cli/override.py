@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from crl_sb3._outdir import check_output_file
-from crl_sb3.cli.options import is_kind
+from crl_sb3.cli.options import add_force, is_kind
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -25,7 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         '{"C_t1": [{"when": {"C_t": 1, "A_t": "Explain"}, "p": [0.4, 0.6]}]} (a world model)',
     )
     p.add_argument("--out", default=None, help="write here instead of replacing the file")
-    p.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
+    add_force(p, "an --out file")
     p.set_defaults(func=handle)
 
 

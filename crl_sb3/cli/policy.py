@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from crl_sb3._outdir import check_output_file
-from crl_sb3.cli.options import add_policy, is_kind, policy_table
+from crl_sb3.cli.options import add_force, add_policy, is_kind, policy_table
 from crl_sb3.envs.patient import make_patient
 
 
@@ -21,7 +21,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         p, persona_default=None, persona_what="--policy train only: the patient it trains on (default: default); "
     )
     p.add_argument("--out", default="results/policy.json", help="the policy-table JSON to write")
-    p.add_argument("--force", action="store_true", help="replace an --out file crl-sb3 did not write")
+    add_force(p, "an --out file")
     p.set_defaults(func=handle)
 
 

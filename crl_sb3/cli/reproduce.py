@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from crl_sb3.cli import types
-from crl_sb3.cli.options import FORCE_HELP
+from crl_sb3.cli.options import add_force
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -41,7 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "worker (the reference path); default: the config's dqn.engine (batched)",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+    add_force(p)
     p.set_defaults(func=handle)
 
 

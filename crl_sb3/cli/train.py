@@ -14,7 +14,7 @@ import gymnasium as gym
 from crl_sb3._io import atomic_write, read_saved_model_data
 from crl_sb3._outdir import OutputError, check_output_file, check_output_folder
 from crl_sb3.cli import types
-from crl_sb3.cli.options import add_persona, add_seed
+from crl_sb3.cli.options import add_force, add_persona, add_seed
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import METHODS, MODEL_METHODS, get_method
 from crl_sb3.engine import RunSpec, run
@@ -79,7 +79,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "--eval-episodes", type=types.count(1_000_000), default=30, help="episodes of each two-mode evaluation"
     )
     p.add_argument("--save", default=None, help="save the trained model (.zip)")
-    p.add_argument("--force", action="store_true", help="replace a --save file crl-sb3 did not write")
+    add_force(p, "a --save file")
     p.set_defaults(func=handle)
 
 

@@ -181,16 +181,7 @@ class ZooArguments:
         super().__init__(policy, env, *args, **kwargs)  # type: ignore[call-arg]
 
     @classmethod
-    def load(
-        cls: type[_Zoo],
-        path: str | os.PathLike[str] | io.BufferedIOBase,
-        env: Any = None,
-        device: Any = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> _Zoo:
+    def load(cls: type[_Zoo], path: str | os.PathLike[str] | io.BufferedIOBase, *args: Any, **kwargs: Any) -> _Zoo:
         """The CRL class's ``load``, without the CRL keys of a hyperparameter file.
 
         The zoo passes the file's hyperparameters to ``load`` when it continues training (``train
@@ -199,25 +190,13 @@ class ZooArguments:
         passed on, as to the CRL class's ``load``.
 
         :param path: the saved zip.
-        :param env: the env to run the loaded model on.
-        :param device: the torch device.
-        :param custom_objects: objects to use instead of the saved ones.
-        :param print_system_info: print the saving and the current system's versions.
-        :param force_reset: reset the env before training.
-        :param kwargs: attributes to set on the loaded model (the CRL keys dropped).
+        :param args: the rest of the CRL class's ``load`` arguments (``env``, ``device``, ...), as there.
+        :param kwargs: those arguments by name, and attributes to set on the loaded model (the CRL keys dropped).
         """
         given = {key: kwargs.pop(key) for key in CRL_KEYS if key in kwargs}
         if "prior" in given and not _is_yaml_value(given["prior"]):
             kwargs["prior"] = given.pop("prior")
-        loaded: _Zoo = super().load(  # type: ignore[misc]
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        loaded: _Zoo = super().load(path, *args, **kwargs)  # type: ignore[misc]
         saved = getattr(loaded, "crl_method", None)
         if "method" in given and given["method"] != saved:
             warnings.warn(

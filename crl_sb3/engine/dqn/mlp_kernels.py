@@ -16,12 +16,53 @@ Activations are kept the same way: layer ``k``'s outputs on every observation fo
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
 
+class Layout(NamedTuple):
+    """Where every run's layers and activations are in the flat arrays (see the module's docstring).
+
+    :ivar fan_in: ``(layers,)``, each layer's inputs.
+    :ivar fan_out: ``(layers,)``, each layer's outputs.
+    :ivar w_off: ``(layers,)``, where each layer's weights start.
+    :ivar b_off: ``(layers,)``, where each layer's biases start.
+    :ivar a_off: ``(layers,)``, where each layer's activations start.
+    :ivar n_obs: the observations (the one-hot input's width).
+    """
+
+    fan_in: np.ndarray
+    fan_out: np.ndarray
+    w_off: np.ndarray
+    b_off: np.ndarray
+    a_off: np.ndarray
+    n_obs: int
+
+
+class Minibatch(NamedTuple):
+    """Every run's minibatch ``(runs, batch)`` and its targets' best values.
+
+    :ivar obs: the observations (``int64``).
+    :ivar actions: the actions taken (``int64``).
+    :ivar rewards: the rewards (``float32``).
+    :ivar next_obs: the next observations (``int64``).
+    :ivar dones: 1 where the episode terminated (``float32``).
+    :ivar target_max: ``(runs, n_obs)``, the target network's best value per observation.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_obs: np.ndarray
+    dones: np.ndarray
+    target_max: np.ndarray
+
+
 @njit(cache=True, fastmath=True)
-def _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):
+def _forward_run(r, flat, acts, layout):
+    fan_in, fan_out, w_off, b_off, a_off, n_obs = layout
     n_layers = fan_in.shape[0]
     prev = acts[0:1].reshape((1, 1))
     for k in range(n_layers):
@@ -49,8 +90,9 @@ def _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):
 @njit(cache=True, parallel=True)
 def forward(n_runs, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs):
     """Every run's layers on every observation into ``acts``."""
+    layout = Layout(fan_in, fan_out, w_off, b_off, a_off, n_obs)
     for r in prange(n_runs):
-        _forward_run(r, flat, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs)
+        _forward_run(r, flat, acts, layout)
 
 
 @njit(cache=True, fastmath=True)
@@ -62,27 +104,9 @@ def _sum_squares(x):
 
 
 @njit(cache=True, fastmath=True)
-def _backward_run(
-    r,
-    flat,
-    grad,
-    fan_in,
-    fan_out,
-    w_off,
-    b_off,
-    acts,
-    a_off,
-    n_obs,
-    obs,
-    actions,
-    rewards,
-    next_obs,
-    dones,
-    target_max,
-    gamma,
-    max_grad_norm,
-    losses,
-):
+def _backward_run(r, flat, grad, acts, layout, batch, gamma, max_grad_norm, losses):
+    fan_in, fan_out, w_off, b_off, a_off, n_obs = layout
+    obs, actions, rewards, next_obs, dones, target_max = batch
     n_layers = fan_in.shape[0]
     last = n_layers - 1
     nq = fan_out[last]
@@ -166,11 +190,10 @@ def backward(
     """Every run's clipped gradient of its mean Huber loss on its minibatch into ``grad`` (the
     activations ``acts`` are the forward pass of the current parameters, ``target_max`` the
     target networks' best value per observation); the losses into ``losses``."""
+    layout = Layout(fan_in, fan_out, w_off, b_off, a_off, n_obs)
+    batch = Minibatch(obs, actions, rewards, next_obs, dones, target_max)
     for r in prange(obs.shape[0]):
-        _backward_run(
-            r, flat, grad, fan_in, fan_out, w_off, b_off, acts, a_off, n_obs, obs, actions, rewards, next_obs, dones,
-            target_max, gamma, max_grad_norm, losses,
-        )  # fmt: skip
+        _backward_run(r, flat, grad, acts, layout, batch, gamma, max_grad_norm, losses)
 
 
 @njit(cache=True, parallel=True, fastmath=False)
