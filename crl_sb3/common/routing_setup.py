@@ -163,16 +163,17 @@ class RoutedSetup:
 
     def _crl_configure(
         self,
-        method: str | None = "rl",
-        prior: Prior = None,
-        schedule: WeightSchedule | None = None,
-        rule: Rule | str = AUTO_RULE,
-        rl_epsilon: float = 0.0,
-        seed: int | None = None,
-        horizon: int | None = None,
-        horizon_unit: HorizonUnit = "timesteps",
+        method: str | None,
+        prior: Prior,
+        schedule: WeightSchedule | None,
+        rule: Rule | str,
+        rl_epsilon: float,
+        seed: int | None,
+        horizon: int | None,
+        horizon_unit: HorizonUnit,
     ) -> None:
-        """Set the CRL attributes (the arguments as in [`CRLDQN`][crl_sb3.dqn.CRLDQN])."""
+        """Set the CRL attributes (the arguments as in [`CRLDQN`][crl_sb3.dqn.CRLDQN], whose defaults are the
+        public constructors' own)."""
         if schedule is None:
             preset = get_method(method or "rl")
             schedule = preset.schedule
