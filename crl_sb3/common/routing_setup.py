@@ -35,6 +35,8 @@ HorizonUnit = Literal["timesteps", "episodes"]
 HORIZON_UNITS: tuple[str, ...] = ("timesteps", "episodes")
 #: ``rule=`` default: the GiveChoice rule on the RT env, the env's own mask (if any) elsewhere
 AUTO_RULE = "auto"
+#: the CRL arguments of a routed learner's constructor, as [`RoutedSetup`][]'s ``_crl_configure`` takes them
+CRL_ARGUMENTS: tuple[str, ...] = ("method", "prior", "schedule", "rule", "rl_epsilon", "horizon", "horizon_unit")
 
 
 def check_horizon(horizon: Any, unit: Any) -> tuple[int | None, HorizonUnit]:
@@ -161,16 +163,17 @@ class RoutedSetup:
 
     def _crl_configure(
         self,
-        method: str | None = "rl",
-        prior: Prior = None,
-        schedule: WeightSchedule | None = None,
-        rule: Rule | str = AUTO_RULE,
-        rl_epsilon: float = 0.0,
-        seed: int | None = None,
-        horizon: int | None = None,
-        horizon_unit: HorizonUnit = "timesteps",
+        method: str | None,
+        prior: Prior,
+        schedule: WeightSchedule | None,
+        rule: Rule | str,
+        rl_epsilon: float,
+        seed: int | None,
+        horizon: int | None,
+        horizon_unit: HorizonUnit,
     ) -> None:
-        """Set the CRL attributes (the arguments as in [`CRLDQN`][crl_sb3.dqn.CRLDQN])."""
+        """Set the CRL attributes (the arguments as in [`CRLDQN`][crl_sb3.dqn.CRLDQN], whose defaults are the
+        public constructors' own)."""
         if schedule is None:
             preset = get_method(method or "rl")
             schedule = preset.schedule
@@ -287,6 +290,7 @@ class RoutedSetup:
 
 __all__ = [
     "AUTO_RULE",
+    "CRL_ARGUMENTS",
     "HORIZON_UNITS",
     "HorizonUnit",
     "PriorSlot",
