@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from crl_sb3._outdir import check_output_dir
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types as types
 from crl_sb3.cli.options import FORCE_HELP, add_policy, policy_table
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3._outdir import BOOKKEEPING, check_output_dir, folder_lock
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types as types
 from crl_sb3.cli.options import FORCE_HELP, add_persona, add_seed
 
 

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from crl_sb3._io import json_kind
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types as types
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.engine import RunSpec, run
 from crl_sb3.envs.patient import PERSONAS

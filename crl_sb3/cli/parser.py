@@ -15,7 +15,7 @@ PROG = "crl-sb3"
 #: the commands, in the order ``--help`` lists them; each module has ``add_parser`` and ``handle``
 COMMANDS = (simulate, reference, calibration, discover, override, train, reproduce, policy, chat)
 
-# a value one of crl_sb3.cli.types refused, as argparse words it
+# a value one of crl_sb3.cli.arg_types refused, as argparse words it
 _OUT_OF_RANGE = re.compile(r"argument (--[\w-]+): (must be .*)", re.DOTALL)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types as types
 from crl_sb3.cli.options import FORCE_HELP
 
 

@@ -7,7 +7,7 @@ import argparse
 import json
 import math
 
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types as types
 from crl_sb3.cli.options import add_persona, add_seed
 from crl_sb3.envs.reference import (
     REFERENCE_POLICIES,

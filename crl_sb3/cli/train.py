@@ -13,7 +13,7 @@ import gymnasium as gym
 
 from crl_sb3._io import atomic_write, read_saved_model_data
 from crl_sb3._outdir import OutputError, check_output_file, check_output_folder
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types as types
 from crl_sb3.cli.options import add_persona, add_seed
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import METHODS, MODEL_METHODS, get_method

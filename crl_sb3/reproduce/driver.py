@@ -24,7 +24,7 @@ from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
 from crl_sb3.reproduce.paper_report import write_report
 from crl_sb3.reproduce.stages.ablations import AblationsStage
-from crl_sb3.reproduce.stages.discovery import DiscoveryStage
+from crl_sb3.reproduce.stages.causal_stage import CausalStage
 from crl_sb3.reproduce.stages.dqn_track import DQNStage
 from crl_sb3.reproduce.stages.main_track import FiguresStage, StatisticsStage
 from crl_sb3.reproduce.stages.planning import PlanningStage
@@ -36,7 +36,7 @@ from crl_sb3.reproduce.workspace import Log, Workspace, stderr_log
 
 #: The stages in the order they run; each reads the results of the ones before it.
 STAGES: tuple[Stage[object], ...] = (
-    DiscoveryStage(),
+    CausalStage(),
     TabularStage(),
     DQNStage(),
     SweepStage(),

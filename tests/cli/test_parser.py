@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from crl_sb3.cli import build_parser, main, types
+from crl_sb3.cli import arg_types as types
+from crl_sb3.cli import build_parser, main
 from crl_sb3.cli.parser import COMMANDS
 from crl_sb3.version import __version__
 

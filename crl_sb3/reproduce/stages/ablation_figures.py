@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -12,8 +13,12 @@ from crl_sb3.envs.metrics import MODES
 from crl_sb3.reproduce.figures import COLOURS, NAMES, pyplot, save_figure
 from crl_sb3.reproduce.stages.ablations import MAIN, RULE_OFF
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
-def _dots(ax: Any, df: pd.DataFrame, rows: list[str], key: str, point: str, lo: str, hi: str) -> None:
+
+def _dots(ax: Axes, df: pd.DataFrame, rows: list[str], key: str, point: str, lo: str, hi: str) -> None:
     """One dot with its interval per (row, method), the methods side by side within a row."""
     methods = list(dict.fromkeys(df.method))
     offsets = np.linspace(-0.25, 0.25, max(1, len(methods)))
@@ -31,6 +36,15 @@ def _dots(ax: Any, df: pd.DataFrame, rows: list[str], key: str, point: str, lo: 
         )
     ax.set_yticks(range(len(rows)), rows, fontsize=8)
     ax.grid(alpha=0.3, axis="x")
+
+
+def _finish(fig: Figure, axes: Sequence[Axes], title: str, folder: Path, stem: str) -> list[Path]:
+    """The rows top to bottom, the legend on the first panel, the title; saved as ``stem``."""
+    axes[0].invert_yaxis()
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, folder, stem)
 
 
 def _variant_figure(returns: pd.DataFrame, variants: list[str], folder: Path, stem: str, title: str) -> list[Path]:
@@ -51,11 +65,7 @@ def _variant_figure(returns: pd.DataFrame, variants: list[str], folder: Path, st
                 if len(opt):
                     ax.plot(opt.iloc[0], i, marker="|", color="black", markersize=14)
         ax.set_xlabel(f"{label} (IQM, 95% CI)", fontsize=9)
-    axes[0].invert_yaxis()
-    axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"{title} (exact values; black tick: the optimum)", fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, folder, stem)
+    return _finish(fig, axes, f"{title} (exact values; black tick: the optimum)", folder, stem)
 
 
 def ablation_figures(tables: dict[str, pd.DataFrame], folder: Path) -> list[Path]:
@@ -84,11 +94,8 @@ def ablation_figures(tables: dict[str, pd.DataFrame], folder: Path) -> list[Path
             for i, p in enumerate(personas):
                 ax.plot(df[df.persona == p].optimum.iloc[0], i, marker="|", color="black", markersize=14)
             ax.set_xlabel(f"final policy's return, {mode.replace('_', '-')} (IQM, 95% CI)", fontsize=9)
-        axes[0].invert_yaxis()
-        axes[0].legend(fontsize=7, loc="best")
-        fig.suptitle("Transfer: the main runs' final policies on other personas (black tick: its optimum)", fontsize=10)
-        fig.tight_layout()
-        paths += save_figure(fig, folder, "ablation_transfer")
+        title = "Transfer: the main runs' final policies on other personas (black tick: its optimum)"
+        paths += _finish(fig, axes, title, folder, "ablation_transfer")
     o = tables["occupancy"]
     if len(o):
         o = o[o["mode"] == "rl_only"].copy()
@@ -98,11 +105,8 @@ def ablation_figures(tables: dict[str, pd.DataFrame], folder: Path) -> list[Path
         for ax, what in zip(axes, ("neg", "confused")):
             _dots(ax, o, rows, "row", what, f"{what}_lo", f"{what}_hi")
             ax.set_xlabel(f"share of rounds in {'Neg' if what == 'neg' else 'confused'} states, RL-only", fontsize=9)
-        axes[0].invert_yaxis()
-        axes[0].legend(fontsize=7, loc="best")
-        fig.suptitle("Occupancy of Neg and confused states (exact; IQM, 95% CI)", fontsize=10)
-        fig.tight_layout()
-        paths += save_figure(fig, folder, "ablation_occupancy")
+        title = "Occupancy of Neg and confused states (exact; IQM, 95% CI)"
+        paths += _finish(fig, axes, title, folder, "ablation_occupancy")
     return paths
 
 

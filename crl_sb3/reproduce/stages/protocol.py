@@ -51,7 +51,7 @@ class Context:
 
 
 @dataclass(frozen=True)
-class DiscoveryResult:
+class CausalResult:
     """The causal stage: its summary (``causal/summary.json``) and the prior the runs train with."""
 
     summary: dict[str, Any]
@@ -102,7 +102,7 @@ class StatisticsResult:
 class Results:
     """Every stage's result, under the stage's name (``None``: the stage did not run), and the timings."""
 
-    causal: DiscoveryResult | None = None
+    causal: CausalResult | None = None
     tabular: TrackRuns | None = None
     dqn: TrackRuns | None = None
     sweep: SweepResult | None = None
@@ -128,8 +128,8 @@ class Stage(Protocol[R_co]):
 
 __all__ = [
     "AblationsResult",
+    "CausalResult",
     "Context",
-    "DiscoveryResult",
     "EnsembleResult",
     "PlanningResult",
     "Results",

@@ -12,7 +12,7 @@ from crl_sb3.priors import prior_actions, resolve_prior
 from crl_sb3.priors.discover import run_discovery
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import cpu_count
-from crl_sb3.reproduce.stages.protocol import Context, DiscoveryResult, Results
+from crl_sb3.reproduce.stages.protocol import CausalResult, Context, Results
 from crl_sb3.reproduce.workspace import Log, Workspace
 
 
@@ -45,13 +45,6 @@ def causal_stage(ws: Workspace, progress: bool, log: Log) -> dict[str, Any]:
     return summary
 
 
-def _prior(ws: Workspace) -> np.ndarray:
-    """The prior of the runs: the oracle's, or the one the causal stage learned (``causal/prior.json``)."""
-    cfg = ws.config
-    spec = "oracle" if cfg.prior == "oracle" else ws.path("causal", "prior.json")
-    return prior_actions(resolve_prior(spec, cfg.persona, cfg.seed))
-
-
 def run_prior(ws: Workspace) -> np.ndarray:
     """The prior of the runs: the oracle's, or the one the causal stage learned (``causal/prior.json``)."""
     cfg = ws.config
@@ -59,7 +52,7 @@ def run_prior(ws: Workspace) -> np.ndarray:
     return prior_actions(resolve_prior(spec, cfg.persona, cfg.seed))
 
 
-class DiscoveryStage:
+class CausalStage:
     """The causal stage (always runs; resumed when done with this config)."""
 
     name = "causal"
@@ -67,9 +60,9 @@ class DiscoveryStage:
     def enabled(self, cfg: ReproduceConfig) -> bool:
         return True
 
-    def run(self, ctx: Context, done: Results) -> DiscoveryResult:
+    def run(self, ctx: Context, done: Results) -> CausalResult:
         summary = causal_stage(ctx.ws, ctx.progress, ctx.log)
-        return DiscoveryResult(summary, run_prior(ctx.ws))
+        return CausalResult(summary, run_prior(ctx.ws))
 
 
-__all__ = ["DiscoveryStage", "causal_stage", "run_prior"]
+__all__ = ["CausalStage", "causal_stage", "run_prior"]
