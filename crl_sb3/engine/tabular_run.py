@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import N_ACTIONS, N_STATES
 from crl_sb3.priors import Prior, prior_actions
+
+if TYPE_CHECKING:
+    from crl_sb3.world_model.dyna_counts import WorldModelSpec
 
 
 @dataclass(frozen=True)
@@ -74,7 +77,7 @@ class RunSpec:
     n_triggers: int = 15
     max_rounds: int = 50
     planning_steps: int | None = None
-    world_model: Any = "unfactored"
+    world_model: WorldModelSpec = "unfactored"
 
     def resolved_schedule(self) -> WeightSchedule:
         return self.schedule if self.schedule is not None else get_method(self.method).schedule

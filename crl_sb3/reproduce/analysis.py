@@ -8,9 +8,10 @@ All aggregates are over seeds: the interquartile mean with a stratified-bootstra
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -21,6 +22,9 @@ from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.reference import session_model
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.config import ReproduceConfig
+
+if TYPE_CHECKING:
+    from crl_sb3.reproduce.stages.protocol import SweepValue, SweepVariant
 
 #: The metrics the paper plots.
 PLOTTED: tuple[str, ...] = (
@@ -335,7 +339,7 @@ def analyse(
     cfg: ReproduceConfig,
     tabular: dict[str, dict[str, np.ndarray]],
     dqn: dict[str, dict[str, np.ndarray]] | None = None,
-    sweep: dict[str, Any] | None = None,
+    sweep: Mapping[str, SweepVariant] | None = None,
     curves: bool = True,
 ) -> Analysis:
     """Curves with intervals, the sample-efficiency statistics and the comparisons with ``rl``.
@@ -391,7 +395,7 @@ def analyse(
     return analysis
 
 
-def sweep_table(cfg: ReproduceConfig, sweep: dict[str, Any]) -> pd.DataFrame:
+def sweep_table(cfg: ReproduceConfig, sweep: Mapping[str, SweepVariant]) -> pd.DataFrame:
     """Per variant and method: early AUC and final return (RL-only and strategy-consistent), and
     P(method > rl) on the early AUC under RL-only execution."""
     s = cfg.statistics
@@ -434,7 +438,7 @@ def sweep_table(cfg: ReproduceConfig, sweep: dict[str, Any]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _value_text(value: Any) -> str:
+def _value_text(value: SweepValue | None) -> str:
     if value is None:
         return ""
     if isinstance(value, (list, tuple)):

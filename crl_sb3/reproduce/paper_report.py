@@ -11,7 +11,7 @@ from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim, track_lab
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
 from crl_sb3.reproduce.stages.planning import report_section
-from crl_sb3.reproduce.stages.protocol import Results
+from crl_sb3.reproduce.stages.protocol import ClaimHolds, Results
 
 BADGE = {
     "reproduced": "**reproduced**",
@@ -65,7 +65,7 @@ def _base(claim: Claim) -> str:
     return claim.title.removesuffix(track_label(claim.track))
 
 
-def scorecard(claims: list[Claim], seeds: int, ensemble: list[dict[str, Any]] | None) -> list[str]:
+def scorecard(claims: list[Claim], seeds: int, ensemble: list[ClaimHolds] | None) -> list[str]:
     """One row per claim: its verdict per criteria, seed count and track, and across the ensemble."""
     columns: list[tuple[str, str, str]] = []  # (header, criteria, track)
     tracks = list(dict.fromkeys(c.track for c in claims if c.track.startswith(("tabular", "dqn"))))
@@ -141,7 +141,7 @@ def _cate_section(causal: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _ensemble_section(ensemble: list[dict[str, Any]]) -> list[str]:
+def _ensemble_section(ensemble: list[ClaimHolds]) -> list[str]:
     if not ensemble:
         return []
     fits = list(ensemble[0]["per_fit"])

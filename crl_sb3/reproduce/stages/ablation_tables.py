@@ -14,6 +14,7 @@ from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.config import ReproduceConfig, StatisticsSection
 from crl_sb3.reproduce.stages.ablations import MAIN, RL_REFERENCE, RULE_OFF
+from crl_sb3.reproduce.stages.protocol import AblationUnits, Interval, TransferValues
 
 _RETURN = METRICS.index("mean_return")
 _OVERRIDE = METRICS.index("override_rate")
@@ -28,18 +29,18 @@ def _window_means(curves: np.ndarray, first: int | None = None, last: int | None
     return curves[:, -last:].mean(axis=1)
 
 
-def _interval(values: np.ndarray, s: StatisticsSection, seed: int) -> tuple[float, float, float]:
+def _interval(values: np.ndarray, s: StatisticsSection, seed: int) -> Interval:
     return stats.scalar_intervals({"x": values}, reps=s.bootstrap_reps, confidence=s.confidence, seed=seed)["x"]
 
 
-def _poi(x: np.ndarray, y: np.ndarray, s: StatisticsSection, seed: int) -> tuple[float, float, float]:
+def _poi(x: np.ndarray, y: np.ndarray, s: StatisticsSection, seed: int) -> Interval:
     """P(x > y) over seeds: paired when the seeds are the same (common random numbers)."""
     return stats.probability_of_improvement(
         x, y, reps=s.bootstrap_reps, confidence=s.confidence, seed=seed, paired=len(x) == len(y)
     )
 
 
-def _groups(ablations: dict[str, Any]) -> list[tuple[str, str, dict[str, dict[str, np.ndarray]]]]:
+def _groups(ablations: AblationUnits) -> list[tuple[str, str, dict[str, dict[str, np.ndarray]]]]:
     """``(ablation, variant, method -> arrays)``: the main runs, then every variant (rl from its reference)."""
     out: list[tuple[str, str, dict[str, dict[str, np.ndarray]]]] = []
     if ablations.get("main"):
@@ -62,7 +63,7 @@ def _per_method(unit: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]
     return {str(m): {k: unit[k][i] for k in keys} for i, m in enumerate(unit["methods"])}
 
 
-def ablation_tables(cfg: ReproduceConfig, ablations: dict[str, Any], optimal_value: float) -> dict[str, pd.DataFrame]:
+def ablation_tables(cfg: ReproduceConfig, ablations: AblationUnits, optimal_value: float) -> dict[str, pd.DataFrame]:
     """The tables of the report: ``settings``, ``priors`` (the suggestion of every prior per state),
     ``census``, ``returns`` (per variant x method x mode: IQM and 95% interval of the exact mean return over
     the first ``jumpstart_epochs`` and ``early_epochs`` and the last ``final_epochs``, P(method > rl) on the
@@ -135,6 +136,7 @@ def ablation_tables(cfg: ReproduceConfig, ablations: dict[str, Any], optimal_val
                     for j, what in enumerate(("neg", "confused")):
                         o[what], o[f"{what}_lo"], o[f"{what}_hi"] = _interval(values[:, j], s, cfg.seed)
                     occ.append(o)
+    census = ablations.get("census") or {}
     return {
         "settings": pd.DataFrame(
             [{"key": k, "value": str(v)} for k, v in info.items()]
@@ -145,10 +147,7 @@ def ablation_tables(cfg: ReproduceConfig, ablations: dict[str, Any], optimal_val
         ),
         "priors": _priors_table(ablations),
         "census": pd.DataFrame(
-            [
-                {"outcome": k, "count": v, "share": v / max(1, sum(ablations["census"].values()))}
-                for k, v in (ablations.get("census") or {}).items()
-            ],
+            [{"outcome": k, "count": v, "share": v / max(1, sum(census.values()))} for k, v in census.items()],
             columns=["outcome", "count", "share"],
         ),
         "returns": pd.DataFrame(rows),
@@ -162,7 +161,7 @@ def _action_name(a: int) -> str:
     return "-" if a < 0 else ACTION_NAMES[a]
 
 
-def _priors_table(ablations: dict[str, Any]) -> pd.DataFrame:
+def _priors_table(ablations: AblationUnits) -> pd.DataFrame:
     rows = []
     perm = ablations.get("permutation")
     for i, label in enumerate(STATE_LABELS):
@@ -175,7 +174,7 @@ def _priors_table(ablations: dict[str, Any]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _transfer_table(cfg: ReproduceConfig, t: dict[str, Any]) -> pd.DataFrame:
+def _transfer_table(cfg: ReproduceConfig, t: TransferValues) -> pd.DataFrame:
     s = cfg.statistics
     rows = []
     for p in t["personas"]:

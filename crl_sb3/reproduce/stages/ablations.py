@@ -50,9 +50,9 @@ from crl_sb3.priors.variants import (
 )
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
-from crl_sb3.reproduce.stages.protocol import AblationsResult, Context, Results
+from crl_sb3.reproduce.stages.protocol import AblationsResult, AblationUnits, Context, Results
 from crl_sb3.reproduce.stages.transfer import transfer_personas, transfer_values
-from crl_sb3.reproduce.workspace import Executor, Log, Workspace
+from crl_sb3.reproduce.workspace import Arrays, Executor, Log, Workspace
 
 #: The methods that read the prior: the ones the prior variants train.
 PRIOR_METHODS: tuple[str, ...] = ("dag", "crl_static", "crl_dynamic")
@@ -147,7 +147,7 @@ def run_ablations(
     log: Log,
     *,
     census_permutations: int = CENSUS_PERMUTATIONS,
-) -> dict[str, Any]:
+) -> AblationUnits:
     """Run (or resume) every variant, value the main runs' final policies on the transfer personas.
 
     :param ws: the [`Workspace`][crl_sb3.reproduce.workspace.Workspace] (its config's ``ablations``).
@@ -178,7 +178,7 @@ def run_ablations(
     seeds = run_seeds(cfg.seed, ab.seeds)
     todo = variants(cfg)
     priors = {"learned": prior, **prior_variants(ws, prior, list(ab.priors)), "paper_table": paper_table_prior()}
-    found: dict[str, dict[str, Any]] = {}
+    found: dict[str, Arrays] = {}
     tasks = []
     meta: dict[str, dict[str, np.ndarray]] = {}
     for name, methods, changes in todo:

@@ -7,7 +7,6 @@ other personas; ``figures`` computes the ablations' tables and draws every figur
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -17,13 +16,13 @@ from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.figures import draw_figures
 from crl_sb3.reproduce.stages.ablation_figures import ablation_figures
 from crl_sb3.reproduce.stages.ablation_tables import ablation_tables, save_ablation_tables
-from crl_sb3.reproduce.stages.protocol import Context, Results, StatisticsResult, TrackRuns
+from crl_sb3.reproduce.stages.protocol import AblationUnits, Context, Results, StatisticsResult, TrackRuns
 from crl_sb3.reproduce.stages.transfer import transfer_personas, transfer_values
 from crl_sb3.reproduce.workspace import Log
 
 
 def transfer_returns(
-    cfg: ReproduceConfig, ablations: dict[str, Any], prior: np.ndarray, tabular: TrackRuns, log: Log
+    cfg: ReproduceConfig, ablations: AblationUnits, prior: np.ndarray, tabular: TrackRuns, log: Log
 ) -> dict[str, dict[str, np.ndarray]]:
     """``{persona: {method: (seeds,)}}``: the final RL-only policies' exact return on each other persona
     (the generalization claim), from the ablations stage's transfer values (or computed here without it)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -36,9 +36,19 @@ from crl_sb3.reproduce.stages.planning_failure import (
     failure_lines,
     failure_revisited,
 )
-from crl_sb3.reproduce.stages.protocol import Context, PlanningResult, Results
+from crl_sb3.reproduce.stages.protocol import (
+    Context,
+    EpisodesTo90,
+    LearnerEpisodes,
+    PlanningFindings,
+    PlanningResult,
+    Results,
+)
 from crl_sb3.reproduce.workspace import Executor, Log, Workspace
 from crl_sb3.world_model import UNFACTORED
+
+if TYPE_CHECKING:
+    from crl_sb3.reproduce.analysis import Analysis
 
 #: The claim the experiment tests, and its criterion (fixed before the run): the model factored
 #: by the true graph reaches 95% of J* with at least ``SEVERAL`` times fewer rows than the unfactored one.
@@ -47,7 +57,7 @@ SEVERAL = 3.0
 _STEM = "world_model_data"
 
 
-def run_stage(ws: Workspace, pool: Executor, workers: int, progress: bool, log: Log) -> dict[str, Any]:
+def run_stage(ws: Workspace, pool: Executor, workers: int, progress: bool, log: Log) -> PlanningFindings:
     """The experiment of ``ws.config.world_model`` on the causal stage's PC and LiNGAM graphs (or
     resumed: one saved unit per seed); returns the long table and the figures' inputs."""
     from crl_sb3.reproduce.workspace import run_units, saved_units
@@ -85,8 +95,8 @@ def run_stage(ws: Workspace, pool: Executor, workers: int, progress: bool, log: 
     stats.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stats / "world_model.csv", frame.to_csv(index=False, lineterminator="\n"))
     atomic_write_text(stats / "world_model_summary.csv", table.to_csv(index=False, lineterminator="\n"))
-    out = {"frame": frame, "table": table, "j_star": j_star, "seeds": len(seeds), "rows_to_target": need,
-           "verdict": what, "why": why}  # fmt: skip
+    out: PlanningFindings = {"frame": frame, "table": table, "j_star": j_star, "seeds": len(seeds),
+                             "rows_to_target": need, "verdict": what, "why": why}  # fmt: skip
     if learners:
         out["learners"] = learner_episodes(cfg, [results[f"seed-{s}"] for s in seeds], j_star)
     if wm.ensemble and cfg.ensemble is not None and cfg.ensemble.enabled:
@@ -96,19 +106,17 @@ def run_stage(ws: Workspace, pool: Executor, workers: int, progress: bool, log: 
 
 def learner_episodes(
     cfg: ReproduceConfig, results: Sequence[Mapping[str, np.ndarray]], j_star: float
-) -> dict[str, Any]:
+) -> LearnerEpisodes:
     """Per learner (``crl_model``, ``dyna``), the episodes of interaction to 90% of J* per seed
     ([`episodes_to_90`][]), with ``crl_model``'s logged sessions added; and the curves."""
     curves = np.stack([r["learner_curves"] for r in results], axis=1)  # (learners, seeds, epochs)
     logged = np.array([float(r["logged_episodes"]) for r in results])
-    out: dict[str, Any] = {"curves": curves}
-    for i, name in enumerate(LEARNERS):
-        extra = logged if name == "crl_model" else 0.0
-        out[name] = {k: v + extra for k, v in episodes_to_90(cfg, curves[i], j_star).items()}
-    return out
+    model, dyna = (episodes_to_90(cfg, curves[LEARNERS.index(name)], j_star) for name in ("crl_model", "dyna"))
+    with_logged: EpisodesTo90 = {"smoothed": model["smoothed"] + logged, "raw": model["raw"] + logged}
+    return {"curves": curves, "crl_model": with_logged, "dyna": dyna}
 
 
-def episodes_to_90(cfg: ReproduceConfig, curves: np.ndarray, j_star: float) -> dict[str, np.ndarray]:
+def episodes_to_90(cfg: ReproduceConfig, curves: np.ndarray, j_star: float) -> EpisodesTo90:
     """Training episodes per seed until an exact curve ``(seeds, epochs)`` first reaches
     ``statistics.threshold_fraction`` of J*: ``smoothed`` (the analysis' ``episodes_to_threshold_exact``:
     the trailing mean over ``statistics.smoothing_window`` epochs) and ``raw`` (the epoch's own value)."""
@@ -124,7 +132,7 @@ def episodes_to_90(cfg: ReproduceConfig, curves: np.ndarray, j_star: float) -> d
 
 def paper_learner_episodes(
     cfg: ReproduceConfig, tabular: Mapping[str, Mapping[str, np.ndarray]], j_star: float
-) -> dict[str, dict[str, np.ndarray]]:
+) -> dict[str, EpisodesTo90]:
     """[`episodes_to_90`][] of the tabular track's ``rl`` and ``crl_dynamic`` (RL-only execution), for the table."""
     from crl_sb3.envs.metrics import METRICS
 
@@ -168,7 +176,7 @@ def verdict(need: Mapping[str, float]) -> tuple[str, str]:
     return what, f"{truth:,.0f} rows (true graph) against {flat:,.0f} (unfactored): {ratio:.1f}x less data"
 
 
-def draw(table: pd.DataFrame, folder: Any) -> list[Any]:
+def draw(table: pd.DataFrame, folder: Path) -> list[Path]:
     """The share of J* against the data size, one line per graph (IQM with its interval)."""
     from crl_sb3.reproduce.figures import pyplot, save_figure
 
@@ -193,7 +201,7 @@ def draw(table: pd.DataFrame, folder: Any) -> list[Any]:
 GOAL_RATIO = 30.0
 
 
-def efficiency_rows(stage: Mapping[str, Any]) -> list[str]:
+def efficiency_rows(stage: PlanningFindings) -> list[str]:
     """The sample-efficiency table: episodes to 90% of J*, the world model's plans and the learners
     that plan against the paper's learners (the tabular track's exact curves, RL-only execution)."""
     from crl_sb3.reproduce.stats import scalar_intervals
@@ -216,7 +224,8 @@ def efficiency_rows(stage: Mapping[str, Any]) -> list[str]:
     plans = scalar_intervals({f"model ({g})": v for g, v in episodes_to(stage["frame"], 0.9).items()})
     for name, iv in plans.items():
         lines.append(f"| {name} | {cell(*iv)} | (same) |")
-    learners = {f"{m} (pc)": v for m, v in (stage.get("learners") or {}).items() if m in LEARNERS}
+    planners = stage.get("learners")
+    learners = {f"{m} (pc)": planners[m] for m in ("crl_model", "dyna")} if planners else {}
     learners.update(stage.get("paper_learners") or {})
     smoothed = scalar_intervals({k: v["smoothed"] for k, v in learners.items()})
     raw = scalar_intervals({k: v["raw"] for k, v in learners.items()})
@@ -239,7 +248,7 @@ def efficiency_rows(stage: Mapping[str, Any]) -> list[str]:
 
 
 def report_section(
-    stage: Mapping[str, Any], figures: Sequence[Any], root: Any, analysis: Any | None = None
+    stage: PlanningFindings, figures: Sequence[Path], root: Path, analysis: Analysis | None = None
 ) -> list[str]:
     """The report's section: the table, the rows each graph needs, the claim's verdict, and the
     sample efficiency against the paper's learners."""

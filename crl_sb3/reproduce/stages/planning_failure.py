@@ -14,13 +14,14 @@ import numpy as np
 
 from crl_sb3.causal.dataset import collect_transitions
 from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.stages.protocol import AblationUnits, FailureAcrossEnsemble, FailureRevisited, FitFailure
 from crl_sb3.reproduce.workspace import Executor, Log, Workspace
 from crl_sb3.world_model import CausalWorldModel
 
 
 def failure_revisited(
-    cfg: ReproduceConfig, ablations: Mapping[str, Any], tabular: Mapping[str, Mapping[str, np.ndarray]]
-) -> dict[str, Any]:
+    cfg: ReproduceConfig, ablations: AblationUnits, tabular: Mapping[str, Mapping[str, np.ndarray]]
+) -> FailureRevisited:
     """Does CRL-Dynamic with the multi-step prior (the ``world_model`` ablation variant) lower the early
     share of returns < 50 against RL (the paper's claim the one-step prior does not reproduce)?
 
@@ -86,7 +87,9 @@ def ensemble_failure_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     return {"share": share, "prior": prior}
 
 
-def failure_across_ensemble(ws: Workspace, pool: Executor, workers: int, progress: bool, log: Log) -> dict[str, Any]:
+def failure_across_ensemble(
+    ws: Workspace, pool: Executor, workers: int, progress: bool, log: Log
+) -> FailureAcrossEnsemble:
     """The failure claim with the multi-step prior on every fit of the simulator ensemble: per fit,
     P(RL's early share of returns < 50 > CRL-Dynamic's), paired over the ensemble's seeds, and the
     verdict (reproduced when its interval lies above 1/2, as on the default persona)."""
@@ -111,7 +114,7 @@ def failure_across_ensemble(ws: Workspace, pool: Executor, workers: int, progres
         f"seeds ({len(found)} fits done earlier)"
     )
     found.update(run_units(ws, "world_model_ensemble", fp, ensemble_failure_task, pending, pool, progress, "fit"))
-    per_fit = {}
+    per_fit: dict[str, FitFailure] = {}
     kw: dict[str, Any] = {"reps": s.bootstrap_reps, "confidence": s.confidence, "seed": cfg.seed, "paired": True}
     for fit in fits:
         rl, crl = found[fit]["share"]
@@ -122,7 +125,7 @@ def failure_across_ensemble(ws: Workspace, pool: Executor, workers: int, progres
     return {"fits": per_fit, "held": held, "seeds": len(seeds), "early_epochs": s.early_epochs}
 
 
-def failure_lines(failure: Mapping[str, Any]) -> list[str]:
+def failure_lines(failure: FailureRevisited) -> list[str]:
     """The report's paragraph on the failure claim revisited."""
     if not failure:
         return []
@@ -139,7 +142,7 @@ def failure_lines(failure: Mapping[str, Any]) -> list[str]:
     ]
 
 
-def ensemble_failure_lines(result: Mapping[str, Any]) -> list[str]:
+def ensemble_failure_lines(result: FailureAcrossEnsemble) -> list[str]:
     """The report's table of the failure claim with the multi-step prior on each ensemble fit."""
     if not result:
         return []

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypedDict, TypeVar
 
 import numpy as np
 
@@ -25,6 +25,140 @@ if TYPE_CHECKING:
 TrackRuns = dict[str, Arrays]
 
 R_co = TypeVar("R_co", covariant=True)
+
+#: an IQM or a probability with its interval: ``(point, lo, hi)``
+Interval = tuple[float, float, float]
+#: a sweep factor's value as the config gives it: a number, or a ``[w_rl, w_dag]`` pair
+SweepValue = float | list[float]
+
+
+class SweepVariant(TypedDict):
+    """One sweep variant: its factor and value (``None`` for the baseline) and its runs' arrays
+    (``returns`` ``(methods, seeds, epochs, 2)``, ``final`` ``(methods, seeds, 2, 7)``, ``seconds``)."""
+
+    factor: str | None
+    value: SweepValue | None
+    returns: np.ndarray
+    final: np.ndarray
+    seconds: np.ndarray
+
+
+class TransferValues(TypedDict):
+    """The main runs' final policies valued exactly on each persona: ``optimal`` (persona -> its
+    optimal return), ``metrics`` (persona -> method -> ``(seeds, 2 modes, 7)``), ``occupancy``
+    (persona -> method -> ``(seeds, 2 modes, 2)``)."""
+
+    personas: list[str]
+    optimal: dict[str, float]
+    metrics: dict[str, dict[str, np.ndarray]]
+    occupancy: dict[str, dict[str, np.ndarray]]
+
+
+class AblationSettings(TypedDict):
+    """The settings the ablations ran with (their tables' notes)."""
+
+    seeds: int
+    main_seeds: int
+    epochs: int
+    persona: str
+    prior: str
+    early_epochs: int
+    final_epochs: int
+    jumpstart_epochs: int
+    methods: list[str]
+
+
+class AblationUnits(TypedDict, total=False):
+    """What [`run_ablations`][crl_sb3.reproduce.stages.ablations.run_ablations] returns (empty
+    without an enabled ``ablations`` section): ``variants`` (name -> its unit's arrays), ``main``
+    (method -> the main runs' exact arrays), ``priors`` (name -> 18 actions), the permuted DAG's
+    ``permutation`` and ``census``, ``transfer``, ``optimal`` (``rule_on`` / ``rule_off``), ``settings``."""
+
+    variants: dict[str, Arrays]
+    main: dict[str, Arrays]
+    priors: dict[str, np.ndarray]
+    permutation: np.ndarray | None
+    census: dict[str, int] | None
+    transfer: TransferValues
+    optimal: dict[str, float]
+    settings: AblationSettings
+
+
+#: Per claim, on how many simulator fits it holds (``not``, a keyword, needs this spelling).
+ClaimHolds = TypedDict(
+    "ClaimHolds",
+    {"key": str, "title": str, "per_fit": dict[str, str], "fits": int, "reproduced": int, "partly": int, "not": int},
+)
+
+
+class EpisodesTo90(TypedDict):
+    """Per seed, the training episodes to 90% of J*: ``smoothed`` (as the analysis smooths) and ``raw``."""
+
+    smoothed: np.ndarray
+    raw: np.ndarray
+
+
+class LearnerEpisodes(TypedDict):
+    """The learners that plan (``crl_model``, ``dyna``): their exact curves ``(learners, seeds, epochs)``
+    and their episodes to 90% of J*."""
+
+    curves: np.ndarray
+    crl_model: EpisodesTo90
+    dyna: EpisodesTo90
+
+
+class FailureRevisited(TypedDict, total=False):
+    """The failure claim with the multi-step prior (empty without the ``world_model`` ablation variant):
+    the early share of returns < 50 per arm (``intervals``) and P(RL's share > CRL's) with the
+    multi-step (``p_multi``) and the one-step prior (``p_one``)."""
+
+    seeds: int
+    early_epochs: int
+    intervals: dict[str, Interval]
+    p_multi: Interval
+    p_one: Interval
+    verdict: str
+
+
+class FitFailure(TypedDict):
+    """The failure claim on one ensemble fit: P(RL's share > CRL's), each arm's share, the verdict."""
+
+    p: Interval
+    rl: Interval
+    crl: Interval
+    verdict: str
+
+
+class FailureAcrossEnsemble(TypedDict, total=False):
+    """The failure claim on every ensemble fit (empty without an ensemble): per fit, how many held."""
+
+    fits: dict[str, FitFailure]
+    held: int
+    seeds: int
+    early_epochs: int
+
+
+class _PlanningFindings(TypedDict):
+    frame: pd.DataFrame
+    table: pd.DataFrame
+    j_star: float
+    seeds: int
+    rows_to_target: dict[str, float]
+    verdict: str
+    why: str
+
+
+class PlanningFindings(_PlanningFindings, total=False):
+    """What the planning stage found: the long table (``frame``) and its summary (``table``), J*, the
+    rows each graph needs (``rows_to_target``) and the claim's ``verdict`` and ``why``; with the
+    learners that plan (``learners``), the paper's learners (``paper_learners``), the failure claim
+    revisited (``failure``, ``failure_ensemble``) and, after the figures stage, its ``figures``."""
+
+    learners: LearnerEpisodes
+    paper_learners: dict[str, EpisodesTo90]
+    failure: FailureRevisited
+    failure_ensemble: FailureAcrossEnsemble
+    figures: list[Path]
 
 
 @dataclass(frozen=True)
@@ -54,7 +188,7 @@ class Context:
 class CausalResult:
     """The causal stage: its summary (``causal/summary.json``) and the prior the runs train with."""
 
-    summary: dict[str, Any]
+    summary: dict[str, Any]  # JSON: the file run_discovery writes and a resumed run reads back
     prior: np.ndarray
 
 
@@ -62,7 +196,7 @@ class CausalResult:
 class SweepResult:
     """The robustness sweep: variant -> ``factor``, ``value`` and its arrays."""
 
-    variants: dict[str, dict[str, Any]]
+    variants: dict[str, SweepVariant]
 
 
 @dataclass
@@ -70,7 +204,7 @@ class AblationsResult:
     """The ablations: what [`run_ablations`][crl_sb3.reproduce.stages.ablations.run_ablations] returned,
     then its tables and figures (filled by the figures stage)."""
 
-    units: dict[str, Any]
+    units: AblationUnits
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
     figures: list[Path] = field(default_factory=list)
 
@@ -79,7 +213,7 @@ class AblationsResult:
 class EnsembleResult:
     """The simulator ensemble: per claim, on how many fits it holds."""
 
-    holds: list[dict[str, Any]]
+    holds: list[ClaimHolds]
 
 
 @dataclass(frozen=True)
@@ -87,7 +221,7 @@ class PlanningResult:
     """The planning stage ([`run_stage`][crl_sb3.reproduce.stages.planning.run_stage] and the failure
     claim revisited; ``figures`` is added by the figures stage)."""
 
-    stage: dict[str, Any]
+    stage: PlanningFindings
 
 
 @dataclass(frozen=True)
@@ -127,14 +261,27 @@ class Stage(Protocol[R_co]):
 
 
 __all__ = [
+    "AblationSettings",
+    "AblationUnits",
     "AblationsResult",
     "CausalResult",
+    "ClaimHolds",
     "Context",
     "EnsembleResult",
+    "EpisodesTo90",
+    "FailureAcrossEnsemble",
+    "FailureRevisited",
+    "FitFailure",
+    "Interval",
+    "LearnerEpisodes",
+    "PlanningFindings",
     "PlanningResult",
     "Results",
     "Stage",
     "StatisticsResult",
     "SweepResult",
+    "SweepValue",
+    "SweepVariant",
     "TrackRuns",
+    "TransferValues",
 ]

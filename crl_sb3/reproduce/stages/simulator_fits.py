@@ -16,7 +16,7 @@ import numpy as np
 from crl_sb3.reproduce.claims import Claim
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
-from crl_sb3.reproduce.stages.protocol import Context, EnsembleResult, Results
+from crl_sb3.reproduce.stages.protocol import ClaimHolds, Context, EnsembleResult, Results
 from crl_sb3.reproduce.workspace import Executor, Log, Workspace, run_units, saved_units
 
 ARRAYS = ("evaluation", "final", "exact", "occupancy", "final_exact", "final_occupancy", "greedy")
@@ -112,20 +112,21 @@ def judge_ensemble(cfg: ReproduceConfig, ensemble: dict[str, dict[str, np.ndarra
     return out
 
 
-def holds_table(judged: dict[str, list[Claim]]) -> list[dict[str, Any]]:
+def holds_table(judged: dict[str, list[Claim]]) -> list[ClaimHolds]:
     """Per claim: on how many fits it is reproduced / partly / not, and the verdict per fit."""
-    rows: dict[str, dict[str, Any]] = {}
-    for fit, claims in judged.items():
-        for c in claims:
-            row = rows.setdefault(c.key, {"key": c.key, "title": c.title, "per_fit": {}})
-            row["per_fit"][fit] = c.verdict
-    for row in rows.values():
-        verdicts = list(row["per_fit"].values())
-        row["fits"] = len(verdicts)
-        row["reproduced"] = verdicts.count("reproduced")
-        row["partly"] = verdicts.count("partly reproduced")
-        row["not"] = verdicts.count("not reproduced")
-    return list(rows.values())
+    claims: dict[str, tuple[str, dict[str, str]]] = {}  # key -> (title, fit -> verdict), in first-seen order
+    for fit, judged_on_fit in judged.items():
+        for c in judged_on_fit:
+            claims.setdefault(c.key, (c.title, {}))[1][fit] = c.verdict
+    rows: list[ClaimHolds] = []
+    for key, (title, per_fit) in claims.items():
+        verdicts = list(per_fit.values())
+        rows.append({
+            "key": key, "title": title, "per_fit": per_fit, "fits": len(verdicts),
+            "reproduced": verdicts.count("reproduced"), "partly": verdicts.count("partly reproduced"),
+            "not": verdicts.count("not reproduced"),
+        })  # fmt: skip
+    return rows
 
 
 class EnsembleStage:

@@ -16,23 +16,23 @@ from crl_sb3.envs.metrics import METRICS
 from crl_sb3.envs.reward import RewardConfig
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
-from crl_sb3.reproduce.stages.protocol import Context, Results, SweepResult
-from crl_sb3.reproduce.workspace import Executor, Log, Workspace, run_units, saved_units
+from crl_sb3.reproduce.stages.protocol import Context, Results, SweepResult, SweepValue, SweepVariant
+from crl_sb3.reproduce.workspace import Arrays, Executor, Log, Workspace, run_units, saved_units
 
 SCHEDULE_FACTORS = ("dynamic_start", "dynamic_end")
 HYPER_FACTORS = ("learning_rate", "gamma", "exploration")
 
 
-def variant_name(factor: str, value: Any) -> str:
+def variant_name(factor: str, value: SweepValue) -> str:
     """A file-safe name such as ``lambda_stop=-100`` or ``dynamic_start=0.1-0.8``."""
     text = "-".join(f"{float(v):g}" for v in value) if isinstance(value, (list, tuple)) else f"{float(value):g}"
     return f"{factor}={text}"
 
 
-def variants(cfg: ReproduceConfig) -> list[tuple[str, str | None, Any]]:
+def variants(cfg: ReproduceConfig) -> list[tuple[str, str | None, SweepValue | None]]:
     """``(name, factor, value)`` for the baseline and every factor value."""
     assert cfg.sweep is not None
-    out: list[tuple[str, str | None, Any]] = [("baseline", None, None)]
+    out: list[tuple[str, str | None, SweepValue | None]] = [("baseline", None, None)]
     for factor, values in cfg.sweep.factors.items():
         out.extend((variant_name(factor, v), factor, v) for v in values)
     return out
@@ -45,7 +45,7 @@ def sweep_eval_epochs(cfg: ReproduceConfig) -> int:
 
 
 def variant_payload(
-    cfg: ReproduceConfig, prior: np.ndarray, factor: str | None, value: Any, threads: int | None
+    cfg: ReproduceConfig, prior: np.ndarray, factor: str | None, value: SweepValue | None, threads: int | None
 ) -> dict[str, Any]:
     assert cfg.sweep is not None
     seeds = run_seeds(cfg.seed, cfg.sweep.seeds)
@@ -58,10 +58,13 @@ def variant_payload(
     payload["eval_epochs"] = sweep_eval_epochs(cfg)
     if factor is None:
         return payload
+    if factor in SCHEDULE_FACTORS:
+        assert isinstance(value, list)  # the config checked: a [w_rl, w_dag] pair
+        payload[factor] = [float(v) for v in value]
+        return payload
+    assert value is not None and not isinstance(value, list)  # the config checked: a number
     if factor in HYPER_FACTORS:
         payload[factor] = float(value)
-    elif factor in SCHEDULE_FACTORS:
-        payload[factor] = [float(v) for v in value]
     else:
         payload["reward"] = {factor: float(value)}
         RewardConfig.from_any(payload["reward"])  # fail here, not in a worker
@@ -81,7 +84,7 @@ def sweep_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
 
 def run_sweep(
     ws: Workspace, prior: np.ndarray, pool: Executor, workers: int, progress: bool, log: Log
-) -> dict[str, Any]:
+) -> dict[str, SweepVariant]:
     """Run (or resume) every variant; returns ``{name: {"factor", "value", arrays...}}``."""
     cfg = ws.config
     assert cfg.sweep is not None
@@ -96,8 +99,12 @@ def run_sweep(
         f"({len(saved)} variants done earlier)"
     )
     saved.update(run_units(ws, "sweep", fp, sweep_task, pending, pool, progress, "variant"))
-    found = {name: {"factor": meta[name][0], "value": meta[name][1], **arrays} for name, arrays in saved.items()}
-    return {name: found[name] for name in meta}
+    return {name: _variant(*meta[name], saved[name]) for name in meta}
+
+
+def _variant(factor: str | None, value: SweepValue | None, arrays: Arrays) -> SweepVariant:
+    return {"factor": factor, "value": value, "returns": arrays["returns"], "final": arrays["final"],
+            "seconds": arrays["seconds"]}  # fmt: skip
 
 
 class SweepStage:

@@ -6,7 +6,6 @@ The ablations stage reports them per persona; the generalization claim reads the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
@@ -16,6 +15,7 @@ from crl_sb3.envs.patient import PERSONAS, make_patient
 from crl_sb3.envs.spaces import ACTION_NAMES, N_STATES
 from crl_sb3.reproduce.config import AblationSection, ReproduceConfig
 from crl_sb3.reproduce.runs import method_schedule
+from crl_sb3.reproduce.stages.protocol import TransferValues
 from crl_sb3.reproduce.workspace import Log
 
 #: The keyword of ``ablations.transfer`` that stands for every ensemble fit.
@@ -75,14 +75,14 @@ def final_policies(greedy: np.ndarray, prior: np.ndarray, method: str, explorati
 
 def transfer_values(
     cfg: ReproduceConfig, prior: np.ndarray, tabular: dict[str, dict[str, np.ndarray]], personas: Sequence[str]
-) -> dict[str, Any]:
+) -> TransferValues:
     """The main runs' final policies valued exactly on each persona (rule on, the paper's reward).
 
     :return: ``personas``, ``optimal`` (persona -> its optimal expected return), ``metrics`` (persona ->
         method -> ``(seeds, 2 modes, 7)``) and ``occupancy`` (persona -> method -> ``(seeds, 2 modes, 2)``).
     """
     policies = {m: final_policies(r["greedy"][:, -1], prior, m, cfg.tabular.exploration) for m, r in tabular.items()}
-    out: dict[str, Any] = {"personas": list(personas), "optimal": {}, "metrics": {}, "occupancy": {}}
+    out: TransferValues = {"personas": list(personas), "optimal": {}, "metrics": {}, "occupancy": {}}
     for p in personas:
         ev = ExactEvaluator(p)
         out["optimal"][p] = float(ev.model.optimal().value)
