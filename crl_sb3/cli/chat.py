@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from crl_sb3._outdir import check_output_dir
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types
 from crl_sb3.cli.options import add_force, add_policy, policy_table
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 
@@ -43,9 +43,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default="OPENAI_API_KEY",
         help="environment variable holding the key ('' for a key-less local server)",
     )
-    p.add_argument("--timeout", type=types.seconds, default=30.0, help="seconds per request")
+    p.add_argument("--timeout", type=arg_types.seconds, default=30.0, help="seconds per request")
     p.add_argument("--simulate", action="store_true", help="the env's patient model plays the patient")
-    p.add_argument("--turns", type=types.count(100_000), default=50, help="most turns of a simulated session")
+    p.add_argument("--turns", type=arg_types.count(100_000), default=50, help="most turns of a simulated session")
     p.add_argument(
         "--out",
         default="results/chat",

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3._outdir import BOOKKEEPING, check_output_dir, folder_lock
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types
 from crl_sb3.cli.options import add_force, add_persona, add_seed
 
 
@@ -23,20 +23,20 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     add_persona(p)
     p.add_argument("--out", default="results/discover", help="review folder")
     # the dataset is held in memory
-    p.add_argument("--steps", type=types.count(10_000_000), default=20_000, help="transitions to collect")
+    p.add_argument("--steps", type=arg_types.count(10_000_000), default=20_000, help="transitions to collect")
     add_seed(p)
     p.add_argument("--data", default=None, help="use this dataset (.parquet/.csv) instead of collecting")
-    p.add_argument("--alpha", type=types.open_probability, default=0.01, help="PC significance level")
+    p.add_argument("--alpha", type=arg_types.open_probability, default=0.01, help="PC significance level")
     p.add_argument(
-        "--min-count", type=types.int_at_least(1), default=15, help="smallest CATE cell that gets an estimate"
+        "--min-count", type=arg_types.int_at_least(1), default=15, help="smallest CATE cell that gets an estimate"
     )
     p.add_argument(
-        "--refute-simulations", type=types.int_at_least(0), default=5, help="per refuter and action; 0 skips them"
+        "--refute-simulations", type=arg_types.int_at_least(0), default=5, help="per refuter and action; 0 skips them"
     )
     p.add_argument("--graph", choices=("pc", "lingam"), default="pc", help="graph DoWhy identifies on")
     p.add_argument("--overrides", default=None, help="clinician overrides JSON applied to the prior")
     p.add_argument(
-        "--jobs", type=types.int_at_least(1), default=os.cpu_count() or 1, help="parallel jobs for the refuters"
+        "--jobs", type=arg_types.int_at_least(1), default=os.cpu_count() or 1, help="parallel jobs for the refuters"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_force(p)

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from crl_sb3._io import json_kind
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.engine import RunSpec, run
 from crl_sb3.envs.patient import PERSONAS
@@ -52,7 +52,7 @@ def add_seed(parser: argparse.ArgumentParser) -> None:
 
     :param parser: the command's parser.
     """
-    parser.add_argument("--seed", type=types.seed, default=0, help="random seed")
+    parser.add_argument("--seed", type=arg_types.seed, default=0, help="random seed")
 
 
 def add_policy(

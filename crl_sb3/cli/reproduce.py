@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types
 from crl_sb3.cli.options import add_force
 
 
@@ -29,7 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     p.add_argument(
         "--workers",
-        type=types.int_at_least(1),
+        type=arg_types.int_at_least(1),
         default=None,
         help="worker processes / Ray CPUs (default: the config's)",
     )

@@ -7,7 +7,7 @@ import argparse
 import json
 import math
 
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types
 from crl_sb3.cli.options import add_persona, add_seed
 from crl_sb3.envs.reference import (
     REFERENCE_POLICIES,
@@ -29,7 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     """
     p = subparsers.add_parser("simulate", help="run the reference policies through the env")
     add_persona(p)
-    p.add_argument("--episodes", type=types.count(10_000_000), default=1000, help="episodes per policy")
+    p.add_argument("--episodes", type=arg_types.count(10_000_000), default=1000, help="episodes per policy")
     add_seed(p)
     p.add_argument("--no-rule", action="store_true", help="turn the GiveChoice safety rule off")
     p.add_argument("--json", action="store_true", help="print JSON")

@@ -13,7 +13,7 @@ import gymnasium as gym
 
 from crl_sb3._io import atomic_write, read_saved_model_data
 from crl_sb3._outdir import OutputError, check_output_file, check_output_folder
-from crl_sb3.cli import types
+from crl_sb3.cli import arg_types
 from crl_sb3.cli.options import add_force, add_persona, add_seed
 from crl_sb3.common.evaluation import evaluate
 from crl_sb3.common.methods import METHODS, MODEL_METHODS, get_method
@@ -46,11 +46,14 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     add_persona(p)
     budget = p.add_mutually_exclusive_group()
     budget.add_argument(
-        "--timesteps", type=types.count(1_000_000_000), default=None, help="step budget (SB3 path; default 100000)"
+        "--timesteps", type=arg_types.count(1_000_000_000), default=None, help="step budget (SB3 path; default 100000)"
     )
     # the engine holds every epoch's evaluation
     budget.add_argument(
-        "--epochs", type=types.count(1_000_000), default=None, help="episode budget in epochs (engine default: 1500)"
+        "--epochs",
+        type=arg_types.count(1_000_000),
+        default=None,
+        help="episode budget in epochs (engine default: 1500)",
     )
     p.add_argument(
         "--engine",
@@ -58,7 +61,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default="auto",
         help="tabular runs use the compiled engine by default; sb3 = the reference path",
     )
-    p.add_argument("--episodes-per-epoch", type=types.count(1_000_000), default=30, help="episodes in one epoch")
+    p.add_argument("--episodes-per-epoch", type=arg_types.count(1_000_000), default=30, help="episodes in one epoch")
     p.add_argument(
         "--prior",
         default=None,
@@ -74,9 +77,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     add_seed(p)
     p.add_argument("--tensorboard-log", default=None, help="TensorBoard log folder, e.g. runs/")
-    p.add_argument("--eval-freq", type=types.int_at_least(1), default=10_000, help="steps between two-mode evaluations")
     p.add_argument(
-        "--eval-episodes", type=types.count(1_000_000), default=30, help="episodes of each two-mode evaluation"
+        "--eval-freq", type=arg_types.int_at_least(1), default=10_000, help="steps between two-mode evaluations"
+    )
+    p.add_argument(
+        "--eval-episodes", type=arg_types.count(1_000_000), default=30, help="episodes of each two-mode evaluation"
     )
     p.add_argument("--save", default=None, help="save the trained model (.zip)")
     add_force(p, "a --save file")

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from crl_sb3.cli import build_parser, main, types
+from crl_sb3.cli import arg_types, build_parser, main
 from crl_sb3.cli.parser import COMMANDS
 from crl_sb3.version import __version__
 
@@ -66,12 +66,12 @@ def test_every_command_is_registered():
 @pytest.mark.parametrize(
     ("convert", "text", "value"),
     [
-        (types.int_at_least(0), "0", 0),
-        (types.int_at_least(1, 10), "10", 10),
-        (types.count(5), "1", 1),
-        (types.seed, "4294967295", 2**32 - 1),
-        (types.open_probability, "0.05", 0.05),
-        (types.seconds, "1e-3", 0.001),
+        (arg_types.int_at_least(0), "0", 0),
+        (arg_types.int_at_least(1, 10), "10", 10),
+        (arg_types.count(5), "1", 1),
+        (arg_types.seed, "4294967295", 2**32 - 1),
+        (arg_types.open_probability, "0.05", 0.05),
+        (arg_types.seconds, "1e-3", 0.001),
     ],
 )
 def test_a_type_converts_a_good_value(convert, text, value):
@@ -81,15 +81,15 @@ def test_a_type_converts_a_good_value(convert, text, value):
 @pytest.mark.parametrize(
     ("convert", "text", "message"),
     [
-        (types.int_at_least(1), "0", "must be at least 1, got 0"),
-        (types.int_at_least(1, 10_000), "10001", "must be at most 10,000, got 10,001"),
-        (types.count(5), "-2", "must be at least 1, got -2"),
-        (types.seed, "-1", "must be at least 0, got -1"),
-        (types.seed, str(2**32), "must be at most 4294967295, got 4294967296"),
-        (types.open_probability, "1", "must be in (0, 1), got 1.0"),
-        (types.open_probability, "nan", "must be in (0, 1), got nan"),
-        (types.seconds, "inf", "must be a finite number of seconds > 0, got inf"),
-        (types.seconds, "0", "must be a finite number of seconds > 0, got 0.0"),
+        (arg_types.int_at_least(1), "0", "must be at least 1, got 0"),
+        (arg_types.int_at_least(1, 10_000), "10001", "must be at most 10,000, got 10,001"),
+        (arg_types.count(5), "-2", "must be at least 1, got -2"),
+        (arg_types.seed, "-1", "must be at least 0, got -1"),
+        (arg_types.seed, str(2**32), "must be at most 4294967295, got 4294967296"),
+        (arg_types.open_probability, "1", "must be in (0, 1), got 1.0"),
+        (arg_types.open_probability, "nan", "must be in (0, 1), got nan"),
+        (arg_types.seconds, "inf", "must be a finite number of seconds > 0, got inf"),
+        (arg_types.seconds, "0", "must be a finite number of seconds > 0, got 0.0"),
     ],
 )
 def test_a_type_refuses_a_value_out_of_range(convert, text, message):
@@ -97,7 +97,7 @@ def test_a_type_refuses_a_value_out_of_range(convert, text, message):
         convert(text)
 
 
-@pytest.mark.parametrize("convert", [types.int_at_least(0), types.count(5), types.seed])
+@pytest.mark.parametrize("convert", [arg_types.int_at_least(0), arg_types.count(5), arg_types.seed])
 def test_an_int_type_refuses_text_that_is_no_int_as_argparse_does(convert, capsys):
     parser = argparse.ArgumentParser(prog="p")
     parser.add_argument("--n", type=convert)
