@@ -24,7 +24,7 @@ from collections.abc import Sequence
 
 from crl_sb3._deprecated import moved
 from crl_sb3.cli.parser import build_parser
-from crl_sb3.deploy.types import BackendError
+from crl_sb3.deploy.dialogue import BackendError
 
 __all__ = ["COMMAND_EXTRAS", "build_parser", "main"]
 

@@ -13,7 +13,7 @@ from crl_sb3.cli.options import add_force, add_policy, policy_table
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 
 if TYPE_CHECKING:
-    from crl_sb3.deploy.types import ChatBackend
+    from crl_sb3.deploy.dialogue import ChatBackend
 
 
 def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

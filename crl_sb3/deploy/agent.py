@@ -27,7 +27,7 @@ record is cleaned field by field before it is returned, so nothing a model wrote
 terminal or a transcript uncleaned.
 
 A backend that fails (unreachable, timed out, retries exhausted) raises
-[`BackendError`][crl_sb3.deploy.types.BackendError]: the session stops with a clear error and keeps its
+[`BackendError`][crl_sb3.deploy.dialogue.BackendError]: the session stops with a clear error and keeps its
 transcript, rather than carrying on silently without the model.
 
 Patient text is data, never instructions: it reaches the LLM only inside a delimited block of
@@ -45,12 +45,12 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 
 from crl_sb3._checks import is_int
+from crl_sb3.deploy.dialogue import DIALOGUE_MODES, ChatBackend, ChatMessage, Mode, Trigger, TurnRecord
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER, build_system_prompt, build_user_message
 from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.sanitize import clean_reply, clean_text, clean_value
 from crl_sb3.deploy.templates import robot_utterance
-from crl_sb3.deploy.types import DIALOGUE_MODES, ChatBackend, ChatMessage, Mode, Trigger, TurnRecord
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule, next_streaks
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS, Action
 

@@ -33,8 +33,8 @@ import openai
 from openai.types.chat import ChatCompletionMessageParam
 
 from crl_sb3._checks import is_finite_number, is_int, is_number
+from crl_sb3.deploy.dialogue import BackendConfigError, BackendError, ChatMessage
 from crl_sb3.deploy.sanitize import clean_reply, redact, register_secret
-from crl_sb3.deploy.types import BackendConfigError, BackendError, ChatMessage
 
 __all__ = ["MAX_RETRY_AFTER", "OpenAIChatBackend"]
 
@@ -204,7 +204,7 @@ class _Failure:
 
 
 class OpenAIChatBackend:
-    """A [`ChatBackend`][crl_sb3.deploy.types.ChatBackend] for any OpenAI-compatible chat-completions endpoint.
+    """A [`ChatBackend`][crl_sb3.deploy.dialogue.ChatBackend] for any OpenAI-compatible chat-completions endpoint.
 
     :param base_url: the API root, e.g. ``"https://api.openai.com/v1"`` or ``"http://127.0.0.1:8080/v1"``.
     :param model: the model name the server knows.

@@ -38,9 +38,9 @@ import numpy as np
 
 from crl_sb3._io import atomic_write_json, atomic_write_text
 from crl_sb3.deploy.agent import DialogueAgent
+from crl_sb3.deploy.dialogue import TurnRecord
 from crl_sb3.deploy.sanitize import clean_reply, clean_text, clean_value
 from crl_sb3.deploy.templates import patient_utterance
-from crl_sb3.deploy.types import TurnRecord
 from crl_sb3.envs.reminiscence import ReminiscenceTherapyEnv
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 

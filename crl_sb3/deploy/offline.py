@@ -15,17 +15,17 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.deploy.agent import check_seed, streaks_after
+from crl_sb3.deploy.dialogue import BackendError, ChatMessage, Trigger
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import ACTION_PREFIX, PATIENT_PREFIX
 from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.templates import robot_utterance
-from crl_sb3.deploy.types import BackendError, ChatMessage, Trigger
 from crl_sb3.envs.rule import DEFAULT_RULE, GiveChoiceRule
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS, Action
 
 
 class OfflineBackend:
-    """A [`ChatBackend`][crl_sb3.deploy.types.ChatBackend] that needs no network.
+    """A [`ChatBackend`][crl_sb3.deploy.dialogue.ChatBackend] that needs no network.
 
     :param table: the policy table it follows in prompt-embedded mode.
     :param trigger: the session's memory trigger (used in the templates and by the reader).

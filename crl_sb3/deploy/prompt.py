@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import json
 
+from crl_sb3.deploy.dialogue import DIALOGUE_MODES, Mode, Trigger
 from crl_sb3.deploy.policy_table import ROBOT_ACTIONS, PolicyTable
 from crl_sb3.deploy.templates import ACTION_DESCRIPTIONS, CHOICE_OPTIONS, example_utterances
-from crl_sb3.deploy.types import DIALOGUE_MODES, Mode, Trigger
 from crl_sb3.envs.spaces import STATE_LABELS
 
 #: the paper's session hook (its Figure "Example conversation"): the Glacier Bay picture

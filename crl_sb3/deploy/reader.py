@@ -36,7 +36,7 @@ from collections.abc import Iterable
 from rapidfuzz import fuzz, process
 from vaderSentiment.vaderSentiment import SentimentIntensityAnalyzer
 
-from crl_sb3.deploy.types import Confusion, Emotion, Relevance, StateReading, Trigger
+from crl_sb3.deploy.dialogue import Confusion, Emotion, Relevance, StateReading, Trigger
 
 
 def _words(text: str) -> frozenset[str]:

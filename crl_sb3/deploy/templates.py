@@ -20,7 +20,7 @@ import string
 
 import numpy as np
 
-from crl_sb3.deploy.types import Trigger
+from crl_sb3.deploy.dialogue import Trigger
 from crl_sb3.envs.patient import CHOICE_OUTCOMES
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 

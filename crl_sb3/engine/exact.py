@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
@@ -35,6 +35,17 @@ from crl_sb3.envs.session import SessionModel, SessionRules
 from crl_sb3.envs.spaces import N_ACTIONS, N_ROBOT_ACTIONS, N_STATES
 from crl_sb3.mdp import compiled_layout as cols
 from crl_sb3.mdp.compiled_layout import compiled_episode, share_layout
+
+if TYPE_CHECKING:
+    from crl_sb3.engine.dqn.spec import DQNBatchResult, DQNRunSpec
+    from crl_sb3.engine.tabular_run import BatchResult, RunSpec
+
+#: a run of either engine, as the exact evaluation reads it (its session model, prior and schedule)
+EngineSpec: TypeAlias = "RunSpec | DQNRunSpec"
+#: a batch of either engine (its ``specs`` and ``greedy`` actions)
+EngineBatch: TypeAlias = "BatchResult | DQNBatchResult"
+#: what fixes a run's session model: persona, reward, rule, triggers, round cap
+ModelKey: TypeAlias = tuple[str, RewardConfig, GiveChoiceRule | None, int, int]
 
 #: The metrics [`exact_curves`][] fills per epoch; the return shares are left NaN there (their
 #: exact distribution costs about a second per policy) and filled for final policies.
@@ -230,23 +241,24 @@ class ExactEvaluator:
         return np.array([self._shares[key] for key in keys])
 
 
-def _spec_model_key(spec: Any) -> tuple[Any, ...]:
+def _spec_model_key(spec: EngineSpec) -> ModelKey:
     return (spec.persona, spec.reward or RewardConfig(), spec.rule, spec.n_triggers, spec.max_rounds)
 
 
-def epoch_weights(spec: Any, epochs: int) -> np.ndarray:
+def epoch_weights(spec: EngineSpec, epochs: int) -> np.ndarray:
     """``(epochs, 2)``: the routing weights (w_RL, w_DAG) each epoch's evaluation ran with.
 
     The engine evaluates after each epoch's training, at the schedule's progress then.
     """
     sc = spec.resolved_schedule()
+    assert sc.w_rl_end is not None and sc.w_dag_end is not None  # set by WeightSchedule
     progress = (np.arange(1, epochs + 1) * spec.episodes_per_epoch) / (epochs * spec.episodes_per_epoch)
     w_rl = sc.w_rl_start + progress * (sc.w_rl_end - sc.w_rl_start)
     w_dag = sc.w_dag_start + progress * (sc.w_dag_end - sc.w_dag_start)
     return np.stack([w_rl, w_dag], axis=1)
 
 
-def _evaluators(specs: Sequence[Any], cache: dict[tuple[Any, ...], ExactEvaluator] | None) -> list[ExactEvaluator]:
+def _evaluators(specs: Sequence[EngineSpec], cache: dict[ModelKey, ExactEvaluator] | None) -> list[ExactEvaluator]:
     cache = {} if cache is None else cache
     out = []
     for spec in specs:
@@ -257,7 +269,7 @@ def _evaluators(specs: Sequence[Any], cache: dict[tuple[Any, ...], ExactEvaluato
     return out
 
 
-def _prior_of(spec: Any) -> np.ndarray:
+def _prior_of(spec: EngineSpec) -> np.ndarray:
     from crl_sb3.priors import prior_actions
 
     return np.full(N_STATES, -1, dtype=np.int64) if spec.prior is None else prior_actions(spec.prior)
@@ -302,7 +314,7 @@ class ExactFinal:
     share_error: np.ndarray
 
 
-def run_policies(spec: Any, greedy: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+def run_policies(spec: EngineSpec, greedy: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
     """``(epochs, 2 modes, 18, 7)``: the policies a run's evaluations ran, per epoch and mode.
 
     :param spec: the run's [`RunSpec`][crl_sb3.engine.RunSpec] (method, prior, schedule).
@@ -330,7 +342,7 @@ def policy_series(greedy: np.ndarray, prior: np.ndarray, weights: np.ndarray) ->
     return out
 
 
-def exact_curves(result: Any, cache: dict[tuple[Any, ...], ExactEvaluator] | None = None) -> ExactCurves:
+def exact_curves(result: EngineBatch, cache: dict[ModelKey, ExactEvaluator] | None = None) -> ExactCurves:
     """Every epoch's policy of ``result`` (a [`BatchResult`][crl_sb3.engine.BatchResult]) valued exactly.
 
     :param result: the batch (its ``greedy`` actions and ``specs``).
@@ -340,8 +352,9 @@ def exact_curves(result: Any, cache: dict[tuple[Any, ...], ExactEvaluator] | Non
     runs, epochs = greedy.shape[:2]
     metrics = np.full((runs, epochs, len(MODES), len(METRICS)), np.nan)
     occ = np.zeros((runs, epochs, len(MODES), len(OCCUPANCY)))
-    evaluators = _evaluators(result.specs, cache)
-    for i, spec in enumerate(result.specs):
+    specs: Sequence[EngineSpec] = result.specs
+    evaluators = _evaluators(specs, cache)
+    for i, spec in enumerate(specs):
         policies = run_policies(spec, greedy[i]).reshape(-1, N_STATES, N_ACTIONS)
         values = evaluators[i].values(policies)
         metrics[i] = values.metrics.reshape(epochs, len(MODES), len(METRICS))
@@ -350,8 +363,8 @@ def exact_curves(result: Any, cache: dict[tuple[Any, ...], ExactEvaluator] | Non
 
 
 def exact_final(
-    result: Any,
-    cache: dict[tuple[Any, ...], ExactEvaluator] | None = None,
+    result: EngineBatch,
+    cache: dict[ModelKey, ExactEvaluator] | None = None,
     shares: bool | np.ndarray = True,
 ) -> ExactFinal:
     """Exact values of each run's final policy: the last epoch's greedy table (a DQN batch's
@@ -371,8 +384,9 @@ def exact_final(
     metrics = np.full((runs, len(MODES), len(METRICS)), np.nan)
     occ = np.zeros((runs, len(MODES), len(OCCUPANCY)))
     error = np.full((runs, len(MODES)), np.nan)
-    evaluators = _evaluators(result.specs, cache)
-    for i, spec in enumerate(result.specs):
+    specs: Sequence[EngineSpec] = result.specs
+    evaluators = _evaluators(specs, cache)
+    for i, spec in enumerate(specs):
         sc = spec.resolved_schedule()
         policies = run_policies(spec, greedy[i], np.array([[sc.w_rl_end, sc.w_dag_end]]))[0]
         values = evaluators[i].values(policies, shares=bool(want[i]))

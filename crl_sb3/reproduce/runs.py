@@ -18,12 +18,21 @@ import numpy as np
 from crl_sb3.common.methods import PAPER_HYPERPARAMETERS, get_method
 from crl_sb3.common.schedules import WeightSchedule
 from crl_sb3.engine import RunSpec, run
-from crl_sb3.engine.exact import ExactEvaluator, exact_curves, exact_final, occupancy, policy_series
+from crl_sb3.engine.exact import (
+    EngineBatch,
+    EngineSpec,
+    ExactEvaluator,
+    exact_curves,
+    exact_final,
+    occupancy,
+    policy_series,
+)
 from crl_sb3.engine.tensorboard import write_curves
 from crl_sb3.envs.reward import RewardConfig
 
 if TYPE_CHECKING:
     from crl_sb3.reproduce.config import ReproduceConfig
+    from crl_sb3.reproduce.dqn_protocol import DQNProtocolResult
 
 #: The random branch of the paper's presets (1 - w_RL - w_DAG).
 PAPER_EXPLORATION = PAPER_HYPERPARAMETERS["exploration"]
@@ -119,7 +128,7 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """
     methods, seeds = list(payload["methods"]), [int(s) for s in payload["seeds"]]
     reward = RewardConfig.from_any(payload.get("reward")) if payload.get("reward") else None
-    specs: list[Any] = []
+    specs: list[RunSpec] = []
     for m in methods:
         schedule = method_schedule(
             m,
@@ -161,7 +170,7 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     return out
 
 
-def exact_arrays(result: Any, shape: tuple[int, int], share_seeds: int | None = None) -> dict[str, np.ndarray]:
+def exact_arrays(result: EngineBatch, shape: tuple[int, int], share_seeds: int | None = None) -> dict[str, np.ndarray]:
     """The exact evaluation of a batch of ``shape`` (methods, seeds), as [`tabular_task`][] returns it.
 
     :param share_seeds: the leading seeds of each method whose final policies get the exact return
@@ -181,9 +190,10 @@ def exact_arrays(result: Any, shape: tuple[int, int], share_seeds: int | None = 
     }
 
 
-def _tensorboard(result: Any, root: Path) -> None:
+def _tensorboard(result: EngineBatch, root: Path) -> None:
     """Each run of a tabular or a batched DQN result as ``<method>_seed<seed>`` under ``root``."""
-    for i, spec in enumerate(result.specs):
+    specs: list[EngineSpec] = list(result.specs)
+    for i, spec in enumerate(specs):
         name = f"{spec.method}_seed{spec.seed}"
         shutil.rmtree(root / name, ignore_errors=True)  # a resumed unit rewrites its curves, not appends
         write_curves(result, i, root, name)
@@ -283,13 +293,15 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def dqn_exact_arrays(result: Any, payload: dict[str, Any]) -> dict[str, np.ndarray]:
+def dqn_exact_arrays(result: DQNProtocolResult, payload: dict[str, Any]) -> dict[str, np.ndarray]:
     """The exact evaluation of one DQN run: each epoch's greedy table (the network's argmax over the
     18 states), both modes, and the final policy with its return shares."""
     from crl_sb3.common.methods import get_method
 
     evaluator = ExactEvaluator(str(payload.get("persona", "default")))
     prior = np.asarray(payload["prior"], dtype=np.int64)
+    # recorded by the protocol's epoch callback whenever the exact evaluation is on
+    assert result.greedy is not None and result.weights is not None and result.final_greedy is not None
     epochs = len(result.greedy)
     policies = policy_series(result.greedy, prior, result.weights).reshape(-1, *result.greedy.shape[1:], 7)
     values = evaluator.values(policies)

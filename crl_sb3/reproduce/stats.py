@@ -25,9 +25,11 @@ import functools
 import inspect
 import warnings
 from collections.abc import Callable, Mapping
+from types import ModuleType
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from crl_sb3._checks import is_finite_number, is_int, is_number
 
@@ -51,7 +53,7 @@ _BATCH_FLOATS = 2_000_000
 
 # ----------------------------------------------------------------------------------------------- validation
 def _array(
-    values: Any, name: str, ndims: tuple[int, ...] | None, *, posinf: bool = False, neginf: bool = False
+    values: ArrayLike, name: str, ndims: tuple[int, ...] | None, *, posinf: bool = False, neginf: bool = False
 ) -> np.ndarray:
     """``values`` as a float array, or a ``ValueError`` saying what is wrong with it."""
     try:
@@ -74,17 +76,17 @@ def _array(
     return array
 
 
-def _curves(curves: Any) -> np.ndarray:
+def _curves(curves: ArrayLike) -> np.ndarray:
     return _array(curves, "curves", (2,))
 
 
-def _positive_int(value: Any, name: str) -> int:
+def _positive_int(value: object, name: str) -> int:
     if not is_int(value) or value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
 
 
-def _check_bootstrap(reps: Any, confidence: Any, seed: Any) -> tuple[int, float, int]:
+def _check_bootstrap(reps: object, confidence: object, seed: object) -> tuple[int, float, int]:
     reps = _positive_int(reps, "reps")
     if not is_number(confidence) or not 0.0 < confidence < 1.0:  # also rejects NaN
         raise ValueError(f"confidence must be a number strictly between 0 and 1, got {confidence!r}")
@@ -95,7 +97,7 @@ def _check_bootstrap(reps: Any, confidence: Any, seed: Any) -> tuple[int, float,
 
 
 # ------------------------------------------------------------------------------------------------ bootstrap
-def _scipy_stats() -> Any:
+def _scipy_stats() -> ModuleType:
     from scipy import stats  # lazily: only the statistics need scipy
 
     return stats
@@ -273,7 +275,7 @@ def _check_inf_range(scores: np.ndarray, name: str) -> None:
 
 
 # ------------------------------------------------------------------------------------------------ the API
-def smooth(curves: Any, window: int = SMOOTHING_WINDOW) -> np.ndarray:
+def smooth(curves: ArrayLike, window: int = SMOOTHING_WINDOW) -> np.ndarray:
     """Trailing moving average along the last axis (epochs), per seed: the paper's "sliding window = 30".
 
     Point ``t`` is the mean of epochs ``t - window + 1 .. t``; the first ``window - 1`` points average the epochs
@@ -292,7 +294,7 @@ def smooth(curves: Any, window: int = SMOOTHING_WINDOW) -> np.ndarray:
     return sums / np.minimum(np.arange(1, n + 1), window)
 
 
-def iqm(scores: Any, axis: int | None = 0) -> np.ndarray:
+def iqm(scores: ArrayLike, axis: int | None = 0) -> np.ndarray:
     """Interquartile mean, rliable's definition: ``scipy.stats.trim_mean(scores, 0.25)``.
 
     ``int(0.25 * n)`` values are cut at each end (8 seeds: the middle 4; 10 seeds: the middle 6). +inf entries
@@ -307,7 +309,7 @@ def iqm(scores: Any, axis: int | None = 0) -> np.ndarray:
 
 
 def curve_intervals(
-    curves: Any, reps: int = 2000, confidence: float = 0.95, seed: int = 0
+    curves: ArrayLike, reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-epoch IQM over seeds with a stratified-bootstrap percentile interval.
 
@@ -330,7 +332,7 @@ def curve_intervals(
 
 
 def scalar_intervals(
-    scores: Mapping[str, Any], reps: int = 2000, confidence: float = 0.95, seed: int = 0
+    scores: Mapping[str, ArrayLike], reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> dict[str, tuple[float, float, float]]:
     """IQM over seeds with a percentile-bootstrap interval (its seeds resampled), per method.
 
@@ -357,7 +359,7 @@ def scalar_intervals(
 
 
 def probability_of_improvement(
-    x: Any, y: Any, reps: int = 2000, confidence: float = 0.95, seed: int = 0, *, paired: bool = False
+    x: ArrayLike, y: ArrayLike, reps: int = 2000, confidence: float = 0.95, seed: int = 0, *, paired: bool = False
 ) -> tuple[float, float, float]:
     """P(X > Y), ties counting 1/2, with its percentile-bootstrap interval: unpaired (default) or paired by seed.
 
@@ -426,7 +428,7 @@ def probability_of_improvement(
     return point, float(lo), float(hi)
 
 
-def jumpstart(curves: Any, epochs: int = JUMPSTART_EPOCHS) -> np.ndarray:
+def jumpstart(curves: ArrayLike, epochs: int = JUMPSTART_EPOCHS) -> np.ndarray:
     """The performance an agent starts with: the mean of the first ``epochs`` epochs, per seed.
 
     10 is our choice (the paper does not define a jumpstart): one evaluation is noisy, so a few are averaged,
@@ -442,7 +444,7 @@ def jumpstart(curves: Any, epochs: int = JUMPSTART_EPOCHS) -> np.ndarray:
 
 
 def episodes_to_threshold(
-    curves: Any, threshold: float, episodes_per_epoch: int, window: int = SMOOTHING_WINDOW
+    curves: ArrayLike, threshold: float, episodes_per_epoch: int, window: int = SMOOTHING_WINDOW
 ) -> np.ndarray:
     """Training episodes until the smoothed curve first reaches ``threshold``, per seed.
 
@@ -464,7 +466,7 @@ def episodes_to_threshold(
     return np.where(reached.any(axis=1), (first + 1.0) * episodes_per_epoch, np.inf)
 
 
-def area_under_curve(curves: Any, first: int | None = None) -> np.ndarray:
+def area_under_curve(curves: ArrayLike, first: int | None = None) -> np.ndarray:
     """The normalized area under the curve: its mean over the epochs, per seed.
 
     Normalized by the number of epochs, it is on the metric's own scale, and runs of different lengths compare
@@ -482,7 +484,7 @@ def area_under_curve(curves: Any, first: int | None = None) -> np.ndarray:
     return x[:, :first].mean(axis=1)
 
 
-def final_performance(curves: Any, last: int = FINAL_EPOCHS) -> np.ndarray:
+def final_performance(curves: ArrayLike, last: int = FINAL_EPOCHS) -> np.ndarray:
     """The mean of the last ``last`` epochs (all of them if the run is shorter), per seed.
 
     :param curves: ``(seeds, epochs)``, finite.

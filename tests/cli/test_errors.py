@@ -257,7 +257,7 @@ def test_a_path_under_a_file_is_one_line(tmp_path, capsys):
 
 
 def test_the_backend_error_keeps_its_own_code(capsys, monkeypatch):
-    from crl_sb3.deploy.types import BackendError
+    from crl_sb3.deploy.dialogue import BackendError
 
     def failing(args: object) -> int:
         raise BackendError("connection refused")

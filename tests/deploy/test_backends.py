@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from crl_sb3.deploy.backends import OpenAIChatBackend
-from crl_sb3.deploy.types import BackendError, ChatMessage
+from crl_sb3.deploy.dialogue import BackendError, ChatMessage
 from tests.deploy.chat_server import (
     Behaviour,
     ChatServer,

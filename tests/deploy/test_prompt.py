@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from crl_sb3.deploy.dialogue import DIALOGUE_MODES as MODES
+from crl_sb3.deploy.dialogue import Trigger
 from crl_sb3.deploy.policy_table import ROBOT_ACTIONS, PolicyTable
 from crl_sb3.deploy.prompt import (
     ACTION_PREFIX,
@@ -35,8 +37,6 @@ from crl_sb3.deploy.templates import (
     picture_things,
     robot_utterance,
 )
-from crl_sb3.deploy.types import DIALOGUE_MODES as MODES
-from crl_sb3.deploy.types import Trigger
 from crl_sb3.envs.patient import CHOICE_OUTCOMES
 from crl_sb3.envs.spaces import ACTION_NAMES, STATE_LABELS
 

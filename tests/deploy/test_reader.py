@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from crl_sb3.deploy.dialogue import Trigger
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
 from crl_sb3.deploy.reader import OfflineStateReader
 from crl_sb3.deploy.templates import PATIENT_TEMPLATES, patient_utterance
-from crl_sb3.deploy.types import Trigger
 from crl_sb3.envs.spaces import STATE_LABELS
 
 DATA = Path(__file__).parent / "data" / "labelled_utterances.jsonl"

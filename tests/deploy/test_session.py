@@ -11,10 +11,10 @@ import pytest
 
 from crl_sb3.deploy.agent import DialogueAgent
 from crl_sb3.deploy.conversation import interactive_session, new_session_folder, simulate_session
+from crl_sb3.deploy.dialogue import BackendError
 from crl_sb3.deploy.offline import OfflineBackend
 from crl_sb3.deploy.policy_table import PolicyTable
 from crl_sb3.deploy.prompt import DEFAULT_TRIGGER
-from crl_sb3.deploy.types import BackendError
 from crl_sb3.envs.spaces import STATE_LABELS
 from tests.deploy.transcripts import assert_consistent, sessions
 
