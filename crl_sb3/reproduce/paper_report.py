@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim, track_label
+from crl_sb3.reproduce.claims import HEADLINE, NAMES, VERSIONS, Claim, criteria_lines, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
 from crl_sb3.reproduce.stages.planning import report_section
@@ -69,12 +69,12 @@ def scorecard(claims: list[Claim], seeds: int, ensemble: list[ClaimHolds] | None
     """One row per claim: its verdict per criteria, seed count and track, and across the ensemble."""
     columns: list[tuple[str, str, str]] = []  # (header, criteria, track)
     tracks = list(dict.fromkeys(c.track for c in claims if c.track.startswith(("tabular", "dqn"))))
-    for crit in (NEW, OLD):
+    for crit in VERSIONS:
         for t in tracks:
             if t.startswith("tabular"):
                 n = t.split("@")[1] if "@" in t else str(seeds)
                 columns.append((f"{crit}, {n} seeds", crit, t))
-    for crit in (NEW, OLD):
+    for crit in VERSIONS:
         if "dqn" in tracks:
             columns.append((f"DQN, {crit}", crit, "dqn"))
     rows: dict[str, dict[str, str]] = {}
@@ -82,8 +82,8 @@ def scorecard(claims: list[Claim], seeds: int, ensemble: list[ClaimHolds] | None
     for c in claims:
         titles.setdefault(c.key, _base(c))
         row = rows.setdefault(c.key, {})
-        if c.track in ("causal", "sweep", "transfer"):
-            row["other"] = f"{c.verdict} ({c.track})"
+        if c.track in ("causal", "sweep", "transfer"):  # in the criteria's column of the first track
+            row[f"{c.criteria}|{tracks[0] if tracks else 'tabular'}"] = f"{c.verdict} ({c.track})"
         else:
             row[f"{c.criteria}|{c.track}"] = c.verdict
     holds = {r["key"]: r for r in ensemble or []}
@@ -93,10 +93,7 @@ def scorecard(claims: list[Claim], seeds: int, ensemble: list[ClaimHolds] | None
         header.append(f"ensemble ({k} fits): reproduced / partly / not")
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for key, row in rows.items():
-        if "other" in row:
-            cells = [row["other"]] + [""] * (len(columns) - 1)
-        else:
-            cells = [row.get(f"{crit}|{t}", "") for _, crit, t in columns]
+        cells = [row.get(f"{crit}|{t}", "") for _, crit, t in columns]
         if holds:
             h = holds.get(key)
             cells.append(f"{h['reproduced']} / {h['partly']} / {h['not']}" if h else "")
@@ -149,7 +146,7 @@ def _ensemble_section(ensemble: list[ClaimHolds]) -> list[str]:
     lines = [
         "## The simulator ensemble",
         "",
-        f"Every learning-curve claim re-judged (new criteria) on each of {len(fits)} admissible fits of the "
+        f"Every learning-curve claim re-judged ({HEADLINE} criteria) on each of {len(fits)} admissible fits of the "
         "simulator (`docs/env.md`), each with its own data, its own learned prior and its own runs. "
         "R = reproduced, P = partly, N = not.",
         "",
@@ -193,7 +190,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
     transfer = results.statistics.transfer
     timings = results.timings
     tab = cfg.tabular
-    main = [c for c in claims if c.criteria == NEW and c.track in ("tabular", "causal", "sweep", "transfer")]
+    main = [c for c in claims if c.criteria == HEADLINE and c.track in ("tabular", "causal", "sweep", "transfer")]
     counts = {v: sum(c.verdict == v for c in main) for v in BADGE}
     lines = [
         f"# Reproduction report: `{cfg.name}` config",
@@ -228,7 +225,8 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
         "P(a > b) is the probability of improvement with its 95% interval, and a comparison counts as shown "
         "when that interval lies above 1/2.",
         "",
-        f"**Verdicts** (new criteria, {tab.seeds} seeds, with the causal, sweep and generalization claims): "
+        f"**Verdicts** (criteria {HEADLINE}, the headline; {tab.seeds} seeds, with the causal, sweep and "
+        "generalization claims): "
         f"{counts['reproduced']} reproduced, {counts['partly reproduced']} partly reproduced, "
         f"{counts['not reproduced']} not reproduced.",
         "",
@@ -237,14 +235,12 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
         "### The criteria",
         "",
     ]
-    for crit in (NEW, OLD):
-        lines += [f"- **{crit}**: " + c for c in CRITERIA[crit].reasons]
-    lines.append("")
+    lines += [*criteria_lines(cfg.statistics.early_epochs, cfg.statistics.final_epochs), ""]
     by_key: dict[str, list[Claim]] = {}
     for c in claims:
         by_key.setdefault(c.key + ("|dqn" if c.track == "dqn" else ""), []).append(c)
     for group in by_key.values():
-        lead = next((c for c in group if c.criteria == NEW and "@" not in c.track), group[0])
+        lead = next((c for c in group if c.criteria == HEADLINE and "@" not in c.track), group[0])
         lines += _claim_section(lead, [c for c in group if c is not lead], figures)
     lines += _ensemble_section(ensemble or [])
     lines += _cate_section(causal)

@@ -168,7 +168,8 @@ def test_scorecard_has_a_column_per_criteria_and_seed_count(judged):
             }
         ],
     )
-    assert "new, 12 seeds" in lines[0] and "new, 6 seeds" in lines[0] and "old, 6 seeds" in lines[0]
+    # the criteria are labelled v1 / v2 / v3 (issue 27; they were "old" / "new")
+    assert "v2, 12 seeds" in lines[0] and "v2, 6 seeds" in lines[0] and "v1, 6 seeds" in lines[0]
     assert "ensemble (1 fits)" in lines[0]
     row = next(
         line for line in lines if line.startswith("| CRL-Dynamic's superior early performance (RL-only execution) |")

@@ -16,7 +16,7 @@ import pytest
 
 from crl_sb3.cli import main
 from crl_sb3.envs.metrics import METRICS, MODES
-from crl_sb3.reproduce.claims import NOT, PARTLY, REPRODUCED
+from crl_sb3.reproduce.claims import HEADLINE, NOT, PARTLY, REPRODUCED, VERSIONS
 from crl_sb3.reproduce.config import load_config
 from crl_sb3.reproduce.figures import METRIC_FIGURES
 from crl_sb3.reproduce.stages.sweep import variant_name
@@ -56,19 +56,19 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert {c["key"] for c in summary["claims"]} >= CLAIM_KEYS
     assert {c["verdict"] for c in summary["claims"]} <= {REPRODUCED, PARTLY, NOT}
-    # every curve claim under both criteria, at every seed count: nothing of the old verdicts is hidden
+    # every curve claim under every criteria set, at every seed count: nothing of the earlier verdicts is hidden
     judged = {(c["key"], c["criteria"], c["track"]) for c in summary["claims"]}
     for key in ("early_rl_only", "rl_catches_up", "low_return_share"):
-        for criteria in ("new", "old"):
+        for criteria in VERSIONS:
             for track in ("tabular", "tabular@5", "dqn"):
                 assert (key, criteria, track) in judged
     assert {r["key"] for r in summary["ensemble"]} >= {"early_rl_only", "desirable_states"}
     assert all(r["fits"] == 1 for r in summary["ensemble"])
-    # the report gives every claim a section (new criteria, all seeds) with the other verdicts of the
+    # the report gives every claim a section (headline criteria, all seeds) with the other verdicts of the
     # same claim folded under it, and links figures that exist
     report = (out / "report.md").read_text()
     for c in summary["claims"]:
-        lead = c["criteria"] == "new" and "@" not in c["track"]
+        lead = c["criteria"] == HEADLINE and "@" not in c["track"]
         if lead:
             assert f"## {c['title']}" in report and c["verdict"] in report
         else:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.claims.criteria import NEW, OLD
+from crl_sb3.reproduce.claims.criteria import HEADLINE, VERSIONS
 from crl_sb3.reproduce.claims.curve_table import missing_claims, track_claims
 from crl_sb3.reproduce.claims.studies import causal_claims, generalization_claim, robustness_claim
 from crl_sb3.reproduce.claims.verdicts import Claim
@@ -20,25 +20,32 @@ def assess_claims(
     causal_dir: Path | None = None,
     transfer: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> list[Claim]:
-    """Every claim: the tabular track (every seed, then each verdict seed count) under the new
-    criteria, the missing claims, the causal ones, the sweep, generalization, the DQN track, and
-    the old criteria's verdicts (at each seed count) for comparison."""
+    """Every claim under every criteria set, the headline (v3) first, then v2 and v1 for comparison.
+
+    Under each set: the tabular tracks (every seed, then each verdict seed count, in the analysis'
+    order) with the missing claims, the causal ones, the sweep (once: one rule under every set),
+    generalization, and the DQN track. The v2 and v3 curve claims read the exact series, so they are
+    judged on tracks with an exact evaluation only; v1 judges the curve claims on every track.
+    """
     tabular = [t for t in analysis.tracks if t.startswith("tabular")]
-    exact = {t for t, track in analysis.tracks.items() if track.exact}  # the new criteria read the exact series
+    dqn = ["dqn"] if "dqn" in analysis.tracks else []
+    exact = {t for t, track in analysis.tracks.items() if track.exact}
     claims: list[Claim] = []
-    for t in tabular:
-        if t in exact:
-            claims += track_claims(analysis, t, NEW) + missing_claims(analysis, t)
-    if causal_dir is not None:
-        claims += causal_claims(causal_dir, causal, analysis.config.causal.figure_graph)
-    rob = robustness_claim(analysis)
-    if rob is not None:
-        claims.append(rob)
-    gen = generalization_claim(analysis, transfer)
-    if gen is not None:
-        claims.append(gen)
-    if "dqn" in exact:
-        claims += track_claims(analysis, "dqn", NEW) + missing_claims(analysis, "dqn")
-    for t in [*tabular, *(["dqn"] if "dqn" in analysis.tracks else [])]:
-        claims += track_claims(analysis, t, OLD)
+    for crit in VERSIONS:
+        on_exact = crit != VERSIONS[-1]  # v1 reads the Monte-Carlo series
+        for t in tabular:
+            if t in exact or not on_exact:
+                claims += track_claims(analysis, t, crit) + missing_claims(analysis, t, crit)
+        if causal_dir is not None:
+            claims += causal_claims(causal_dir, causal, analysis.config.causal.figure_graph, crit)
+        if crit == HEADLINE:
+            rob = robustness_claim(analysis)
+            if rob is not None:
+                claims.append(rob)
+        gen = generalization_claim(analysis, transfer, crit)
+        if gen is not None:
+            claims.append(gen)
+        for t in dqn:
+            if t in exact or not on_exact:
+                claims += track_claims(analysis, t, crit) + missing_claims(analysis, t, crit)
     return claims

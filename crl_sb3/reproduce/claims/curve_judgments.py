@@ -7,7 +7,7 @@ and [`Pair`][crl_sb3.reproduce.claims.judge.Pair] rows of the table
 
 from __future__ import annotations
 
-from crl_sb3.reproduce.claims.criteria import COMPARABLE, COMPARABLE_SHARE, NEW, STAT_TEXT, Criteria
+from crl_sb3.reproduce.claims.criteria import COMPARABLE, COMPARABLE_SHARE, OLD, RELATIVE_MARGIN, Criteria
 from crl_sb3.reproduce.claims.judge import Judge, Judgement
 from crl_sb3.reproduce.claims.verdicts import NAMES, majority_verdict
 
@@ -23,10 +23,10 @@ def rl_catches_up(j: Judge, c: Criteria) -> Judgement:
     best = max(j.iv(m, "rl_only", "mean_return", c.final)[0] for m in j.methods)
     checks = [gap <= COMPARABLE, rl >= best - COMPARABLE * abs(opt)]
     ev = [
-        f"{STAT_TEXT[c.final]}, RL-only return: " + j.listing("rl_only", "mean_return", c.final),
+        f"{j.text(c.final)}, RL-only return: " + j.listing("rl_only", "mean_return", c.final),
         f"|RL - CRL-Dynamic| = {gap:.1%} of the optimal value {opt:.1f} (comparable: <= {COMPARABLE:.0%})",
         f"RL is {'within' if checks[1] else 'not within'} {COMPARABLE:.0%} of the best method's final return",
-        *(j.final_line("rl_only", "mean_return") if c.name == NEW else []),
+        *(j.final_line("rl_only", "mean_return") if c.name != OLD else []),
     ]
     return majority_verdict(checks), ev
 
@@ -97,18 +97,24 @@ def episode_length(j: Judge, c: Criteria) -> Judgement:
 
 
 def desirable_states(j: Judge, c: Criteria) -> Judgement:
-    """Fewer rounds in Neg and in confused states early, and not more at the end."""
+    """Fewer rounds in Neg and in confused states early, and not more at the end: "not more" within
+    :data:`COMPARABLE_SHARE` points, or (``relative_occupancy``) within :data:`RELATIVE_MARGIN` of RL's rate."""
     checks, ev = [], []
     for metric, what in (("occupancy_neg", "Neg"), ("occupancy_confused", "confused")):
         ok, text = j.better("crl_dynamic", "rl", "rl_only", metric, c.early)
         checks.append(ok)
-        ev.append(f"share of rounds in a {what} state, {STAT_TEXT[c.early]}: " + j.listing("rl_only", metric, c.early))
+        ev.append(f"share of rounds in a {what} state, {j.text(c.early)}: " + j.listing("rl_only", metric, c.early))
         ev.append(f"{text} (lower occupancy is better)")
         late = [j.iv(m, "rl_only", metric, c.final)[0] for m in ("crl_dynamic", "rl")]
-        kept = late[0] <= late[1] + COMPARABLE_SHARE
+        if c.relative_occupancy:
+            margin = RELATIVE_MARGIN * late[1]
+            rule = f"{RELATIVE_MARGIN:.0%} of RL's rate, i.e. {margin:.2%} points"
+        else:
+            margin, rule = COMPARABLE_SHARE, f"{COMPARABLE_SHARE:.0%} points"
+        kept = late[0] <= late[1] + margin
         checks.append(kept)
         ev.append(
-            f"{STAT_TEXT[c.final]}: CRL-Dynamic {late[0]:.1%} vs RL {late[1]:.1%} "
-            f"(not worse by more than {COMPARABLE_SHARE:.0%}: {'yes' if kept else 'no'})"
+            f"{j.text(c.final)}: CRL-Dynamic {late[0]:.1%} vs RL {late[1]:.1%} "
+            f"(not worse by more than {rule}: {'yes' if kept else 'no'})"
         )
     return majority_verdict(checks), ev

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from crl_sb3.reproduce.analysis import Analysis
 from crl_sb3.reproduce.claims import curve_judgments as parts
-from crl_sb3.reproduce.claims.criteria import CRITERIA, NEW
+from crl_sb3.reproduce.claims.criteria import CRITERIA, HEADLINE
 from crl_sb3.reproduce.claims.judge import Dominance, Judge, Pair, Test
 from crl_sb3.reproduce.claims.verdicts import Claim, figure_path, track_label
 
@@ -115,7 +115,7 @@ CURVE_CLAIMS: tuple[ClaimSpec, ...] = (
     ),
 )
 
-#: The claims the first reproduction did not judge, on the exact evaluation (new criteria only):
+#: The claims the first reproduction did not judge, on the exact evaluation (v2 and v3 only):
 #: early performance in strategy-consistent execution (the paper: "in both cases"); sample
 #: efficiency (episodes until the exact return curve's 30-epoch mean first reaches 90% of the
 #: optimal value); "maintaining desirable patient states" (the share of rounds in Neg and confused states).
@@ -158,7 +158,7 @@ def judge_table(specs: tuple[ClaimSpec, ...], analysis: Analysis, track: str, cr
     :param specs: the table.
     :param analysis: the statistics.
     :param track: the track judged.
-    :param criteria: ``new`` or ``old``.
+    :param criteria: ``v1``, ``v2`` or ``v3`` (:data:`~crl_sb3.reproduce.claims.criteria.VERSIONS`).
     """
     c = CRITERIA[criteria]
     j = Judge(analysis, track)
@@ -175,11 +175,13 @@ def judge_table(specs: tuple[ClaimSpec, ...], analysis: Analysis, track: str, cr
     return out
 
 
-def track_claims(analysis: Analysis, track: str, criteria: str = NEW) -> list[Claim]:
+def track_claims(analysis: Analysis, track: str, criteria: str = HEADLINE) -> list[Claim]:
     """The learning-curve claims (1-7 of ``docs/reproduction.md``) on one track, under one set of criteria."""
     return judge_table(CURVE_CLAIMS, analysis, track, criteria)
 
 
-def missing_claims(analysis: Analysis, track: str) -> list[Claim]:
-    """The claims the first reproduction did not judge (:data:`MISSING_CLAIMS`; new criteria only)."""
-    return judge_table(MISSING_CLAIMS, analysis, track, NEW)
+def missing_claims(analysis: Analysis, track: str, criteria: str = HEADLINE) -> list[Claim]:
+    """The claims the first reproduction did not judge (:data:`MISSING_CLAIMS`; none under v1)."""
+    if not CRITERIA[criteria].judges_all:
+        return []
+    return judge_table(MISSING_CLAIMS, analysis, track, criteria)

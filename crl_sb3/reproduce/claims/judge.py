@@ -12,8 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.claims.criteria import NEW, STAT_TEXT, Criteria
-from crl_sb3.reproduce.claims.verdicts import NAMES, any_verdict, majority_verdict
+from crl_sb3.reproduce.claims.criteria import OLD, Criteria, stat_text
+from crl_sb3.reproduce.claims.verdicts import NAMES, NOT, PARTLY, REPRODUCED, any_verdict, majority_verdict
 
 #: How each execution mode is named in the evidence lines.
 MODE_TEXT = {"rl_only": "RL-only", "strategy": "strategy-consistent"}
@@ -30,7 +30,15 @@ class Judge:
 
     def __init__(self, analysis: Analysis, track: str) -> None:
         self.a, self.t = analysis, track
-        self.methods = analysis.tracks[track].methods
+        t = analysis.tracks[track]
+        self.methods = t.methods
+        # the windows the track's statistics were computed on (analysis._track_scores)
+        self.early_epochs = min(t.early_epochs, t.epochs)
+        self.final_epochs = min(analysis.config.statistics.final_epochs, t.epochs)
+
+    def text(self, stat: str) -> str:
+        """A statistic's name in the evidence lines, with this track's window lengths."""
+        return stat_text(stat, self.early_epochs, self.final_epochs)
 
     def iv(self, m: str, mode: str, metric: str, stat: str) -> tuple[float, float, float]:
         return self.a.interval(self.t, m, mode, metric, stat)
@@ -72,7 +80,7 @@ class Judge:
         """The final policies' exact values (reported beside the window), if computed for every seed."""
         if not all(self.a.has_score(self.t, m, mode, metric, "final_exact") for m in self.methods):
             return []
-        return [f"reported, not judged -- {STAT_TEXT['final_exact']}: " + self.listing(mode, metric, "final_exact")]
+        return [f"reported, not judged -- {self.text('final_exact')}: " + self.listing(mode, metric, "final_exact")]
 
 
 #: A curve claim's test: the track's judge and the criteria -> its verdict and evidence.
@@ -88,7 +96,8 @@ class Dominance:
     :param part: which part of the curve judges it (``early``, ``all``, ``final``).
     :param anchor_better: P(anchor > m) (else P(m > anchor)).
     :param marked: each comparison says ``(shown)`` / ``(not shown)``, and one shown comparison
-        makes the claim partly reproduced (else at least half must be).
+        makes the claim partly reproduced (else at least half must be); under criteria with
+        ``partly_needs_rl`` only the comparison with RL does.
     """
 
     anchor: str
@@ -102,10 +111,21 @@ class Dominance:
         checks, texts = j.against(self.anchor, self.mode, "mean_return", stat, self.anchor_better)
         if self.marked:
             texts = [t + (" (shown)" if ok else " (not shown)") for ok, t in zip(checks, texts, strict=True)]
-        ev = [f"{STAT_TEXT[stat]}, {MODE_TEXT[self.mode]} return: " + j.listing(self.mode, "mean_return", stat), *texts]
-        if c.name == NEW and self.part == "final":
+        ev = [f"{j.text(stat)}, {MODE_TEXT[self.mode]} return: " + j.listing(self.mode, "mean_return", stat), *texts]
+        if c.name != OLD and self.part == "final":
             ev += j.final_line(self.mode, "mean_return")
-        return (any_verdict(checks) if self.marked else majority_verdict(checks)), ev
+        if not self.marked:
+            return majority_verdict(checks), ev
+        if c.partly_needs_rl and self.anchor != "rl" and "rl" in j.methods:
+            others = [m for m in j.methods if m != self.anchor]
+            rl_shown = checks[others.index("rl")]
+            verdict = REPRODUCED if all(checks) else (PARTLY if rl_shown else NOT)
+            ev.append(
+                f"criterion ({c.name}): partly reproduced only if the comparison with RL is shown -- "
+                + ("it is" if rl_shown else "it is not")
+            )
+            return verdict, ev
+        return any_verdict(checks), ev
 
 
 @dataclass(frozen=True)
@@ -127,6 +147,6 @@ class Pair:
         stat = c.stat(self.stat)
         ok, text = j.better(self.a, self.b, "rl_only", "mean_return", stat)
         return majority_verdict([ok]), [
-            f"{STAT_TEXT[stat]}{self.note}: " + j.listing("rl_only", "mean_return", stat),
+            f"{j.text(stat)}{self.note}: " + j.listing("rl_only", "mean_return", stat),
             text,
         ]

@@ -11,40 +11,59 @@ import numpy as np
 
 from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.claims.criteria import NEW
+from crl_sb3.reproduce.claims.criteria import CRITERIA, HEADLINE, NON_INFERIORITY_MARGIN
 from crl_sb3.reproduce.claims.verdicts import NAMES, Claim, majority_verdict
 
 
-def generalization_claim(analysis: Analysis, transfer: dict[str, dict[str, np.ndarray]] | None) -> Claim | None:
+def generalization_claim(
+    analysis: Analysis, transfer: dict[str, dict[str, np.ndarray]] | None, criteria: str = HEADLINE
+) -> Claim | None:
     """The trained policies valued exactly on other personas: CRL-Dynamic's against RL's.
 
-    ``transfer[persona][method]``: per-seed exact return of the final RL-only policy on that persona.
+    Under criteria with ``superiority`` (v3) a persona holds when CRL-Dynamic is shown better than RL
+    (paired), and non-inferiority -- CRL-Dynamic's return shown above RL's less
+    :data:`NON_INFERIORITY_MARGIN` of RL's mean -- is reported beside it; under v2 a persona holds when
+    RL is not shown better.
+
+    :param analysis: the main track's statistics (the bootstrap settings).
+    :param transfer: ``transfer[persona][method]``: per-seed exact return of the final RL-only policy on that persona.
+    :param criteria: ``v2`` or ``v3`` (v1 judged no generalization: ``None``).
     """
-    if not transfer:
+    c = CRITERIA[criteria]
+    if not transfer or not c.judges_all:
         return None
     s = analysis.config.statistics
+    kw: dict[str, Any] = {"reps": s.bootstrap_reps, "confidence": s.confidence, "seed": analysis.config.seed}
     checks, ev = [], []
     for persona, per in transfer.items():
         if "crl_dynamic" not in per or "rl" not in per:
             continue
-        p, lo, hi = stats.probability_of_improvement(
-            per["crl_dynamic"],
-            per["rl"],
-            reps=s.bootstrap_reps,
-            confidence=s.confidence,
-            seed=analysis.config.seed,
-            paired=True,
-        )
-        not_worse = hi >= 0.5  # RL not shown better
-        checks.append(not_worse)
+        dyn, rl = np.asarray(per["crl_dynamic"], dtype=float), np.asarray(per["rl"], dtype=float)
+        p, lo, hi = stats.probability_of_improvement(dyn, rl, paired=True, **kw)
         means = ", ".join(f"{NAMES[m]} {float(np.mean(v)):.1f}" for m, v in per.items())
-        ev.append(
-            f"{persona}: mean exact return {means}; P(CRL-Dynamic > RL) = {p:.2f} [{lo:.2f}, {hi:.2f}] "
-            f"({'CRL-Dynamic not worse' if not_worse else 'RL better'})"
-        )
+        line = f"{persona}: mean exact return {means}; P(CRL-Dynamic > RL) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
+        if c.superiority:
+            margin = NON_INFERIORITY_MARGIN * abs(float(np.mean(rl)))
+            q, qlo, qhi = stats.probability_of_improvement(dyn + margin, rl, paired=True, **kw)
+            checks.append(lo > 0.5)
+            ev.append(
+                f"{line} (CRL-Dynamic {'shown better' if lo > 0.5 else 'not shown better'}); reported, not judged "
+                f"-- non-inferiority, margin {margin:.1f} ({NON_INFERIORITY_MARGIN:.0%} of RL's mean): "
+                f"P(CRL-Dynamic + margin > RL) = {q:.2f} [{qlo:.2f}, {qhi:.2f}] "
+                f"({'shown' if qlo > 0.5 else 'not shown'})"
+            )
+        else:
+            not_worse = hi >= 0.5  # RL not shown better
+            checks.append(not_worse)
+            ev.append(f"{line} ({'CRL-Dynamic not worse' if not_worse else 'RL better'})")
     if not checks:
         return None
-    ev.insert(0, "criterion: on each persona, RL's final policy is not shown better than CRL-Dynamic's (paired)")
+    ev.insert(
+        0,
+        "criterion: on each persona, CRL-Dynamic's final policy is shown better than RL's (superiority, paired)"
+        if c.superiority
+        else "criterion: on each persona, RL's final policy is not shown better than CRL-Dynamic's (paired)",
+    )
     return Claim(
         "generalization",
         "The trained policies generalize to other personas",
@@ -53,7 +72,7 @@ def generalization_claim(analysis: Analysis, transfer: dict[str, dict[str, np.nd
         ev,
         ["figures/ablation_transfer.png"],
         "transfer",
-        NEW,
+        criteria,
     )
 
 
@@ -61,8 +80,17 @@ def generalization_claim(analysis: Analysis, transfer: dict[str, dict[str, np.nd
 CATE_EXAMPLES = (("IR_Neu_Yes", "Explain", 4.3), ("NR_Neg_Yes", "Comfort", 2.3))
 
 
-def causal_claims(causal_dir: Path, causal_summary: dict[str, Any], figure_graph: str) -> list[Claim]:
-    """The learned DAG and the CATE examples."""
+def causal_claims(
+    causal_dir: Path, causal_summary: dict[str, Any], figure_graph: str, criteria: str = HEADLINE
+) -> list[Claim]:
+    """The learned DAG and the CATE examples (none under v1, which judged the curves only).
+
+    Under v3 the DAG claim is titled by what it tests (the simulator's graph recovered; expert alignment
+    is out of reach) and the CATE examples are judged on their sizes, the signs reported as calibration targets.
+    """
+    c = CRITERIA[criteria]
+    if not c.judges_all:
+        return []
     out = []
     score = causal_summary.get("scores", {}).get(figure_graph)
     back = causal_summary.get("back_in_time", {}).get(figure_graph, [])
@@ -74,10 +102,17 @@ def causal_claims(causal_dir: Path, causal_summary: dict[str, Any], figure_graph
             f"edges back in time: {len(back)}",
             "criterion: recall and precision >= 0.9, no edge back in time",
         ]
+        if c.simulator_graph:
+            ev.append(
+                "out of reach, not judged: the paper's expert evaluation of the DAG's alignment with dementia-care "
+                "knowledge -- this run can only test that discovery recovers the simulator's own graph"
+            )
         out.append(
             Claim(
                 "dag",
-                "The learned DAG matches the dementia-care structure",
+                "Discovery recovers the simulator's graph"
+                if c.simulator_graph
+                else "The learned DAG matches the dementia-care structure",
                 "The DAG learned via LiNGAM reveals dependencies between the patient's current states, robot "
                 "actions, and subsequent states; expert evaluation confirmed its alignment with dementia care "
                 "knowledge.",
@@ -85,6 +120,7 @@ def causal_claims(causal_dir: Path, causal_summary: dict[str, Any], figure_graph
                 ev,
                 ["figures/dag.png"],
                 "causal",
+                criteria,
             )
         )
     rows = {}
@@ -95,17 +131,26 @@ def causal_claims(causal_dir: Path, causal_summary: dict[str, Any], figure_graph
     for state, action, paper in CATE_EXAMPLES:
         cell = rows.get((state, action))
         if cell is None or cell["masked"] == "True":
-            checks += [False, False]
+            checks += [False, False] if c.cate_signs_judged else [False]
             ev.append(f"{action} under {state}: no estimate (too few samples)")
             continue
         eff, lo, hi = float(cell["effect"]), float(cell["ci_low"]), float(cell["ci_high"])
         sign = lo > 0
         size = lo <= paper <= hi
-        checks += [sign, size]
+        checks += [sign, size] if c.cate_signs_judged else [size]
+        signs = (
+            f"sign {'reproduced' if sign else 'not reproduced'}"
+            if c.cate_signs_judged
+            else f"sign {'positive' if sign else 'not shown positive'} (a calibration target, not judged)"
+        )
         ev.append(
             f"{action} under {state}: ours {eff:+.2f} [{lo:+.2f}, {hi:+.2f}] (n={cell['count']}), paper {paper:+.1f}:"
-            f" sign {'reproduced' if sign else 'not reproduced'}, paper's size "
-            f"{'inside' if size else 'outside'} our interval"
+            f" {signs}, paper's size {'inside' if size else 'outside'} our interval"
+        )
+    if not c.cate_signs_judged:
+        ev.append(
+            "criterion: the paper's size inside our interval, for each example; the simulator was calibrated to "
+            "the paper's effect signs, so the signs are not independent evidence"
         )
     out.append(
         Claim(
@@ -117,6 +162,7 @@ def causal_claims(causal_dir: Path, causal_summary: dict[str, Any], figure_graph
             ev,
             ["figures/cate_table.png"],
             "causal",
+            criteria,
         )
     )
     return out
@@ -146,4 +192,5 @@ def robustness_claim(analysis: Analysis) -> Claim | None:
         ev,
         ["figures/sweep.png"],
         "sweep",
+        HEADLINE,  # one rule under every criteria set
     )

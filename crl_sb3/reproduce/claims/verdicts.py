@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from crl_sb3.reproduce.claims.criteria import NEW
+from crl_sb3.reproduce.claims.criteria import HEADLINE
 
 REPRODUCED, PARTLY, NOT = "reproduced", "partly reproduced", "not reproduced"
 #: How each method is named in titles and evidence lines.
@@ -23,7 +23,7 @@ class Claim:
     evidence: list[str] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     track: str = "tabular"
-    criteria: str = NEW
+    criteria: str = HEADLINE
 
     def as_dict(self) -> dict[str, Any]:
         return {

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from crl_sb3.causal.dataset import collect_transitions
+from crl_sb3.reproduce.claims.criteria import own_method_verdict
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.protocol import AblationUnits, FailureAcrossEnsemble, FailureRevisited, FitFailure
 from crl_sb3.reproduce.workspace import Executor, Log, Workspace
@@ -28,7 +29,8 @@ def failure_revisited(
     The statistic is the low-return claim's: the Monte-Carlo share of returns < 50 in RL-only
     execution, averaged over the first ``statistics.early_epochs`` epochs per seed. The variant's
     seeds are the main runs' first ``ablations.seeds`` (common random numbers), so P(RL > CRL) is
-    paired. Verdict: reproduced when that probability's interval lies above 1/2.
+    paired. Verdict: shown when that probability's interval lies above 1/2 -- the multi-step prior's own
+    result, never the paper's claim reproduced (criteria v3).
 
     :return: ``{}`` without the variant, else the IQM intervals and the probabilities.
     """
@@ -64,7 +66,8 @@ def failure_revisited(
         "intervals": intervals,
         "p_multi": multi,
         "p_one": one,
-        "verdict": "reproduced" if multi[1] > 0.5 else "not reproduced",
+        # its own method's result, not the paper's claim reproduced (criteria v3)
+        "verdict": own_method_verdict(multi[1] > 0.5),
     }
 
 
@@ -92,7 +95,7 @@ def failure_across_ensemble(
 ) -> FailureAcrossEnsemble:
     """The failure claim with the multi-step prior on every fit of the simulator ensemble: per fit,
     P(RL's early share of returns < 50 > CRL-Dynamic's), paired over the ensemble's seeds, and the
-    verdict (reproduced when its interval lies above 1/2, as on the default persona)."""
+    verdict (shown when its interval lies above 1/2, as on the default persona)."""
     from crl_sb3.reproduce.runs import run_seeds
     from crl_sb3.reproduce.stages.simulator_fits import ensemble_personas, fit_payloads
     from crl_sb3.reproduce.stats import probability_of_improvement, scalar_intervals
@@ -120,8 +123,8 @@ def failure_across_ensemble(
         rl, crl = found[fit]["share"]
         p = probability_of_improvement(rl, crl, **kw)
         iv = scalar_intervals({"rl": rl, "crl": crl}, reps=s.bootstrap_reps, confidence=s.confidence, seed=cfg.seed)
-        per_fit[fit] = {"p": p, "rl": iv["rl"], "crl": iv["crl"], "verdict": "reproduced" if p[1] > 0.5 else "not"}
-    held = sum(v["verdict"] == "reproduced" for v in per_fit.values())
+        per_fit[fit] = {"p": p, "rl": iv["rl"], "crl": iv["crl"], "verdict": own_method_verdict(p[1] > 0.5)}
+    held = sum(v["verdict"] == own_method_verdict(True) for v in per_fit.values())
     return {"fits": per_fit, "held": held, "seeds": len(seeds), "early_epochs": s.early_epochs}
 
 
@@ -135,7 +138,8 @@ def failure_lines(failure: FailureRevisited) -> list[str]:
     return [
         f"**The failure claim revisited** (CRL-Dynamic lowers the early share of returns < 50; RL-only "
         f"execution, Monte-Carlo, first {failure['early_epochs']} epochs, {failure['seeds']} seeds): "
-        f"{failure['verdict']} with the multi-step prior. Early share < 50 (IQM): {cells}. "
+        f"{failure['verdict']} with the multi-step prior (a different method from the paper's one-step prior: its "
+        f"own result, not the paper's claim reproduced). Early share < 50 (IQM): {cells}. "
         f"P(RL's share > CRL-Dynamic's): multi-step prior {pm[0]:.2f} [{pm[1]:.2f}, {pm[2]:.2f}], one-step prior "
         f"{po[0]:.2f} [{po[1]:.2f}, {po[2]:.2f}].",
         "",

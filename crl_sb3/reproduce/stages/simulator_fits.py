@@ -100,15 +100,15 @@ def fit_config(cfg: ReproduceConfig, fit: str) -> ReproduceConfig:
 
 
 def judge_ensemble(cfg: ReproduceConfig, ensemble: dict[str, dict[str, np.ndarray]]) -> dict[str, list[Claim]]:
-    """``{fit: claims}``: the learning-curve claims (new criteria) and the missing ones, on each fit."""
+    """``{fit: claims}``: the learning-curve claims (headline criteria) and the missing ones, on each fit."""
     from crl_sb3.reproduce.analysis import analyse
-    from crl_sb3.reproduce.claims import NEW, missing_claims, track_claims
+    from crl_sb3.reproduce.claims import HEADLINE, missing_claims, track_claims
 
     out = {}
     for fit, arrays in ensemble.items():
         fcfg = fit_config(cfg, fit)
         analysis = analyse(fcfg, fit_runs(cfg, arrays), curves=False)
-        out[fit] = track_claims(analysis, "tabular", NEW) + missing_claims(analysis, "tabular")
+        out[fit] = track_claims(analysis, "tabular", HEADLINE) + missing_claims(analysis, "tabular", HEADLINE)
     return out
 
 
