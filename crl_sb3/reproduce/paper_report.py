@@ -9,6 +9,7 @@ from typing import Any
 from crl_sb3.reproduce.analysis import Analysis
 from crl_sb3.reproduce.claims import HEADLINE, NAMES, VERSIONS, Claim, criteria_lines, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.seed_tests import FLAG_LEGEND, flag
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
 from crl_sb3.reproduce.stages.planning import report_section
 from crl_sb3.reproduce.stages.protocol import ClaimHolds, Results
@@ -83,9 +84,9 @@ def scorecard(claims: list[Claim], seeds: int, ensemble: list[ClaimHolds] | None
         titles.setdefault(c.key, _base(c))
         row = rows.setdefault(c.key, {})
         if c.track in ("causal", "sweep", "transfer"):  # in the criteria's column of the first track
-            row[f"{c.criteria}|{tracks[0] if tracks else 'tabular'}"] = f"{c.verdict} ({c.track})"
+            row[f"{c.criteria}|{tracks[0] if tracks else 'tabular'}"] = f"{c.verdict} ({c.track}){flag(c)}"
         else:
-            row[f"{c.criteria}|{c.track}"] = c.verdict
+            row[f"{c.criteria}|{c.track}"] = c.verdict + flag(c)
     holds = {r["key"]: r for r in ensemble or []}
     header = ["claim", *(h for h, _, _ in columns)]
     if holds:
@@ -98,7 +99,7 @@ def scorecard(claims: list[Claim], seeds: int, ensemble: list[ClaimHolds] | None
             h = holds.get(key)
             cells.append(f"{h['reproduced']} / {h['partly']} / {h['not']}" if h else "")
         lines.append(f"| {titles[key]} | " + " | ".join(cells) + " |")
-    return lines
+    return [*lines, "", FLAG_LEGEND]
 
 
 def _cate_section(causal: dict[str, Any]) -> list[str]:
@@ -161,7 +162,14 @@ def _ensemble_section(ensemble: list[ClaimHolds]) -> list[str]:
 
 
 def _claim_section(c: Claim, others: list[Claim], figures: list[Path]) -> list[str]:
-    lines = [f"## {c.title}", "", f"> {c.paper}", "", f"Verdict: {BADGE[c.verdict]} ({c.criteria} criteria).", ""]
+    lines = [
+        f"## {c.title}",
+        "",
+        f"> {c.paper}",
+        "",
+        f"Verdict: {BADGE[c.verdict]} ({c.criteria} criteria){flag(c)}.",
+        "",
+    ]
     lines += [f"- {e}" for e in c.evidence]
     lines.append("")
     for o in others:

@@ -169,9 +169,17 @@ def judge_table(specs: tuple[ClaimSpec, ...], analysis: Analysis, track: str, cr
             continue
         if not all(analysis.has_score(track, "rl", "rl_only", m, c.early) for m in spec.scores):
             continue
-        verdict, evidence = spec.test(j, c)
+        verdict, evidence, flips = j.judge(spec.test, c)
         figures = [figure_path(track, name) for name in spec.figures]
-        out.append(Claim(spec.key, spec.title + label, spec.paper, verdict, evidence, figures, track, criteria))
+        claim = Claim(spec.key, spec.title + label, spec.paper, verdict, evidence, figures, track, criteria)
+        if flips is not None:
+            claim.one_seed_flips = bool(flips)
+            claim.seed_tests = [
+                {"comparison": list(k), **j.tests[k].as_dict(), "flips_verdict": k in flips}
+                for k in dict.fromkeys(j.used)
+                if k in j.tests
+            ]
+        out.append(claim)
     return out
 
 

@@ -11,14 +11,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from crl_sb3.reproduce.analysis import Analysis
+from crl_sb3.reproduce.analysis import EXACT_STATISTICS, FEWER_IS_BETTER, LOWER_IS_BETTER, Analysis
 from crl_sb3.reproduce.claims.criteria import OLD, Criteria, stat_text
 from crl_sb3.reproduce.claims.verdicts import NAMES, NOT, PARTLY, REPRODUCED, any_verdict, majority_verdict
+from crl_sb3.reproduce.seed_tests import SeedTests, paired_tests
 
 #: How each execution mode is named in the evidence lines.
 MODE_TEXT = {"rl_only": "RL-only", "strategy": "strategy-consistent"}
 #: a claim's verdict and its evidence lines
 Judgement = tuple[str, list[str]]
+#: one comparison: (a, b, mode, metric, statistic)
+Comparison = tuple[str, str, str, str, str]
 
 
 class Judge:
@@ -35,6 +38,12 @@ class Judge:
         # the windows the track's statistics were computed on (analysis._track_scores)
         self.early_epochs = min(t.early_epochs, t.epochs)
         self.final_epochs = min(analysis.config.statistics.final_epochs, t.epochs)
+        #: the robust statistics of each paired comparison made (seed_tests)
+        self.tests: dict[Comparison, SeedTests] = {}
+        #: the comparisons the current test made, in order
+        self.used: list[Comparison] = []
+        #: a comparison whose verdict is reversed (the one-seed check of a claim's verdict)
+        self.flip: Comparison | None = None
 
     def text(self, stat: str) -> str:
         """A statistic's name in the evidence lines, with this track's window lengths."""
@@ -49,8 +58,59 @@ class Judge:
         return f"{NAMES[m]} {f.format(point)} [{f.format(lo)}, {f.format(hi)}]"
 
     def better(self, a: str, b: str, mode: str, metric: str, stat: str) -> tuple[bool, str]:
+        """Is ``a`` shown better than ``b``, and the evidence: P with its interval and, for a paired
+        comparison, the sign and Wilcoxon tests and whether one seed flips it."""
         p, lo, hi = self.a.poi(self.t, a, b, mode, metric, stat)
-        return lo > 0.5, f"P({NAMES[a]} > {NAMES[b]}) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
+        ok, text = lo > 0.5, f"P({NAMES[a]} > {NAMES[b]}) = {p:.2f} [{lo:.2f}, {hi:.2f}]"
+        key = (a, b, mode, metric, stat)
+        self.used.append(key)
+        tests = self.seed_tests(key, ok)
+        if tests is not None:
+            text += f" ({tests.text()})"
+        return (not ok if key == self.flip else ok), text
+
+    def seed_tests(self, key: Comparison, shown: bool) -> SeedTests | None:
+        """The robust statistics of a paired comparison (``None``: unpaired, as under v1)."""
+        a, b, mode, metric, stat = key
+        if not (self.a.tracks[self.t].paired and stat in EXACT_STATISTICS):  # as Analysis.poi pairs
+            return None
+        if key not in self.tests:
+            x, y = self.a.score(self.t, a, mode, metric, stat), self.a.score(self.t, b, mode, metric, stat)
+            if (metric in LOWER_IS_BETTER) != (stat in FEWER_IS_BETTER):
+                x, y = -x, -y
+            s = self.a.config.statistics
+            self.tests[key] = paired_tests(x, y, shown, s.bootstrap_reps, s.confidence, self.a.config.seed)
+        return self.tests[key]
+
+    def judge(self, test: Test, c: Criteria) -> tuple[str, list[str], list[Comparison] | None]:
+        """Run a claim's test, then the one-seed check of its verdict: each of its paired comparisons
+        that one seed flips is reversed in turn, and kept when that changes the claim's verdict.
+
+        :return: the verdict, the evidence (with the check's line) and the comparisons that flip the
+            verdict (``None``: the claim made no paired comparison, so was not checked).
+        """
+        self.used, self.flip = [], None
+        verdict, evidence = test(self, c)
+        used = list(dict.fromkeys(self.used))
+        checked = [k for k in used if k in self.tests]
+        if not checked:
+            return verdict, evidence, None
+        flips = []
+        for key in checked:
+            if self.tests[key].fragile:
+                self.flip = key
+                if test(self, c)[0] != verdict:
+                    flips.append(key)
+                self.flip = None
+        if flips:
+            names = "; ".join(f"P({NAMES[a]} > {NAMES[b]}), {MODE_TEXT[m]} {metric}" for a, b, m, metric, _ in flips)
+            evidence = [*evidence, f"one-seed check: ONE SEED FLIPS THIS VERDICT, through {names}"]
+        else:
+            evidence = [
+                *evidence,
+                f"one-seed check: no single seed flips this verdict ({len(checked)} paired comparisons checked)",
+            ]
+        return verdict, evidence, flips
 
     def listing(self, mode: str, metric: str, stat: str) -> str:
         """Every method's IQM and interval on one statistic."""

@@ -13,6 +13,7 @@ from crl_sb3.reproduce import stats
 from crl_sb3.reproduce.analysis import Analysis
 from crl_sb3.reproduce.claims.criteria import CRITERIA, HEADLINE, NON_INFERIORITY_MARGIN
 from crl_sb3.reproduce.claims.verdicts import NAMES, Claim, majority_verdict
+from crl_sb3.reproduce.seed_tests import SeedTests, paired_tests
 
 
 def generalization_claim(
@@ -35,6 +36,8 @@ def generalization_claim(
     s = analysis.config.statistics
     kw: dict[str, Any] = {"reps": s.bootstrap_reps, "confidence": s.confidence, "seed": analysis.config.seed}
     checks, ev = [], []
+    tests: list[SeedTests] = []
+    tested: list[str] = []  # the personas of tests
     for persona, per in transfer.items():
         if "crl_dynamic" not in per or "rl" not in per:
             continue
@@ -46,8 +49,12 @@ def generalization_claim(
             margin = NON_INFERIORITY_MARGIN * abs(float(np.mean(rl)))
             q, qlo, qhi = stats.probability_of_improvement(dyn + margin, rl, paired=True, **kw)
             checks.append(lo > 0.5)
+            t = paired_tests(dyn, rl, lo > 0.5, s.bootstrap_reps, s.confidence, analysis.config.seed)
+            tests.append(t)
+            tested.append(persona)
             ev.append(
-                f"{line} (CRL-Dynamic {'shown better' if lo > 0.5 else 'not shown better'}); reported, not judged "
+                f"{line} (CRL-Dynamic {'shown better' if lo > 0.5 else 'not shown better'}; {t.text()}); "
+                "reported, not judged "
                 f"-- non-inferiority, margin {margin:.1f} ({NON_INFERIORITY_MARGIN:.0%} of RL's mean): "
                 f"P(CRL-Dynamic + margin > RL) = {q:.2f} [{qlo:.2f}, {qhi:.2f}] "
                 f"({'shown' if qlo > 0.5 else 'not shown'})"
@@ -64,16 +71,31 @@ def generalization_claim(
         if c.superiority
         else "criterion: on each persona, RL's final policy is not shown better than CRL-Dynamic's (paired)",
     )
-    return Claim(
+    verdict = majority_verdict(checks)
+    claim = Claim(
         "generalization",
         "The trained policies generalize to other personas",
         "Our causality-informed RL agent achieves improved sample efficiency and generalization.",
-        majority_verdict(checks),
+        verdict,
         ev,
         ["figures/ablation_transfer.png"],
         "transfer",
         criteria,
     )
+    if tests:  # the one-seed check of the verdict: each persona one seed flips, reversed in turn
+        flips = [
+            i
+            for i, t in enumerate(tests)
+            if t.fragile and majority_verdict([not ok if k == i else ok for k, ok in enumerate(checks)]) != verdict
+        ]
+        claim.one_seed_flips = bool(flips)
+        claim.seed_tests = [{"persona": p, **t.as_dict()} for p, t in zip(tested, tests, strict=True)]
+        claim.evidence.append(
+            f"one-seed check: ONE SEED FLIPS THIS VERDICT (on {len(flips)} personas)"
+            if flips
+            else f"one-seed check: no single seed flips this verdict ({len(tests)} personas checked)"
+        )
+    return claim
 
 
 #: The paper's CATE examples: (state, action, paper's effect).

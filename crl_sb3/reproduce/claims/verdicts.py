@@ -24,9 +24,15 @@ class Claim:
     figures: list[str] = field(default_factory=list)
     track: str = "tabular"
     criteria: str = HEADLINE
+    #: one seed flips the verdict (``None``: not checked -- no paired comparison, e.g. v1's unpaired ones)
+    one_seed_flips: bool | None = None
+    #: the paired comparisons' robust statistics (sign test, Wilcoxon, one-seed check): ``SeedTests.as_dict``
+    seed_tests: list[dict[str, Any]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {
+            "one_seed_flips": self.one_seed_flips,
+            "seed_tests": self.seed_tests,
             "key": self.key,
             "title": self.title,
             "track": self.track,
