@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from crl_sb3.cli import main
 from crl_sb3.envs.metrics import METRICS, MODES
@@ -67,6 +68,11 @@ def test_quick_config_end_to_end_writes_every_output(quick_run, capsys):
     # the report gives every claim a section (headline criteria, all seeds) with the other verdicts of the
     # same claim folded under it, and links figures that exist
     report = (out / "report.md").read_text()
+    # the window labels follow the config (quick: 50 and 50), never the paper config's 200 / 100
+    cfg = yaml.safe_load((out / "config.yaml").read_text())["statistics"]
+    assert f"first-{cfg['early_epochs']}-epochs window" in report
+    assert f"last-{cfg['final_epochs']}-epochs window" in report
+    assert "first-200-epochs" not in report and "last-100-epochs" not in report
     for c in summary["claims"]:
         lead = c["criteria"] == HEADLINE and "@" not in c["track"]
         if lead:
