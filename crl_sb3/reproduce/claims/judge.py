@@ -38,6 +38,7 @@ class Judge:
         # the windows the track's statistics were computed on (analysis._track_scores)
         self.early_epochs = min(t.early_epochs, t.epochs)
         self.final_epochs = min(analysis.config.statistics.final_epochs, t.epochs)
+        self._iv: dict[tuple[str, str, str, str], tuple[float, float, float]] = {}
         #: the robust statistics of each paired comparison made (seed_tests)
         self.tests: dict[Comparison, SeedTests] = {}
         #: the comparisons the current test made, in order
@@ -50,7 +51,11 @@ class Judge:
         return stat_text(stat, self.early_epochs, self.final_epochs)
 
     def iv(self, m: str, mode: str, metric: str, stat: str) -> tuple[float, float, float]:
-        return self.a.interval(self.t, m, mode, metric, stat)
+        # cached: a lookup filters the summary table, and the one-seed check re-runs a claim's test
+        key = (m, mode, metric, stat)
+        if key not in self._iv:
+            self._iv[key] = self.a.interval(self.t, m, mode, metric, stat)
+        return self._iv[key]
 
     def fmt(self, m: str, mode: str, metric: str, stat: str) -> str:
         point, lo, hi = self.iv(m, mode, metric, stat)
