@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from crl_sb3.reproduce.claims.criteria import NEW
+from crl_sb3.reproduce.claims.criteria import HEADLINE
 
 REPRODUCED, PARTLY, NOT = "reproduced", "partly reproduced", "not reproduced"
 #: How each method is named in titles and evidence lines.
@@ -23,10 +23,16 @@ class Claim:
     evidence: list[str] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
     track: str = "tabular"
-    criteria: str = NEW
+    criteria: str = HEADLINE
+    #: one seed flips the verdict (``None``: not checked -- no paired comparison, e.g. v1's unpaired ones)
+    one_seed_flips: bool | None = None
+    #: the paired comparisons' robust statistics (sign test, Wilcoxon, one-seed check): ``SeedTests.as_dict``
+    seed_tests: list[dict[str, Any]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {
+            "one_seed_flips": self.one_seed_flips,
+            "seed_tests": self.seed_tests,
             "key": self.key,
             "title": self.title,
             "track": self.track,
