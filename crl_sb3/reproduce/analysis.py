@@ -54,6 +54,9 @@ EXACT_STATISTICS: tuple[str, ...] = (
 )
 STATISTICS: tuple[str, ...] = MC_STATISTICS + EXACT_STATISTICS
 TRACKS: tuple[str, ...] = ("tabular", "dqn")
+#: The full replications' track (``crl_sb3.reproduce.stages.replications``): a view judged for its
+#: verdicts, without figures, as the leading-seeds views ``tabular@n`` are.
+REPLICATED = "tabular@replicated"
 
 
 @dataclass
@@ -209,7 +212,7 @@ def optimal_value(cfg: ReproduceConfig) -> float:
 
 
 def make_track(name: str, cfg: ReproduceConfig, runs: dict[str, dict[str, np.ndarray]]) -> Track:
-    if name == "tabular":
+    if name.startswith("tabular"):
         per_epoch, early = cfg.tabular.episodes_per_epoch, cfg.statistics.early_epochs
     else:
         assert cfg.dqn is not None
@@ -238,9 +241,11 @@ def build_tracks(
     cfg: ReproduceConfig,
     tabular: dict[str, dict[str, np.ndarray]],
     dqn: dict[str, dict[str, np.ndarray]] | None = None,
+    replicated: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> dict[str, Track]:
     """The tracks the claims are judged on: ``tabular`` (every seed), ``tabular@n`` for each of
-    ``statistics.verdict_seeds`` (the leading ``n`` seeds), and ``dqn``."""
+    ``statistics.verdict_seeds`` (the leading ``n`` seeds), ``dqn``, and with full replications
+    [`REPLICATED`][] after the shared-prior runs at its seed count (``tabular@n``, the paired series)."""
     main = make_track("tabular", cfg, tabular)
     tracks = {"tabular": main}
     for n in cfg.statistics.verdict_seeds:
@@ -248,6 +253,11 @@ def build_tracks(
             tracks[f"tabular@{n}"] = main.head(n, f"tabular@{n}")
     if dqn:
         tracks["dqn"] = make_track("dqn", cfg, dqn)
+    if replicated:
+        rep = make_track(REPLICATED, cfg, replicated)
+        if rep.seeds < main.seeds:
+            tracks.setdefault(f"tabular@{rep.seeds}", main.head(rep.seeds, f"tabular@{rep.seeds}"))
+        tracks[REPLICATED] = rep
     return tracks
 
 
@@ -341,12 +351,14 @@ def analyse(
     dqn: dict[str, dict[str, np.ndarray]] | None = None,
     sweep: Mapping[str, SweepVariant] | None = None,
     curves: bool = True,
+    replicated: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> Analysis:
     """Curves with intervals, the sample-efficiency statistics and the comparisons with ``rl``.
 
     :param curves: compute the curves' per-epoch intervals (for the figures; the slow part).
+    :param replicated: the full replications' runs (the track [`REPLICATED`][]).
     """
-    tracks = build_tracks(cfg, tabular, dqn)
+    tracks = build_tracks(cfg, tabular, dqn, replicated)
     opt = optimal_value(cfg)
     s = cfg.statistics
     curve_rows: list[pd.DataFrame] = []

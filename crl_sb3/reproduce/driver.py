@@ -29,6 +29,7 @@ from crl_sb3.reproduce.stages.dqn_track import DQNStage
 from crl_sb3.reproduce.stages.main_track import FiguresStage, StatisticsStage
 from crl_sb3.reproduce.stages.planning import PlanningStage
 from crl_sb3.reproduce.stages.protocol import Context, Results, Stage
+from crl_sb3.reproduce.stages.replications import ReplicationsStage
 from crl_sb3.reproduce.stages.simulator_fits import EnsembleStage
 from crl_sb3.reproduce.stages.sweep import SweepStage
 from crl_sb3.reproduce.stages.tabular_track import TabularStage
@@ -43,6 +44,7 @@ STAGES: tuple[Stage[object], ...] = (
     AblationsStage(),
     EnsembleStage(),
     PlanningStage(),
+    ReplicationsStage(),
     StatisticsStage(),
     FiguresStage(),
 )

@@ -12,6 +12,7 @@ from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
 from crl_sb3.reproduce.stages.planning import report_section
 from crl_sb3.reproduce.stages.protocol import ClaimHolds, Results
+from crl_sb3.reproduce.stages.replication_section import circular_section, replication_section
 
 BADGE = {
     "reproduced": "**reproduced**",
@@ -247,6 +248,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
         lead = next((c for c in group if c.criteria == NEW and "@" not in c.track), group[0])
         lines += _claim_section(lead, [c for c in group if c is not lead], figures)
     lines += _ensemble_section(ensemble or [])
+    lines += replication_section(cfg, results.replications, results.causal.prior, claims) + circular_section(claims)
     lines += _cate_section(causal)
     if transfer:
         lines += [

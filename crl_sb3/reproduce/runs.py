@@ -104,7 +104,8 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
 
     ``payload``: ``methods`` (list), ``seeds`` (list), ``prior`` (18 ints), ``epochs``,
     ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``learning_rate``, ``gamma``,
-    ``exploration``, ``persona``, optional ``reward`` (overrides), ``dynamic_start`` /
+    ``exploration``, ``persona``, optional ``priors`` (one prior per seed, in place of ``prior``),
+    optional ``reward`` (overrides), ``dynamic_start`` /
     ``dynamic_end``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or ``None``),
     optional ``rule`` (``False``: the GiveChoice rule off), ``exact_shares`` (the number of leading
     seeds whose final policies get the exact return shares; default all), ``exact`` (default
@@ -143,7 +144,11 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
         )
         if payload.get("rule") is False:  # the ablation without the GiveChoice rule
             base = replace(base, rule=None)
-        specs.extend(replace(base, seed=s) for s in seeds)
+        if payload.get("priors") is not None:  # one prior per seed (the full replications)
+            per_seed = [np.asarray(p) for p in payload["priors"]]
+            specs.extend(replace(base, seed=s, prior=p) for s, p in zip(seeds, per_seed, strict=True))
+        else:
+            specs.extend(replace(base, seed=s) for s in seeds)
     result = run(specs, n_threads=payload.get("threads"))
     shape = (len(methods), len(seeds))
     if payload.get("tensorboard"):

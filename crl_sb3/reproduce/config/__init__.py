@@ -11,6 +11,7 @@ every offending key and its line. The sections are [`crl_sb3.reproduce.config.se
 from crl_sb3.reproduce.config.dqn_section import DQNHyperparameters, DQNSection
 from crl_sb3.reproduce.config.loading import ConfigError, load_config, parse_config
 from crl_sb3.reproduce.config.presets import BUILTIN_CONFIGS, resolve_config_path
+from crl_sb3.reproduce.config.replications_section import ReplicationSection
 from crl_sb3.reproduce.config.reproduce_config import ReproduceConfig
 from crl_sb3.reproduce.config.sections import (
     MAX_EPISODES,
@@ -52,6 +53,7 @@ __all__ = [
     "EvaluationSection",
     "ExecutorSection",
     "MethodName",
+    "ReplicationSection",
     "ReproduceConfig",
     "StatisticsSection",
     "SweepSection",

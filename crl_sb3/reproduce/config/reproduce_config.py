@@ -12,6 +12,7 @@ from pydantic import Field, field_validator, model_validator
 from crl_sb3.envs.patient import known_personas
 from crl_sb3.reproduce.config.dqn_section import DQNSection
 from crl_sb3.reproduce.config.messages import short
+from crl_sb3.reproduce.config.replications_section import ReplicationSection
 from crl_sb3.reproduce.config.sections import (
     MAX_RUN_EPOCHS,
     MAX_SEED,
@@ -50,6 +51,7 @@ class ReproduceConfig(Section):
     ablations: AblationSection | None = None
     ensemble: EnsembleSection | None = None
     world_model: WorldModelSection | None = None
+    replications: ReplicationSection | None = None
     executor: ExecutorSection = Field(default_factory=ExecutorSection)
     tensorboard: bool = True
     #: draw the figures (off: statistics and report only, for quick checks)
@@ -114,7 +116,7 @@ class ReproduceConfig(Section):
             budgets["dqn"] = (self.dqn.seeds, self.dqn.epochs)
         if self.sweep is not None and self.sweep.enabled:
             budgets["sweep"] = (self.sweep.seeds, self.sweep.epochs)
-        for section in ("ablations", "ensemble"):
+        for section in ("ablations", "ensemble", "replications"):
             part = getattr(self, section)
             if part is not None and part.enabled:
                 budgets[section] = (part.seeds, epochs)
@@ -124,6 +126,8 @@ class ReproduceConfig(Section):
             for k, (n, e) in budgets.items()
             if n * e > MAX_RUN_EPOCHS
         ]
+        if self.replications is not None and self.replications.enabled and self.prior == "oracle":
+            problems.append("replications re-run the causal discovery: they need prior: learned (or enabled: false)")
         if problems:
             raise ValueError("; ".join(problems))
         return self

@@ -86,6 +86,12 @@ world_model:              # the causal world model: the exact value of its plan 
   planning_steps: 10      # dyna: model updates per real step
   ensemble: true          # the failure claim with the multi-step prior on every ensemble fit
 
+replications:             # full replications: each its own data, graph, prior and runs (docs/reproduction.md)
+  enabled: true
+  seeds: 20               # each collects, discovers, estimates, builds its prior and trains the four methods
+  causal_steps: null      # causal.steps (20,000), as the shared discovery
+  refute: false           # skipped: the refuters run after the CATE table and never change it or the prior
+
 executor:
   kind: local             # local processes; `ray` with --executor ray
   workers: 2

@@ -82,6 +82,12 @@ world_model:              # the causal world model's data-size experiment (docs/
   planning_steps: 10
   ensemble: true
 
+replications:             # full replications: each its own data, graph, prior and runs (docs/reproduction.md)
+  enabled: true
+  seeds: 5                # paired with the shared-prior runs' leading 5 seeds (tabular@5)
+  causal_steps: null      # causal.steps
+  refute: false           # the refuters never change the prior
+
 executor:
   kind: local
   workers: 2

@@ -49,7 +49,10 @@ class StatisticsStage:
         cfg = ctx.cfg
         assert done.causal is not None and done.tabular is not None
         ctx.log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
-        analysis = analyse(cfg, done.tabular, done.dqn or {}, done.sweep.variants if done.sweep else {})
+        replicated = done.replications.runs if done.replications else None
+        analysis = analyse(
+            cfg, done.tabular, done.dqn or {}, done.sweep.variants if done.sweep else {}, replicated=replicated
+        )
         analysis.save(ctx.ws.path("stats"))
         units = done.ablations.units if done.ablations else {}
         transfer = (

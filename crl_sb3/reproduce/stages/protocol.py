@@ -225,6 +225,17 @@ class PlanningResult:
 
 
 @dataclass(frozen=True)
+class ReplicationsResult:
+    """The full replications ([`crl_sb3.reproduce.stages.replications`][]): each replication's seed,
+    its discovery's arrays (key ``r<k>``: ``prior``, ``effects``, ``edges``, ``shd``, ...) and every
+    method's runs as a track's (method -> ``(replications, ...)``)."""
+
+    seeds: list[int]
+    discoveries: dict[str, Arrays]
+    runs: TrackRuns
+
+
+@dataclass(frozen=True)
 class StatisticsResult:
     """The main track's statistics and the final policies' exact returns on other personas."""
 
@@ -243,6 +254,7 @@ class Results:
     ablations: AblationsResult | None = None
     ensemble: EnsembleResult | None = None
     world_model: PlanningResult | None = None
+    replications: ReplicationsResult | None = None
     statistics: StatisticsResult | None = None
     figures: list[Path] | None = None
     timings: dict[str, float] = field(default_factory=dict)
@@ -276,6 +288,7 @@ __all__ = [
     "LearnerEpisodes",
     "PlanningFindings",
     "PlanningResult",
+    "ReplicationsResult",
     "Results",
     "Stage",
     "StatisticsResult",
