@@ -16,7 +16,7 @@ import numpy as np
 
 from crl_sb3.envs.spaces import STATE_LABELS, Action
 from crl_sb3.reproduce.analysis import REPLICATED
-from crl_sb3.reproduce.claims import NEW, Claim
+from crl_sb3.reproduce.claims import NEW, Claim, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.protocol import ReplicationsResult
 
@@ -142,7 +142,7 @@ def _claims_table(claims: list[Claim], shared: str, n: int) -> list[str]:
         "|---|---|---|---|",
     ]
     for k in keys:
-        title = theirs[k].title.split(" (")[0]
+        title = theirs[k].title.removesuffix(track_label(shared))
         a, b = SHORT[theirs[k].verdict], SHORT[mine[k].verdict]
         lines.append(f"| {title} | {a} | {b} | {'**yes**' if a != b else ''} |")
     return lines
@@ -192,7 +192,7 @@ CALIBRATION_TARGETS: tuple[tuple[str, str, dict[str, str]], ...] = (
 
 def circular_section(claims: list[Claim]) -> list[str]:
     """The "circular simulator" section: each calibration target, the claims it touches and their verdicts."""
-    lead = {c.key: c for c in claims if c.criteria == NEW and c.track in ("tabular", "causal")}
+    lead = {c.key: c for c in claims if c.criteria == NEW and c.track in ("tabular", "causal", "sweep", "transfer")}
     lines = [
         "## The circular simulator",
         "",
@@ -202,17 +202,19 @@ def circular_section(claims: list[Claim]) -> list[str]:
         "The simulator ensemble re-judges the claims on other fits of the same targets: it measures the "
         "calibration's slack, not independent evidence. Independent of the calibration are the sizes of the "
         "effects, the learning dynamics (how fast each method gets where, sample efficiency, the late windows) "
-        "and everything measured against the exact optimum J*.",
+        "and everything measured against the exact optimum J*. What was calibrated to what:",
         "",
-        "| calibrated to | claim | how | verdict here |",
+        *(f"- **{name}**: {what}." for name, what, _ in CALIBRATION_TARGETS),
+        "",
+        "| calibrated to | claim | how | verdict here (new criteria) |",
         "|---|---|---|---|",
     ]
-    for name, what, touched in CALIBRATION_TARGETS:
+    for name, _, touched in CALIBRATION_TARGETS:
         for key, how in touched.items():
             c = lead.get(key)
             title = c.title if c is not None else key
             verdict = c.verdict if c is not None else "not judged in this run"
-            lines.append(f"| {name}: {what} | {title} | {how} | {verdict} |")
+            lines.append(f"| {name} | {title} | {how} | {verdict} |")
     untouched = [c.title for k, c in lead.items() if not any(k in t for _, _, t in CALIBRATION_TARGETS)]
     if untouched:
         lines += ["", "Not resting on a calibrated figure: " + "; ".join(untouched) + "."]
