@@ -26,6 +26,7 @@ def tiny_doc() -> dict[str, Any]:
     doc["evaluation"].update(exact_share_seeds=1)
     doc["ablations"].update(seeds=2, priors=["random"], rule_off=False, transfer=["mild"])
     doc["ensemble"].update(enabled=False)
+    doc["replications"].update(seeds=2)  # two discoveries: the stage and its resume, in seconds
     doc["dqn"].update(
         seeds=1,
         epochs=2,

@@ -157,7 +157,7 @@ def test_tensorboard_curves_match_the_run_arrays(quick_run):
 
 @pytest.mark.slow  # ~20 s: redraws every figure (CI runs it: make test)
 def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
-    folders = ("runs", "world_model", "world_model_ensemble")
+    folders = ("runs", "world_model", "world_model_ensemble", "replications")
     stamps = {p: p.stat().st_mtime_ns for d in folders for p in (quick_run / d).rglob("*.npz")}
     stamps[quick_run / "causal" / "dataset.parquet"] = (quick_run / "causal" / "dataset.parquet").stat().st_mtime_ns
     capsys.readouterr()
@@ -166,6 +166,7 @@ def test_a_rerun_resumes_everything_without_recomputing(quick_run, capsys):
     assert "causal: done earlier" in err and "(4 methods done earlier)" in err and "(8 runs done earlier)" in err
     assert "(1 fits done earlier)" in err and "(5 done earlier)" in err  # the ensemble and the ablations
     assert "(2 seeds done earlier)" in err  # the world model's experiment
+    assert "(5 discoveries done earlier)" in err  # the full replications
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 
