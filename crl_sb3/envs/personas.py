@@ -30,19 +30,26 @@ PERSONAS: tuple[str, ...] = tuple(PERSONA_SEVERITY)
 #: model to the pooled A_3 + A_4 + A_5 counts, package data ``envs/data/ensemble/<name>.json``
 #: written by ``experiments/calibrate_ensemble.py``. ``fit-01`` is the best fit.
 ENSEMBLE_PERSONAS: tuple[str, ...] = tuple(f"fit-{i:02d}" for i in range(1, 11))
+#: Stress-test variants of the default (package data ``envs/data/variant_<name>.json``: a base
+#: persona and parameter overrides), not calibrated: ``confusion-mood`` gives confusion a strong
+#: effect on the next mood, the cross-factor edge the world model's naive factorisation leaves out.
+VARIANT_PERSONAS: tuple[str, ...] = ("confusion-mood",)
 
 
 def known_personas() -> tuple[str, ...]:
     """Every persona name [`make_patient`][crl_sb3.envs.patient.make_patient] accepts.
 
-    :return: [`PERSONAS`][], then [`ENSEMBLE_PERSONAS`][].
+    :return: [`PERSONAS`][], then [`ENSEMBLE_PERSONAS`][], then [`VARIANT_PERSONAS`][].
     """
-    return PERSONAS + ENSEMBLE_PERSONAS
+    return PERSONAS + ENSEMBLE_PERSONAS + VARIANT_PERSONAS
 
 
 def unknown_persona(persona: str) -> ValueError:
     """The error for a persona name that is none of [`known_personas`][], listing them."""
-    known = f"{list(PERSONAS)} and the ensemble's {ENSEMBLE_PERSONAS[0]!r} ... {ENSEMBLE_PERSONAS[-1]!r}"
+    known = (
+        f"{list(PERSONAS)}, the ensemble's {ENSEMBLE_PERSONAS[0]!r} ... {ENSEMBLE_PERSONAS[-1]!r} and the "
+        f"variants {list(VARIANT_PERSONAS)}"
+    )
     return ValueError(f"unknown persona {persona!r}; known personas are {known}")
 
 
@@ -65,6 +72,20 @@ def ensemble_params(name: str) -> PatientParams:
     return PatientParams(json.loads(text)["params"])
 
 
+@cache
+def variant_params(name: str) -> PatientParams:
+    """The parameters of a stress-test variant: its base persona with the file's overrides.
+
+    :param name: one of [`VARIANT_PERSONAS`][].
+    """
+    if name not in VARIANT_PERSONAS:
+        raise ValueError(f"unknown variant persona {name!r}; known: {list(VARIANT_PERSONAS)}")
+    doc = json.loads(
+        resources.files("crl_sb3.envs").joinpath(f"data/variant_{name.replace('-', '_')}.json").read_text()
+    )
+    return persona_params(doc["base"]).replace(**doc["overrides"])
+
+
 def with_severity(params: PatientParams, severity: float) -> PatientParams:
     """Shift parameters along [`SEVERITY_SHIFT`][] (0 leaves them unchanged)."""
     return params.replace(**{k: params[k] + severity * v for k, v in SEVERITY_SHIFT.items()})
@@ -73,10 +94,12 @@ def with_severity(params: PatientParams, severity: float) -> PatientParams:
 def persona_params(persona: str) -> PatientParams:
     """Parameters of a named persona.
 
-    :param persona: one of [`known_personas`][] (the default, its severity shifts, the ensemble).
+    :param persona: one of [`known_personas`][] (the default, its severity shifts, the ensemble, the variants).
     """
     if persona in ENSEMBLE_PERSONAS:
         return ensemble_params(persona)
+    if persona in VARIANT_PERSONAS:
+        return variant_params(persona)
     if persona not in PERSONA_SEVERITY:
         raise unknown_persona(persona)
     return with_severity(default_params(), PERSONA_SEVERITY[persona])

@@ -11,6 +11,7 @@ from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim, track_lab
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
 from crl_sb3.reproduce.stages.planning import report_section
+from crl_sb3.reproduce.stages.planning_buys import structure_section
 from crl_sb3.reproduce.stages.protocol import ClaimHolds, Results
 
 BADGE = {
@@ -264,6 +265,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
     if results.world_model is not None:
         world = results.world_model.stage
         lines += report_section(world, world.get("figures", []), Path(root), analysis)
+        lines += structure_section(world)
     for track in analysis.tracks:
         for mode in ("rl_only", "strategy"):
             lines += [f"## Summary table: {track}, {mode.replace('_', '-')} execution", ""]

@@ -239,12 +239,28 @@ class WorldModelSection(Section):
     planning_steps: Annotated[int, Field(strict=True, ge=0, le=10_000)] = 10
     #: the failure claim with the multi-step prior on every fit of the simulator ensemble
     ensemble: bool = True
+    #: the comparison charged in full (``stages.planning_charged``): its data seeds (0: not run) ...
+    charged_seeds: Annotated[int, Field(strict=True, ge=0, le=MAX_SEEDS)] = 10
+    #: ... every model's alpha chosen from this grid by held-out likelihood (one session in ``holdout_every``) ...
+    alpha_grid: list[PositiveFloat] = [0.03, 0.1, 0.3, 1.0, 3.0]
+    holdout_every: Annotated[int, Field(strict=True, ge=2, le=100)] = 5
+    #: ... RL with both bootstraps (``forced``, ``max``) for this many epochs (0: not run) ...
+    rl_epochs: Annotated[int, Field(strict=True, ge=0, le=MAX_EPOCHS)] = 1500
+    #: ... and the persona with a cross-factor effect it is repeated on (null: not run)
+    cross_persona: str | None = "confusion-mood"
 
     @field_validator("sizes")
     @classmethod
     def _sizes(cls, value: list[int]) -> list[int]:
         if not value or sorted(set(value)) != value:
             raise ValueError("sizes must be a non-empty increasing list of row counts")
+        return value
+
+    @field_validator("cross_persona")
+    @classmethod
+    def _cross_persona(cls, value: str | None) -> str | None:
+        if value is not None and value not in known_personas():
+            raise ValueError(f"unknown persona {short(value)}; known: {known_text(list(known_personas()))}")
         return value
 
 

@@ -85,6 +85,11 @@ world_model:              # the causal world model: the exact value of its plan 
   logged_rows: 1000       # crl_model's world model is fitted on this many logged rows (counted in its episodes)
   planning_steps: 10      # dyna: model updates per real step
   ensemble: true          # the failure claim with the multi-step prior on every ensemble fit
+  charged_seeds: 10       # the comparison charged in full (discovery data counted); 0: not run
+  alpha_grid: [0.03, 0.1, 0.3, 1.0, 3.0]   # every model's alpha chosen by held-out likelihood from these
+  holdout_every: 5        # one session in 5 held out for that choice
+  rl_epochs: 1500         # RL with both bootstraps (forced, max) on the engine; 0: not run
+  cross_persona: confusion-mood   # repeated on the persona with a strong cross-factor effect; null: not run
 
 executor:
   kind: local             # local processes; `ray` with --executor ray

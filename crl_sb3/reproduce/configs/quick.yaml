@@ -81,6 +81,11 @@ world_model:              # the causal world model's data-size experiment (docs/
   logged_rows: 1000
   planning_steps: 10
   ensemble: true
+  charged_seeds: 2
+  alpha_grid: [0.03, 0.1, 0.3, 1.0, 3.0]
+  holdout_every: 5
+  rl_epochs: 60
+  cross_persona: confusion-mood
 
 executor:
   kind: local

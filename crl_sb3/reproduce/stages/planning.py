@@ -20,6 +20,7 @@ from crl_sb3.causal.graph import CausalGraph
 from crl_sb3.envs.patient import make_patient
 from crl_sb3.envs.session import SessionModel
 from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.stages.planning_buys import run_charged
 from crl_sb3.reproduce.stages.planning_data import (
     LEARNERS,
     TARGET,
@@ -99,6 +100,7 @@ def run_stage(ws: Workspace, pool: Executor, workers: int, progress: bool, log: 
                              "rows_to_target": need, "verdict": what, "why": why}  # fmt: skip
     if learners:
         out["learners"] = learner_episodes(cfg, [results[f"seed-{s}"] for s in seeds], j_star)
+    out["charged"] = run_charged(ws, pool, progress, log)
     if wm.ensemble and cfg.ensemble is not None and cfg.ensemble.enabled:
         out["failure_ensemble"] = failure_across_ensemble(ws, pool, workers, progress, log)
     return out

@@ -158,6 +158,7 @@ class PlanningFindings(_PlanningFindings, total=False):
     paper_learners: dict[str, EpisodesTo90]
     failure: FailureRevisited
     failure_ensemble: FailureAcrossEnsemble
+    charged: dict[str, Any]
     figures: list[Path]
 
 
