@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -46,7 +47,7 @@ def _counts(df: pd.DataFrame, reward: RewardConfig) -> tuple[np.ndarray, np.ndar
     cells = (state_index(robot, "t") * N_ROBOT_ACTIONS + _codes(robot, "A_t")) * N_STATES + state_index(robot, "t1")
     transitions = np.bincount(cells, minlength=N_STATES * N_ROBOT_ACTIONS * N_STATES).astype(float)
     rows = df[df["A_t"] == GIVE_CHOICE]
-    give = np.zeros(N_STATES * 3)
+    give: np.ndarray = np.zeros(N_STATES * 3)
     if len(rows):
         states, outcomes, _ = _give_choice_outcomes(rows, reward)
         give = np.bincount(states * 3 + outcomes, minlength=N_STATES * 3).astype(float)
@@ -125,13 +126,16 @@ def select_alpha(
         return AlphaChoice(max(values), values, ())
     scores = []
     for a in values:
-        model = CausalWorldModel(graph, alpha=a, min_count=min_count).fit_counts(fit_t, fit_g)
+        with warnings.catch_warnings():  # the backoff summary of a trial fit: the final fit reports its own
+            warnings.simplefilter("ignore", UserWarning)
+            model = CausalWorldModel(graph, alpha=a, min_count=min_count).fit_counts(fit_t, fit_g)
         scores.append(log_likelihood(model, test_t, test_g))
     return AlphaChoice(values[int(np.argmax(scores))], values, tuple(scores))
 
 
 __all__ = [
     "AlphaChoice",
+    "SplitCounts",
     "action_only_graph",
     "holdout_mask",
     "log_likelihood",
@@ -139,5 +143,4 @@ __all__ = [
     "record_counts",
     "select_alpha",
     "split_counts",
-    "SplitCounts",
 ]

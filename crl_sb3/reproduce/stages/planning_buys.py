@@ -66,7 +66,8 @@ def run_charged(ws: Workspace, pool: Executor, progress: bool, log: Log) -> dict
     results, pending = saved_units(ws, "world_model_charged", fp, tasks)
     log(
         f"world model, charged in full: {len(MODELS)} models x {len(wm.sizes)} sizes x {len(seeds)} seeds on "
-        f"{list(personas)}, alpha by held-out likelihood" + (f", RL (forced, max) {wm.rl_epochs} epochs" if wm.rl_epochs else "")
+        f"{list(personas)}, alpha by held-out likelihood"
+        + (f", RL (forced, max) {wm.rl_epochs} epochs" if wm.rl_epochs else "")
         + f" ({len(results)} units done earlier)"
     )  # fmt: skip
     results.update(run_units(ws, "world_model_charged", fp, charged_task, pending, pool, progress, "unit"))
@@ -209,14 +210,24 @@ def _reading(ivs: Mapping[str, Mapping[str, Interval]], headline: bool) -> list[
                         + ".")  # fmt: skip
         else:
             wins = [k for k in ["truth", *learned] if _fewer(sm[k], own)]
-            said.append(f"The own-past factorisation needs {_cell(own)} sessions (smoothed), the true graph "
-                        f"{_cell(truth)}" + (f", the best learned graph {_cell(sm[best])}" if best else "") + "; "
-                        + (f"fewer, beyond the intervals, with {', '.join(_label(k) for k in wins)}: the causal "
-                           "structure buys data here." if wins else "the difference lies within the intervals."))  # fmt: skip
+            said.append(
+                f"The own-past factorisation needs {_cell(own)} sessions (smoothed), the true graph "
+                f"{_cell(truth)}"
+                + (f", the best learned graph {_cell(sm[best])}" if best else "")
+                + "; "
+                + (
+                    f"fewer, beyond the intervals, with {', '.join(_label(k) for k in wins)}: the causal "
+                    "structure buys data here."
+                    if wins
+                    else "the difference lies within the intervals."
+                )
+            )
     if own is not None and flat is not None:
         ratio = flat[0] / own[0] if np.isfinite(flat[0]) and own[0] > 0 else float("inf")
-        said.append(f"Factorisation alone against the unfactored model (alpha by held-out likelihood too): "
-                    f"{_cell(flat)} sessions, " + (f"{ratio:.1f}x." if np.isfinite(ratio) else "not reached."))  # fmt: skip
+        said.append(
+            f"Factorisation alone against the unfactored model (alpha by held-out likelihood too): "
+            f"{_cell(flat)} sessions, " + (f"{ratio:.1f}x." if np.isfinite(ratio) else "not reached.")
+        )
     return said
 
 

@@ -87,10 +87,10 @@ def charged_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
         rows = data.iloc[:n]
         split = split_counts(rows, payload["holdout_every"])  # counted once, for every model
         graphs = dict(fixed)
-        for name, learn in (("pc_rediscovered", lambda d: discover_pc(d, alpha=payload["pc_alpha"])),
-                            ("lingam_rediscovered", lambda d: discover_lingam(d, random_state=seed))):  # fmt: skip
+        for name in ("pc_rediscovered", "lingam_rediscovered"):
             try:
-                graphs[name] = learn(rows)
+                pc = name.startswith("pc")
+                graphs[name] = discover_pc(rows, alpha=payload["pc_alpha"]) if pc else discover_lingam(rows, seed)
             except (ValueError, np.linalg.LinAlgError):  # too few rows to learn from: the model is not reached
                 continue
         for i, name in enumerate(MODELS):
