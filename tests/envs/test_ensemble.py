@@ -50,6 +50,7 @@ from crl_sb3.envs.patient import (
     make_patient,
     persona_params,
 )
+from crl_sb3.envs.personas import VARIANT_PERSONAS
 from crl_sb3.envs.reference import random_policy
 from crl_sb3.envs.rule import GiveChoiceRule
 from crl_sb3.envs.session import SessionModel, SessionRules
@@ -243,7 +244,8 @@ def test_fit_01_is_the_summary_best_fit():
 
 def test_personas_and_the_default_are_unchanged():
     assert PERSONAS == ("default", "mild", "moderate", "severe")
-    assert known_personas() == PERSONAS + ENSEMBLE_PERSONAS
+    # issue 27 adds the stress-test variants after the fits (crl_sb3.envs.personas.VARIANT_PERSONAS)
+    assert known_personas() == PERSONAS + ENSEMBLE_PERSONAS + VARIANT_PERSONAS
     # the shipped default persona file and its compiled arrays, as before the ensemble
     raw = resources.files("crl_sb3.envs").joinpath("data/default_persona.json").read_bytes()
     assert hashlib.sha256(raw).hexdigest() == "d226398fb202e06fc79204f2a26852ac2b017a509777a2bf17889c348fc77b39"
