@@ -178,7 +178,15 @@ def persona_lines(persona: str, found: Mapping[str, Any], headline: bool) -> lis
     for name, part in table.groupby("model", sort=False):
         cells = [f"{r.share:.2f} ({r.alpha:.2g})" if np.isfinite(r.share) else "-" for r in part.itertuples()]
         lines.append(f"| {MODELS[str(name)]} | " + " | ".join(cells) + " |")
-    lines += ["", *_reading(ivs, headline), ""]
+    last = table[table["size"] == sizes[-1]].set_index("model")["share"]
+    named = [k for k in ("own_past", "truth", "pc_rediscovered", "lingam_rediscovered", "pc", "lingam") if k in last]
+    shares = "; ".join(f"{MODELS[k]} {last[k]:.2f}" for k in named)
+    lines += [
+        "",
+        *_reading(ivs, headline),
+        f"At the largest size ({sizes[-1]:,} rows) the mean share of J*: {shares}.",
+        "",
+    ]
     return lines
 
 
@@ -202,19 +210,20 @@ def _reading(ivs: Mapping[str, Mapping[str, Interval]], headline: bool) -> list[
                             f"({kind}, {_label(best)}){extra}.")  # fmt: skip
     own, truth, flat = sm.get("own_past"), sm.get("truth"), sm.get("unfactored")
     if own is not None and truth is not None:
-        rivals = [truth] + [sm[k] for k in learned]
-        if all(own[0] <= r[0] for r in rivals):
+        rivals = {k: sm[k] for k in ["truth", *learned]}
+        also = f", the best learned graph {_cell(sm[best])}" if best else ""
+        if not np.isfinite(own[0]) and not any(np.isfinite(r[0]) for r in rivals.values()):
+            said.append("No factored model's plan reaches 90% of J* on these sizes (smoothed); the shares "
+                        "above and at the largest size compare them.")  # fmt: skip
+        elif np.isfinite(own[0]) and all(own[0] <= r[0] for r in rivals.values()):
             said.append("**The causal graph buys nothing beyond factorisation here**: the own-past factorisation, "
                         f"which needs no discovery, reaches 90% of J* in {_cell(own)} sessions (smoothed), the true "
-                        f"graph in {_cell(truth)}" + (f", the best learned graph in {_cell(sm[best])}" if best else "")
-                        + ".")  # fmt: skip
+                        f"graph in {_cell(truth)}{also}.")  # fmt: skip
         else:
-            wins = [k for k in ["truth", *learned] if _fewer(sm[k], own)]
+            wins = [k for k, r in rivals.items() if _fewer(r, own)]
             said.append(
                 f"The own-past factorisation needs {_cell(own)} sessions (smoothed), the true graph "
-                f"{_cell(truth)}"
-                + (f", the best learned graph {_cell(sm[best])}" if best else "")
-                + "; "
+                f"{_cell(truth)}{also}; "
                 + (
                     f"fewer, beyond the intervals, with {', '.join(_label(k) for k in wins)}: the causal "
                     "structure buys data here."
@@ -223,11 +232,12 @@ def _reading(ivs: Mapping[str, Mapping[str, Interval]], headline: bool) -> list[
                 )
             )
     if own is not None and flat is not None:
-        ratio = flat[0] / own[0] if np.isfinite(flat[0]) and own[0] > 0 else float("inf")
-        said.append(
-            f"Factorisation alone against the unfactored model (alpha by held-out likelihood too): "
-            f"{_cell(flat)} sessions, " + (f"{ratio:.1f}x." if np.isfinite(ratio) else "not reached.")
-        )
+        if not np.isfinite(flat[0]):
+            said.append("The unfactored model (alpha by held-out likelihood too) does not reach 90% of J* on these "
+                        "sizes.")  # fmt: skip
+        elif np.isfinite(own[0]) and own[0] > 0:
+            said.append(f"Factorisation alone against the unfactored model (alpha by held-out likelihood too): "
+                        f"{_cell(flat)} sessions, {flat[0] / own[0]:.1f}x the own-past factorisation's.")  # fmt: skip
     return said
 
 
