@@ -369,13 +369,13 @@ def test_the_cli_refuses_an_escaping_name_before_writing_anything(tmp_path, caps
             "ablations.transfer",
             ["severe", "fit-99"],
             "  - ablations.transfer: unknown persona(s) ['fit-99']; known: ['default', 'mild', 'moderate', 'severe', "
-            "'ensemble'] and the ensemble's 'fit-01' ... 'fit-10' (line {line})",
+            "'ensemble', 'confusion-mood'] and the ensemble's 'fit-01' ... 'fit-10' (line {line})",
         ),
         (
             "ensemble.personas",
             ["fit-99"],
-            "  - ensemble.personas: unknown persona(s) ['fit-99']; known: ['default', 'mild', 'moderate', 'severe'] "
-            "and the ensemble's 'fit-01' ... 'fit-10' (line {line})",
+            "  - ensemble.personas: unknown persona(s) ['fit-99']; known: ['default', 'mild', 'moderate', 'severe', "
+            "'confusion-mood'] and the ensemble's 'fit-01' ... 'fit-10' (line {line})",
         ),
         (
             "dqn.hyperparameters",

@@ -12,6 +12,7 @@ import numpy as np
 from crl_sb3.engine.exact import ExactEvaluator, occupancy, policy_series
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.envs.patient import PERSONAS, make_patient
+from crl_sb3.envs.personas import VARIANT_PERSONAS
 from crl_sb3.envs.spaces import ACTION_NAMES, N_STATES
 from crl_sb3.reproduce.config import AblationSection, ReproduceConfig
 from crl_sb3.reproduce.runs import method_schedule
@@ -48,7 +49,7 @@ def transfer_personas(cfg: ReproduceConfig, log: Log) -> list[str]:
     names: list[str] = [cfg.persona]
     fits: tuple[str, ...] | None = None
     for name in transfer_names(cfg):
-        if name in PERSONAS:
+        if name in PERSONAS or name in VARIANT_PERSONAS:  # named personas, not ensemble fits
             names.append(name)
             continue
         fits = _ensemble_personas(log) if fits is None else fits
