@@ -65,14 +65,16 @@ def handle(args: argparse.Namespace) -> int:
     summary = reproduce(
         cfg, out, executor=args.executor, workers=args.workers, progress=not args.quiet, force=args.force
     )
-    verdicts = [c["verdict"] for c in summary["claims"]]
-    print(
-        f"{cfg.name}: {len(verdicts)} claims -- {verdicts.count('reproduced')} reproduced, "
-        f"{verdicts.count('partly reproduced')} partly, {verdicts.count('not reproduced')} not reproduced "
-        f"({summary['timings_s']['total']:.0f} s)"
-    )
-    for c in summary["claims"]:
-        print(f"  [{c['verdict']:>17}] {c['title']}")
+    from crl_sb3.reproduce.scoreboard import scoreboard, smoke_size
+
+    size = smoke_size(cfg)
+    if size is not None:
+        print(size.replace("**", ""))
+    board = scoreboard(summary["claims"], cfg.tabular.seeds)  # the report's headline: the same function
+    print(f"{cfg.name}: {board.headline} ({summary['timings_s']['total']:.0f} s)")
+    print(f"every verdict ({board.total}: each claim per track and criteria):")
+    for line in board.terminal():
+        print(line)
     print(f"report:      {out / 'report.md'}")
     print(f"figures:     {out / 'figures'}/ ({len(summary['figures'])} files, PNG and SVG)")
     print(f"statistics:  {out / 'stats'}/")

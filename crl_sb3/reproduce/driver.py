@@ -23,6 +23,7 @@ from crl_sb3.reproduce.claims import assess_claims
 from crl_sb3.reproduce.config import ReproduceConfig, load_config
 from crl_sb3.reproduce.executors import make_executor
 from crl_sb3.reproduce.paper_report import write_report
+from crl_sb3.reproduce.scoreboard import scoreboard
 from crl_sb3.reproduce.stages.ablations import AblationsStage
 from crl_sb3.reproduce.stages.causal_stage import CausalStage
 from crl_sb3.reproduce.stages.dqn_track import DQNStage
@@ -109,6 +110,7 @@ def run_stages(ctx: Context, stages: tuple[Stage[object], ...] = STAGES) -> dict
         "config": cfg.name,
         "fingerprint": cfg.fingerprint(),
         "optimal_value": analysis.optimal_value,
+        "scoreboard": scoreboard(claims, cfg.tabular.seeds).as_dict(),  # the report's headline, the same numbers
         "claims": [c.as_dict() for c in claims],
         "figures": [str(p.relative_to(ws.root)) for p in results.figures],
         "timings_s": {k: round(v, 2) for k, v in results.timings.items()},

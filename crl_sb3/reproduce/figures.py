@@ -15,6 +15,10 @@ from crl_sb3.reproduce.workspace import Workspace
 
 COLOURS = {"rl": "#1f77b4", "dag": "#7f7f7f", "crl_static": "#2ca02c", "crl_dynamic": "#d62728"}
 NAMES = {"rl": "Model-Free RL", "dag": "DAG-Only", "crl_static": "CRL-Static", "crl_dynamic": "CRL-Dynamic"}
+#: one marker per method, so that methods whose curves coincide stay visible (open markers, decreasing size)
+MARKERS = {"rl": ("o", 7), "dag": ("s", 6), "crl_static": ("^", 5), "crl_dynamic": ("D", 4)}
+#: curves with at most this many epochs get a marker at every epoch (a 3-epoch smoke run is three points)
+FEW_EPOCHS = 20
 MODE_TEXT = {"rl_only": "RL-only execution", "strategy": "strategy-consistent execution"}
 #: file stem and axis label of each plotted metric
 METRIC_FIGURES = {
@@ -58,6 +62,11 @@ def _arms(point: float, lo: float, hi: float) -> list[list[float]]:
     return [[max(point - lo, 0.0)], [max(hi - point, 0.0)]]
 
 
+def _wrap(name: str) -> str:
+    """A method's name one word (or hyphenated part) a line, for a narrow axis."""
+    return name.replace(" ", "\n").replace("-", "-\n")
+
+
 def curve_figure(
     analysis: Analysis, track: str, metric: str, mode: str, folder: Path, first: int | None = None
 ) -> list[Path]:
@@ -65,10 +74,11 @@ def curve_figure(
     plt = pyplot()
     df = analysis.curves
     stem, ylabel = METRIC_FIGURES[metric]
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plt.subplots(figsize=(9.5, 4.2))
     t = analysis.tracks[track]
     mine = df[(df.track == track) & (df["mode"] == mode) & (df.metric == metric) & df.smoothed]
     exact = bool((mine.series == "exact").any())
+    few = mine.epoch.nunique() <= FEW_EPOCHS
     for m in t.methods:
         for series in ("exact", "mc") if exact else ("mc",):
             rows = mine[(mine.method == m) & (mine.series == series)]
@@ -76,7 +86,17 @@ def curve_figure(
                 rows = rows[rows.epoch <= first]
             if series == "exact" or not exact:  # the verdict series: a line with its band
                 label = NAMES[m] + (" (exact)" if exact else "")
-                ax.plot(rows.epoch, rows.iqm, color=COLOURS[m], label=label, linewidth=1.6)
+                marker, size = MARKERS.get(m, ("o", 5)) if few else (None, 0)
+                ax.plot(
+                    rows.epoch,
+                    rows.iqm,
+                    color=COLOURS[m],
+                    label=label,
+                    linewidth=1.6,
+                    marker=marker,
+                    markersize=size,
+                    markerfacecolor="none",
+                )
                 ax.fill_between(rows.epoch, rows.lo, rows.hi, color=COLOURS[m], alpha=0.18, linewidth=0)
             else:  # the paper's Monte-Carlo evaluation, a second labelled series
                 ax.plot(rows.epoch, rows.iqm, color=COLOURS[m], linewidth=0.8, linestyle=":", alpha=0.9)
@@ -104,7 +124,11 @@ def curve_figure(
     if metric.startswith(("share", "occupancy")):
         ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # epochs are whole numbers
+    # outside the axes: inside, it hides the curves of some runs whatever "best" picks
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     suffix = "_first" if first is not None else ""
     return save_figure(fig, folder, f"{track}_{stem}_{mode}{suffix}")
@@ -139,7 +163,8 @@ def sample_efficiency_figure(analysis: Analysis, track: str, folder: Path) -> li
                 continue
             hi_plot = hi if np.isfinite(hi) else point
             ax.errorbar(i, point, yerr=_arms(point, lo, hi_plot), fmt="o", color=COLOURS[m], capsize=4)
-        ax.set_xticks(range(len(t.methods)), [NAMES[m].replace(" ", "\n") for m in t.methods], fontsize=7)
+        # one word a line ("CRL-\nDynamic"): four names side by side overlap at this width otherwise
+        ax.set_xticks(range(len(t.methods)), [_wrap(NAMES[m]) for m in t.methods], fontsize=7)
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle(
