@@ -203,7 +203,7 @@ def run_ablations(
         f"ablations: {len(todo)} variants ({runs} runs x {cfg.tabular.epochs} epochs) on {workers} worker(s) "
         f"({len(found)} done earlier); transfer to {len(personas)} personas"
     )
-    bar = tqdm(total=len(tasks), disable=not progress, file=sys.stderr, desc="ablations", unit="variant")
+    bar = tqdm(total=len(tasks), disable=not progress or not tasks, file=sys.stderr, desc="ablations", unit="variant")
     for name, result in pool.run(ablation_task, tasks):
         arrays = {**result, **meta[name]}
         ws.save_unit(ws.path("ablations", f"{name}.npz"), f"{fp}:{name}", arrays)

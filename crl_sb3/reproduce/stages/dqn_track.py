@@ -44,7 +44,7 @@ def dqn_runs(ws: Workspace, prior: np.ndarray, pool: Executor, n_workers: int, p
         f"dqn: {len(cfg.methods)} methods x {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes "
         f"on {engine} ({len(done)} runs done earlier)"
     )
-    bar = tqdm(total=len(todo), disable=not progress, file=sys.stderr, desc="dqn", unit="run")
+    bar = tqdm(total=len(todo), disable=not progress or not todo, file=sys.stderr, desc="dqn", unit="run")
 
     def save(key: str, result: dict[str, np.ndarray]) -> None:
         ws.save_unit(ws.path("runs", "dqn", f"{key}.npz"), fp, result)

@@ -11,14 +11,20 @@ from pathlib import Path
 import numpy as np
 
 from crl_sb3.envs.metrics import METRICS, MODES
-from crl_sb3.reproduce.analysis import analyse
+from crl_sb3.reproduce.analysis import Analysis, analyse
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.figures import draw_figures
 from crl_sb3.reproduce.stages.ablation_figures import ablation_figures
 from crl_sb3.reproduce.stages.ablation_tables import ablation_tables, save_ablation_tables
 from crl_sb3.reproduce.stages.protocol import AblationUnits, Context, Results, StatisticsResult, TrackRuns
 from crl_sb3.reproduce.stages.transfer import transfer_personas, transfer_values
-from crl_sb3.reproduce.workspace import Log
+from crl_sb3.reproduce.workspace import (
+    DerivedOutputs,
+    Log,
+    Workspace,
+    cached_result,
+    inputs_fingerprint,
+)
 
 
 def transfer_returns(
@@ -37,6 +43,12 @@ def transfer_returns(
     }
 
 
+#: the units the statistics are computed from (globs under the output folder)
+STATISTICS_INPUTS = ("runs/*/*.npz", "sweep/*.npz", "ablations/*.npz")
+#: the tables the statistics stage writes (``sweep.csv`` only with a sweep)
+STATISTICS_FILES = ("curves.csv", "summary.csv", "improvement.csv")
+
+
 class StatisticsStage:
     """IQM and stratified-bootstrap intervals over seeds, saved in ``stats/`` (always runs)."""
 
@@ -48,14 +60,32 @@ class StatisticsStage:
     def run(self, ctx: Context, done: Results) -> StatisticsResult:
         cfg = ctx.cfg
         assert done.causal is not None and done.tabular is not None
-        ctx.log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
-        analysis = analyse(cfg, done.tabular, done.dqn or {}, done.sweep.variants if done.sweep else {})
-        analysis.save(ctx.ws.path("stats"))
+        tabular, prior = done.tabular, done.causal.prior
         units = done.ablations.units if done.ablations else {}
-        transfer = (
-            transfer_returns(cfg, units, done.causal.prior, done.tabular, ctx.log) if cfg.evaluation.exact else {}
-        )
+        computed: list[bool] = []  # whether compute ran (else the saved statistics are reused)
+
+        def compute() -> tuple[Analysis, dict[str, dict[str, np.ndarray]]]:
+            ctx.log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
+            analysis = analyse(cfg, tabular, done.dqn or {}, done.sweep.variants if done.sweep else {})
+            transfer = transfer_returns(cfg, units, prior, tabular, ctx.log) if cfg.evaluation.exact else {}
+            computed.append(True)
+            return analysis, transfer
+
+        # the runs' units (and the causal prior the transfer values use) are the statistics' whole input
+        key = inputs_fingerprint(ctx.ws, [*STATISTICS_INPUTS, "causal/prior.json"])
+        analysis, transfer = cached_result(ctx.ws, "statistics", key, compute)
+        stats = ctx.ws.path("stats")
+        if computed or not all((stats / f).exists() for f in STATISTICS_FILES):
+            analysis.save(stats)
+        else:
+            ctx.log("statistics: unchanged runs, the saved statistics reused")
         return StatisticsResult(analysis, transfer)
+
+
+def _figure_inputs(ws: Workspace) -> str:
+    """The fingerprint of everything a figure is drawn from: the statistics' tables (``stats/``), the
+    causal stage's graphs and CATE table, the config and the code."""
+    return inputs_fingerprint(ws, ["stats/*", "causal/graph_*.json", "causal/cate.csv"])
 
 
 class FiguresStage:
@@ -74,20 +104,26 @@ class FiguresStage:
         ablations = done.ablations
         figures: list[Path] = []
         if ablations is not None:
-            ablations.tables = ablation_tables(cfg, ablations.units, analysis.optimal_value)
+            units, value = ablations.units, analysis.optimal_value
+            key = inputs_fingerprint(ws, ["ablations/*.npz"])
+            ablations.tables = cached_result(ws, "ablation_tables", key, lambda: ablation_tables(cfg, units, value))
             save_ablation_tables(ablations.tables, ws.path("stats"))
         if cfg.figures:
-            ctx.log("figures ...")
-            figures = draw_figures(analysis, ws, done.causal.summary)
+            cache = DerivedOutputs(ws.path("figures"), _figure_inputs(ws))
+            summary = done.causal.summary
+            figures = cache.get("main", lambda: draw_figures(analysis, ws, summary))
             if ablations is not None:
-                ablations.figures = ablation_figures(ablations.tables, ws.path("figures"))
+                tables = ablations.tables
+                ablations.figures = cache.get("ablations", lambda: ablation_figures(tables, ws.path("figures")))
                 figures += ablations.figures
             if done.world_model is not None:
                 from crl_sb3.reproduce.stages import planning
 
                 world = done.world_model.stage
-                world["figures"] = planning.draw(world["table"], ws.path("figures"))
+                world["figures"] = cache.get("world_model", lambda: planning.draw(world["table"], ws.path("figures")))
                 figures += world["figures"]
+            cache.save()
+            ctx.log(f"figures: {len(figures)} files" + (" (unchanged inputs: none redrawn)" if not cache.drawn else ""))
         return figures
 
 

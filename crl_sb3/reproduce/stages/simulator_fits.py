@@ -17,7 +17,15 @@ from crl_sb3.reproduce.claims import Claim
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
 from crl_sb3.reproduce.stages.protocol import ClaimHolds, Context, EnsembleResult, Results
-from crl_sb3.reproduce.workspace import Executor, Log, Workspace, run_units, saved_units
+from crl_sb3.reproduce.workspace import (
+    Executor,
+    Log,
+    Workspace,
+    cached_result,
+    inputs_fingerprint,
+    run_units,
+    saved_units,
+)
 
 ARRAYS = ("evaluation", "final", "exact", "occupancy", "final_exact", "final_occupancy", "greedy")
 
@@ -139,8 +147,13 @@ class EnsembleStage:
 
     def run(self, ctx: Context, done: Results) -> EnsembleResult:
         ensemble = run_ensemble(ctx.ws, ctx.pool, ctx.workers, ctx.progress, ctx.log)
-        ctx.log("ensemble: judging every claim on each fit ...")
-        return EnsembleResult(holds_table(judge_ensemble(ctx.cfg, ensemble)))
+
+        def judge() -> list[ClaimHolds]:
+            ctx.log("ensemble: judging every claim on each fit ...")
+            return holds_table(judge_ensemble(ctx.cfg, ensemble))
+
+        key = inputs_fingerprint(ctx.ws, ["ensemble/*.npz"])  # the fits' units are the verdicts' whole input
+        return EnsembleResult(cached_result(ctx.ws, "ensemble_verdicts", key, judge))
 
 
 __all__ = [

@@ -30,7 +30,7 @@ def tabular_runs(ws: Workspace, prior: np.ndarray, progress: bool, log: Log) -> 
         f"tabular: {len(cfg.methods)} methods x {tab.seeds} seeds x {tab.epochs} epochs x {tab.episodes_per_epoch} "
         f"episodes on the compiled engine ({len(cfg.methods) - len(todo)} methods done earlier)"
     )
-    for m in tqdm(todo, disable=not progress, file=sys.stderr, desc="tabular", unit="method"):
+    for m in tqdm(todo, disable=not progress or not todo, file=sys.stderr, desc="tabular", unit="method"):
         tb = str(ws.path("tensorboard", "tabular")) if cfg.tensorboard else None
         payload = tabular_payload(cfg, prior, [m], run_seeds(cfg.seed, tab.seeds), tab.epochs, None, tb)
         result = {k: v if k == "seconds" else v[0] for k, v in tabular_task(payload).items()}  # one method
