@@ -27,13 +27,13 @@ from crl_sb3.reproduce.scoreboard import scoreboard
 from crl_sb3.reproduce.stages.ablations import AblationsStage
 from crl_sb3.reproduce.stages.causal_stage import CausalStage
 from crl_sb3.reproduce.stages.dqn_track import DQNStage
-from crl_sb3.reproduce.stages.main_track import FiguresStage, StatisticsStage
+from crl_sb3.reproduce.stages.main_track import STATISTICS_INPUTS, FiguresStage, StatisticsStage
 from crl_sb3.reproduce.stages.planning import PlanningStage
 from crl_sb3.reproduce.stages.protocol import Context, Results, Stage
 from crl_sb3.reproduce.stages.simulator_fits import EnsembleStage
 from crl_sb3.reproduce.stages.sweep import SweepStage
 from crl_sb3.reproduce.stages.tabular_track import TabularStage
-from crl_sb3.reproduce.workspace import Log, Workspace, stderr_log
+from crl_sb3.reproduce.workspace import Log, Workspace, cached_result, inputs_fingerprint, stderr_log
 
 #: The stages in the order they run; each reads the results of the ones before it.
 STAGES: tuple[Stage[object], ...] = (
@@ -103,7 +103,10 @@ def run_stages(ctx: Context, stages: tuple[Stage[object], ...] = STAGES) -> dict
             results.timings[stage.name] = time.perf_counter() - t
     assert results.causal is not None and results.statistics is not None and results.figures is not None
     analysis, causal = results.statistics.analysis, results.causal.summary
-    claims = assess_claims(analysis, causal, ws.path("causal"), results.statistics.transfer)
+    transfer = results.statistics.transfer
+    # judged from the statistics (themselves from the units), the causal stage and the transfer values
+    key = inputs_fingerprint(ws, [*STATISTICS_INPUTS, "causal/*"])
+    claims = cached_result(ws, "claims", key, lambda: assess_claims(analysis, causal, ws.path("causal"), transfer))
     results.timings["total"] = time.perf_counter() - started
     world = results.world_model.stage if results.world_model is not None else None
     summary = {

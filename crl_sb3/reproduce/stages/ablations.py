@@ -52,7 +52,7 @@ from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.runs import run_seeds, tabular_payload, tabular_task, threads_per_task
 from crl_sb3.reproduce.stages.protocol import AblationsResult, AblationUnits, Context, Results
 from crl_sb3.reproduce.stages.transfer import transfer_personas, transfer_values
-from crl_sb3.reproduce.workspace import Arrays, Executor, Log, Workspace
+from crl_sb3.reproduce.workspace import Arrays, Executor, Log, Workspace, cached_result, inputs_fingerprint
 
 #: The methods that read the prior: the ones the prior variants train.
 PRIOR_METHODS: tuple[str, ...] = ("dag", "crl_static", "crl_dynamic")
@@ -221,7 +221,9 @@ def run_ablations(
     if any("exact" not in r for r in main.values()):
         log("ablations: the main runs have no exact evaluation (evaluation.exact: false): no main reference rows")
         main = {}
-    t = transfer_values(cfg, prior, tabular, personas)
+    # the main runs' final policies and the prior are its whole input: a resume reuses it
+    key = inputs_fingerprint(ws, ["runs/tabular/*.npz", "causal/prior.json"])
+    t = cached_result(ws, "transfer_values", key, lambda: transfer_values(cfg, prior, tabular, personas))
     optimal = {
         "rule_on": float(session_model(cfg.persona).optimal().value),
         "rule_off": float(session_model(cfg.persona, rule=False).optimal().value),
