@@ -79,13 +79,18 @@ def curve_figure(
     mine = df[(df.track == track) & (df["mode"] == mode) & (df.metric == metric) & df.smoothed]
     exact = bool((mine.series == "exact").any())
     few = mine.epoch.nunique() <= FEW_EPOCHS
+    drawn: dict[str, np.ndarray] = {}  # the verdict curve of each method drawn so far
     for m in t.methods:
-        for series in ("exact", "mc") if exact else ("mc",):
+        for series in ("exact", "mc") if exact else ("mc",):  # the verdict series is first
             rows = mine[(mine.method == m) & (mine.series == series)]
             if first is not None:
                 rows = rows[rows.epoch <= first]
             if series == "exact" or not exact:  # the verdict series: a line with its band
                 label = NAMES[m] + (" (exact)" if exact else "")
+                same = [o for o, y in drawn.items() if len(y) == len(rows) and np.allclose(y, rows.iqm)]
+                if same:  # a curve drawn under another one: say so, or it looks missing
+                    label += f", same as {NAMES[same[0]]}"
+                drawn[m] = rows.iqm.to_numpy()
                 marker, size = MARKERS.get(m, ("o", 5)) if few else (None, 0)
                 ax.plot(
                     rows.epoch,
