@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from crl_sb3.envs.metrics import METRICS, MODES
 from crl_sb3.reproduce.analysis import Analysis, analyse
@@ -106,8 +107,16 @@ class FiguresStage:
         if ablations is not None:
             units, value = ablations.units, analysis.optimal_value
             key = inputs_fingerprint(ws, ["ablations/*.npz"])
-            ablations.tables = cached_result(ws, "ablation_tables", key, lambda: ablation_tables(cfg, units, value))
-            save_ablation_tables(ablations.tables, ws.path("stats"))
+            fresh: list[bool] = []
+
+            def tables() -> dict[str, pd.DataFrame]:
+                fresh.append(True)
+                return ablation_tables(cfg, units, value)
+
+            ablations.tables = cached_result(ws, "ablation_tables", key, tables)
+            names = [f"ablations_{name}.csv" for name in ablations.tables]
+            if fresh or not all(ws.path("stats", n).exists() for n in names):
+                save_ablation_tables(ablations.tables, ws.path("stats"))
         if cfg.figures:
             cache = DerivedOutputs(ws.path("figures"), _figure_inputs(ws))
             summary = done.causal.summary
