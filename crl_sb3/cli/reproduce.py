@@ -76,7 +76,7 @@ def handle(args: argparse.Namespace) -> int:
     for line in board.terminal():
         print(line)
     print(f"report:      {out / 'report.md'}")
-    print(f"figures:     {out / 'figures'}/ ({len(summary['figures'])} files, PNG and SVG)")
+    print(f"figures:     {out / 'figures'}/ (PNG and SVG)")
     print(f"statistics:  {out / 'stats'}/")
     if cfg.tensorboard:
         print(f"TensorBoard: tensorboard --logdir {out / 'tensorboard'}")

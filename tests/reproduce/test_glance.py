@@ -101,3 +101,12 @@ def test_a_resume_with_nothing_to_run_does_no_work_and_prints_the_report_numbers
     summary_csv.write_text(summary_csv.read_text() + "\n")
     assert main(["reproduce", "--config", str(config), "--out", str(out), "--quiet"]) == 0
     assert sweep_png.stat().st_mtime_ns != drawn
+
+
+def test_the_docs_quote_no_run_counts_that_could_go_stale():
+    root = Path(__file__).parents[2]
+    for doc in ("README.md", "docs/getting-started.md"):
+        text = (root / doc).read_text()
+        stale = re.findall(r"\b\d+ claims\b|\(\d+ files|\(\d+ s\)|\b\d+ verdicts\b", text)
+        assert not stale, f"{doc}: {stale} (the run prints these; the docs show '...')"
+        assert "figures/ (PNG and SVG)" in text  # what the terminal prints (crl_sb3/cli/reproduce.py)

@@ -109,11 +109,11 @@ class FiguresStage:
             key = inputs_fingerprint(ws, ["ablations/*.npz"])
             fresh: list[bool] = []
 
-            def tables() -> dict[str, pd.DataFrame]:
+            def compute_tables() -> dict[str, pd.DataFrame]:
                 fresh.append(True)
                 return ablation_tables(cfg, units, value)
 
-            ablations.tables = cached_result(ws, "ablation_tables", key, tables)
+            ablations.tables = cached_result(ws, "ablation_tables", key, compute_tables)
             names = [f"ablations_{name}.csv" for name in ablations.tables]
             if fresh or not all(ws.path("stats", n).exists() for n in names):
                 save_ablation_tables(ablations.tables, ws.path("stats"))
