@@ -213,7 +213,9 @@ class DerivedOutputs:
         return paths
 
     def save(self) -> None:
-        """Record the groups produced or reused by this run, with the inputs' fingerprint."""
+        """Record the groups produced or reused by this run, with the inputs' fingerprint (unless unchanged)."""
+        if self.groups == self._saved and not self.drawn:
+            return  # a resume that reused everything writes nothing
         self.folder.mkdir(parents=True, exist_ok=True)
         atomic_write_json(self.folder / self.MANIFEST, {"fingerprint": self.fingerprint, "groups": self.groups})
 
