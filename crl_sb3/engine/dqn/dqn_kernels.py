@@ -48,6 +48,7 @@ def collect(
     buf_rew,
     buf_next,
     buf_done,
+    buf_forced,
     epoch_greedy,
     took,
 ):
@@ -56,7 +57,8 @@ def collect(
     A run stops at the end of its last episode (its episode budget), as
     ``harness.train(episodes=...)`` stops SB3. At the end of each epoch (every
     ``ints[i, I_PER_EPOCH]`` episodes) the greedy table that acted is copied to
-    ``epoch_greedy[i, epoch]``.
+    ``epoch_greedy[i, epoch]``. ``buf_forced``: 1 where the episode goes on and the rule fires
+    at the next state (the forced bootstrap reads it).
     """
     n = st.shape[0]
     for i in range(n):
@@ -92,6 +94,7 @@ def collect(
             buf_rew[i, pos] = r
             buf_next[i, pos] = s1
             buf_done[i, pos] = 1 if done else 0
+            buf_forced[i, pos] = 1 if not done and rule_fires(neg, conf, limits.k_neg, limits.k_conf) else 0
             pos += 1
             if pos == size:
                 pos = 0
@@ -133,8 +136,8 @@ def sample_indices(rng, st, ints, out):
 
 
 @njit(cache=True)
-def sample(rng, st, ints, idx, obs, actions, rewards, next_obs, dones, out_obs, out_actions, out_rewards,
-           out_next_obs, out_dones):  # fmt: skip
+def sample(rng, st, ints, idx, obs, actions, rewards, next_obs, dones, forced, out_obs, out_actions, out_rewards,
+           out_next_obs, out_dones, out_forced):  # fmt: skip
     """A minibatch of every run (``sample_indices``), gathered from the buffers into the ``out_`` arrays."""
     sample_indices(rng, st, ints, idx)
     for i in range(idx.shape[0]):
@@ -145,6 +148,7 @@ def sample(rng, st, ints, idx, obs, actions, rewards, next_obs, dones, out_obs, 
             out_rewards[i, j] = rewards[i, t]
             out_next_obs[i, j] = next_obs[i, t]
             out_dones[i, j] = dones[i, t]
+            out_forced[i, j] = forced[i, t]
 
 
 @njit(cache=True, parallel=True)

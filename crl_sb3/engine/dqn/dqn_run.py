@@ -28,6 +28,7 @@ def run_dqn(
     hyperparameters: DQNHyperparameters | Mapping[str, Any] | None = None,
     n_threads: int | None = None,
     adam: str = "numba",
+    bootstrap: str = "all",
 ) -> DQNBatchResult:
     """Train every run of ``specs`` in lockstep (validated before any work starts).
 
@@ -42,12 +43,20 @@ def run_dqn(
     :param n_threads: torch and numba threads during the call (default 1; the previous counts are restored).
     :param adam: Adam's implementation: ``"numba"`` (the engine's kernel, fastest), or torch's
         ``"fused"`` or ``"foreach"`` (SB3's) ``torch.optim.Adam``; they agree to rounding.
+    :param bootstrap: the TD target's value of s': ``"all"`` (SB3's max over every action, the
+        default), ``"max"`` (over the robot actions: the paper's Algorithm 1) or ``"forced"``
+        (``Q_target(s', GiveChoice)`` where the rule fires at s': ``QLearning``'s default);
+        [`StackedQNetworks`][crl_sb3.engine.dqn.networks.StackedQNetworks].
     :raises ValueError: for an empty batch, invalid runs, batches that cannot step in lockstep
         (different epochs or evaluation sizes) and unsupported hyperparameters.
     """
     import numba  # the engine extra
     import torch as th  # the sb3 extra: imported when a batch runs, so that specs and configs load without it
 
+    from crl_sb3.engine.dqn.networks import BOOTSTRAPS
+
+    if bootstrap not in BOOTSTRAPS:
+        raise ValueError(f"bootstrap must be one of {list(BOOTSTRAPS)}, got {bootstrap!r}")
     specs = list(specs)
     validate_specs(specs)
     given = hyperparameters
@@ -59,13 +68,13 @@ def run_dqn(
     th.set_num_threads(threads)
     numba.set_num_threads(min(threads, int(getattr(numba.config, "NUMBA_NUM_THREADS"))))  # noqa: B009
     try:
-        return _run(specs, hp, adam, threads)
+        return _run(specs, hp, adam, threads, bootstrap)
     finally:
         th.set_num_threads(previous[0])
         numba.set_num_threads(previous[1])
 
 
-def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, adam: str, threads: int) -> DQNBatchResult:
+def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, adam: str, threads: int, bootstrap: str) -> DQNBatchResult:
     from crl_sb3.engine.dqn.lockstep import LockstepEnvs
     from crl_sb3.engine.dqn.networks import StackedQNetworks
 
@@ -74,7 +83,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, adam: str, threads: in
     envs = LockstepEnvs.build(specs, hp)
     net = StackedQNetworks(
         n, N_STATES, N_ACTIONS, hp.net_arch, envs.weight_seeds, hp.learning_rate, hp.gamma, hp.max_grad_norm, adam,
-        hp.optimizer_kwargs,
+        hp.optimizer_kwargs, bootstrap, N_ROBOT_ACTIONS,
     )  # fmt: skip
     per_epoch = np.array([s.episodes_per_epoch for s in specs])
     final_greedy = np.zeros((n, N_STATES), dtype=np.int64)
@@ -101,7 +110,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, adam: str, threads: in
         if step > hp.learning_starts:
             learners = was_active & ~cut
             for _ in range(hp.gradient_steps):
-                obs, actions, rewards, next_obs, dones = envs.sample()
+                obs, actions, rewards, next_obs, dones = envs.sample(forced_rows=bootstrap == "forced")
                 losses = net.train_step(obs, actions, rewards, next_obs, dones, table=table).numpy()
                 table = None
                 loss_sum[rows, epoch_now] += np.where(learners, losses, 0.0)
@@ -133,7 +142,7 @@ def _run(specs: list[DQNRunSpec], hp: DQNHyperparameters, adam: str, threads: in
         losses=losses_per_epoch,
         seconds=time.perf_counter() - started,
         hyperparameters=hp,
-        info={"threads": threads, "runs": n, "train_seconds": train_seconds, "adam": adam},
+        info={"threads": threads, "runs": n, "train_seconds": train_seconds, "adam": adam, "bootstrap": bootstrap},
     )
 
 

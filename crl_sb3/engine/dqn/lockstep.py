@@ -56,6 +56,9 @@ class LockstepEnvs:
     epoch_greedy: np.ndarray
     took: np.ndarray
     batch_size: int
+    #: ``(runs, buffer_size)``: 1 where the transition goes on to a state where the rule fires (the
+    #: forced bootstrap's flag; not one of SB3's columns, so kept beside ``buffers``)
+    forced: np.ndarray | None = None
 
     @classmethod
     def build(cls, specs: list[DQNRunSpec], hp: DQNHyperparameters) -> LockstepEnvs:
@@ -88,6 +91,7 @@ class LockstepEnvs:
             models, priors, schedules, ints, env_rng, replay_rng, eval_rng,
             [int(x >> np.uint64(1)) for x in streams[:, 3]], state, buffers,
             np.zeros((n, specs[0].epochs, N_STATES), dtype=np.int64), np.zeros(n, dtype=np.int64), hp.batch_size,
+            np.zeros((n, hp.buffer_size), dtype=np.int8),
         )  # fmt: skip
 
     @property
@@ -114,18 +118,30 @@ class LockstepEnvs:
         ``greedy`` ``(runs, 18)``; returns the steps each run took (fewer where its budget ended)."""
         table = np.ascontiguousarray(greedy, dtype=np.int64)
         obs, actions, rewards, next_obs, dones = (b.numpy() for b in self.buffers)
+        assert self.forced is not None
         k.collect(int(n_steps), table, self.models, self.priors, self.schedules, self.ints, self.env_rng, self.state,
-                  obs, actions, rewards, next_obs, dones, self.epoch_greedy, self.took)  # fmt: skip
+                  obs, actions, rewards, next_obs, dones, self.forced, self.epoch_greedy, self.took)  # fmt: skip
         return self.took.copy()
 
-    def sample(self) -> tuple[th.Tensor, ...]:
+    def sample(self, forced_rows: bool = False) -> tuple[th.Tensor, ...]:
         """A minibatch ``(runs, batch_size)`` per buffer column, drawn uniformly from each run's
-        filled part of its own buffer with its own stream (new tensors each call)."""
+        filled part of its own buffer with its own stream (new tensors each call).
+
+        :param forced_rows: the next observations as rows of the forced bootstrap's target table
+            (``s' + 18`` where the rule fires at s': [`StackedQNetworks`][crl_sb3.engine.dqn.networks.StackedQNetworks]
+            with ``bootstrap="forced"``); the draws are the same either way.
+        """
         shape = (self.n_runs, self.batch_size)
         idx = np.zeros(shape, dtype=np.int64)
         # the dtypes of SB3's minibatch: integer indices, float32 rewards and dones
         columns = [np.zeros(shape, dtype=d) for d in (np.int64, np.int64, np.float32, np.int64, np.float32)]
-        k.sample(self.replay_rng, self.state, self.ints, idx, *(b.numpy() for b in self.buffers), *columns)
+        flags = np.zeros(shape, dtype=np.int8)
+        assert self.forced is not None
+        obs, actions, rewards, next_obs, dones = (b.numpy() for b in self.buffers)
+        k.sample(self.replay_rng, self.state, self.ints, idx, obs, actions, rewards, next_obs, dones, self.forced,
+                 *columns[:5], flags)  # fmt: skip
+        if forced_rows:
+            columns[3] += N_STATES * flags
         return tuple(th.from_numpy(c) for c in columns)
 
     def filled(self, run: int) -> dict[str, np.ndarray]:

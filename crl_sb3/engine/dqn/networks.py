@@ -25,6 +25,9 @@ from torch import nn
 
 #: Adam's implementations: the engine's numba kernel, torch's fused and foreach kernels.
 ADAM_IMPLEMENTATIONS: tuple[str, ...] = ("numba", "fused", "foreach")
+#: The TD target's value of the next state: SB3's max over every action, the max over the robot
+#: actions (the paper's Algorithm 1), or through the forced GiveChoice (``QLearning``'s default).
+BOOTSTRAPS: tuple[str, ...] = ("all", "max", "forced")
 
 
 def _pad(width: int, multiple: int = 8) -> int:
@@ -47,6 +50,13 @@ class StackedQNetworks:
         ``torch.optim.Adam`` with its ``"fused"`` or ``"foreach"`` (SB3's) kernel; the three agree
         to rounding (``tests/engine/test_dqn_engine.py``).
     :param optimizer_kwargs: more ``torch.optim.Adam`` arguments (``betas``, ``eps``, ...).
+    :param bootstrap: the TD target's value of s': ``"all"`` (default, SB3's: the max over every
+        action), ``"max"`` (the max over the first ``n_free`` actions -- the robot actions: the
+        paper's Algorithm 1 read literally, as ``QLearning(bootstrap="max")``) or ``"forced"``
+        (``Q_target(s', n_free)`` -- GiveChoice -- where the rule fires at s', else as ``"max"``:
+        ``QLearning``'s default). With ``"forced"`` the minibatch's next observations are rows of a
+        ``2 * n_obs`` target table (``s' + n_obs`` where the rule fires: ``LockstepEnvs.sample(forced_rows=True)``).
+    :param n_free: the actions the learner chooses among (6 robot actions on the RT env).
     """
 
     def __init__(
@@ -61,7 +71,15 @@ class StackedQNetworks:
         max_grad_norm: float,
         adam: str = "numba",
         optimizer_kwargs: dict[str, Any] | None = None,
+        bootstrap: str = "all",
+        n_free: int | None = None,
     ) -> None:
+        if bootstrap not in BOOTSTRAPS:
+            raise ValueError(f"bootstrap must be one of {list(BOOTSTRAPS)}, got {bootstrap!r}")
+        self.bootstrap = bootstrap
+        self.n_free = int(n_actions - 1 if n_free is None else n_free)
+        if bootstrap != "all" and not 1 <= self.n_free < n_actions:
+            raise ValueError(f"n_free must be in 1..{n_actions - 1} for bootstrap {bootstrap!r}, got {n_free}")
         if len(seeds) != n_runs:
             raise ValueError(f"need one seed per run: {n_runs} runs, {len(seeds)} seeds")
         self.n_runs, self.n_obs, self.n_actions = int(n_runs), int(n_obs), int(n_actions)
@@ -253,7 +271,14 @@ class StackedQNetworks:
     def _refresh_target(self) -> None:
         # the target changes only in sync_target: its best value per observation is kept, not
         # recomputed for every minibatch
-        self._target_max = np.ascontiguousarray(self.q_table(target=True).max(dim=2).values.numpy())  # real actions
+        q = self.q_table(target=True)
+        if self.bootstrap == "all":
+            self._target_max = np.ascontiguousarray(q.max(dim=2).values.numpy())  # real actions
+            return
+        free = q[:, :, : self.n_free].max(dim=2).values
+        if self.bootstrap == "forced":  # rows n_obs.. : the value of the action the rule forces
+            free = th.cat([free, q[:, :, self.n_free]], dim=1)
+        self._target_max = np.ascontiguousarray(free.numpy())
 
     # -- interop: one run's networks as torch modules -----------------------------------------
     def load_sequential(self, run: int, q_net: nn.Module, target: nn.Module | None = None) -> None:
