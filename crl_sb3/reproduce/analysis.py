@@ -208,14 +208,25 @@ def optimal_value(cfg: ReproduceConfig) -> float:
     return float(session_model(cfg.persona).optimal().value)
 
 
+def track_base(name: str) -> str:
+    """The kind of a track: ``tabular`` or ``dqn`` (``tabular[paper]@10`` is ``tabular``)."""
+    return name.split("[", 1)[0].split("@", 1)[0]
+
+
+def track_learner(name: str) -> str | None:
+    """The learner a track name carries (``tabular[paper]`` -> ``paper``; the primary's: ``None``)."""
+    return name.split("[", 1)[1].split("]", 1)[0] if "[" in name else None
+
+
 def make_track(name: str, cfg: ReproduceConfig, runs: dict[str, dict[str, np.ndarray]]) -> Track:
-    if name == "tabular":
+    if track_base(name) == "tabular":
         per_epoch, early = cfg.tabular.episodes_per_epoch, cfg.statistics.early_epochs
     else:
         assert cfg.dqn is not None
         per_epoch = cfg.dqn.episodes_per_epoch
+        epochs = int(next(iter(runs.values()))["evaluation"].shape[1])  # another learner's may be shorter
         # the same share of the budget as the paper's first 200 of 1500 epochs
-        early = max(1, round(cfg.dqn.epochs * cfg.statistics.early_epochs / cfg.tabular.epochs))
+        early = max(1, round(epochs * cfg.statistics.early_epochs / cfg.tabular.epochs))
 
     def part(key: str) -> dict[str, np.ndarray]:
         return {m: r[key] for m, r in runs.items()} if all(key in r for r in runs.values()) else {}
@@ -238,16 +249,24 @@ def build_tracks(
     cfg: ReproduceConfig,
     tabular: dict[str, dict[str, np.ndarray]],
     dqn: dict[str, dict[str, np.ndarray]] | None = None,
+    learners: Mapping[str, dict[str, dict[str, np.ndarray]]] | None = None,
 ) -> dict[str, Track]:
     """The tracks the claims are judged on: ``tabular`` (every seed), ``tabular@n`` for each of
-    ``statistics.verdict_seeds`` (the leading ``n`` seeds), and ``dqn``."""
-    main = make_track("tabular", cfg, tabular)
-    tracks = {"tabular": main}
-    for n in cfg.statistics.verdict_seeds:
-        if n < main.seeds:
-            tracks[f"tabular@{n}"] = main.head(n, f"tabular@{n}")
+    ``statistics.verdict_seeds`` (the leading ``n`` seeds), and ``dqn``; then each other learner's
+    (``learners``: ``{"tabular[paper]": runs, "dqn[paper]": runs}``), with its own ``@n`` tracks."""
+    tracks: dict[str, Track] = {}
+    parts = [("tabular", tabular), *(((k, v) for k, v in (learners or {}).items() if track_base(k) == "tabular"))]
+    for name, runs in parts:
+        main = make_track(name, cfg, runs)
+        tracks[name] = main
+        for n in cfg.statistics.verdict_seeds:
+            if n < main.seeds:
+                tracks[f"{name}@{n}"] = main.head(n, f"{name}@{n}")
     if dqn:
         tracks["dqn"] = make_track("dqn", cfg, dqn)
+    for name, runs in (learners or {}).items():
+        if track_base(name) == "dqn":
+            tracks[name] = make_track(name, cfg, runs)
     return tracks
 
 
@@ -341,19 +360,21 @@ def analyse(
     dqn: dict[str, dict[str, np.ndarray]] | None = None,
     sweep: Mapping[str, SweepVariant] | None = None,
     curves: bool = True,
+    learners: Mapping[str, dict[str, dict[str, np.ndarray]]] | None = None,
 ) -> Analysis:
     """Curves with intervals, the sample-efficiency statistics and the comparisons with ``rl``.
 
     :param curves: compute the curves' per-epoch intervals (for the figures; the slow part).
+    :param learners: the other learners' runs by track name (the learners stage's result).
     """
-    tracks = build_tracks(cfg, tabular, dqn)
+    tracks = build_tracks(cfg, tabular, dqn, learners)
     opt = optimal_value(cfg)
     s = cfg.statistics
     curve_rows: list[pd.DataFrame] = []
     summary_rows: list[dict[str, Any]] = []
     scores: dict[tuple[str, str, str, str, str], np.ndarray] = {}
     for tname, track in tracks.items():
-        if curves and "@" not in tname:  # the figures draw the full tracks
+        if curves and "@" not in tname and "[" not in tname:  # the figures draw the primary's full tracks
             curve_rows += _curve_rows(cfg, tname, track)
         scores.update(_track_scores(cfg, tname, track, opt))
         for mode in MODES:

@@ -26,6 +26,7 @@ from crl_sb3.reproduce.paper_report import write_report
 from crl_sb3.reproduce.stages.ablations import AblationsStage
 from crl_sb3.reproduce.stages.causal_stage import CausalStage
 from crl_sb3.reproduce.stages.dqn_track import DQNStage
+from crl_sb3.reproduce.stages.learners_track import LearnersStage
 from crl_sb3.reproduce.stages.main_track import FiguresStage, StatisticsStage
 from crl_sb3.reproduce.stages.planning import PlanningStage
 from crl_sb3.reproduce.stages.protocol import Context, Results, Stage
@@ -39,6 +40,7 @@ STAGES: tuple[Stage[object], ...] = (
     CausalStage(),
     TabularStage(),
     DQNStage(),
+    LearnersStage(),
     SweepStage(),
     AblationsStage(),
     EnsembleStage(),

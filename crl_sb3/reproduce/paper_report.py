@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3.reproduce.analysis import Analysis
+from crl_sb3.reproduce.learner_report import learners_section, split_learners
 from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
@@ -187,6 +188,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
     :param root: the output folder.
     """
     assert results.statistics is not None and results.causal is not None
+    claims, by_learner = split_learners(claims)  # the other learners' claims: their own section, at the end
     analysis, causal = results.statistics.analysis, results.causal.summary
     figures = results.figures or []
     ensemble = results.ensemble.holds if results.ensemble is not None else None
@@ -264,6 +266,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
     if results.world_model is not None:
         world = results.world_model.stage
         lines += report_section(world, world.get("figures", []), Path(root), analysis)
+    lines += learners_section(cfg, claims, by_learner)
     for track in analysis.tracks:
         for mode in ("rl_only", "strategy"):
             lines += [f"## Summary table: {track}, {mode.replace('_', '-')} execution", ""]

@@ -96,6 +96,7 @@ def tabular_payload(
         "tensorboard": tensorboard,
         "exact": cfg.evaluation.exact,
         "exact_shares": cfg.evaluation.exact_share_seeds,
+        "bootstrap": "forced",
     }
 
 
@@ -106,7 +107,8 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``learning_rate``, ``gamma``,
     ``exploration``, ``persona``, optional ``reward`` (overrides), ``dynamic_start`` /
     ``dynamic_end``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or ``None``),
-    optional ``rule`` (``False``: the GiveChoice rule off), ``exact_shares`` (the number of leading
+    optional ``rule`` (``False``: the GiveChoice rule off), ``bootstrap`` (``"forced"``, the
+    default, or ``"max"``: the learner, ``RunSpec.bootstrap``), ``exact_shares`` (the number of leading
     seeds whose final policies get the exact return shares; default all), ``exact`` (default
     true: the exact evaluation, [`crl_sb3.engine.exact`][]) and ``eval_epochs`` (the Monte-Carlo
     evaluation of the first that many epochs only; default every epoch).
@@ -143,6 +145,8 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
         )
         if payload.get("rule") is False:  # the ablation without the GiveChoice rule
             base = replace(base, rule=None)
+        if payload.get("bootstrap", "forced") != "forced":  # the learner (config key ``learners``)
+            base = replace(base, bootstrap=payload["bootstrap"])
         specs.extend(replace(base, seed=s) for s in seeds)
     result = run(specs, n_threads=payload.get("threads"))
     shape = (len(methods), len(seeds))
@@ -235,8 +239,8 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
 
     ``payload``: ``runs`` (a list of ``[method, seed]``), ``prior``, ``epochs``,
     ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``persona``,
-    ``hyperparameters``, ``threads`` (``None``: all cores) and ``tensorboard`` (a folder or
-    ``None``). Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
+    ``hyperparameters``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or
+    ``None``) and ``bootstrap`` (the TD target, ``run_dqn``'s; default ``"all"``, SB3's). Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
     """
     from crl_sb3.engine.dqn import DQNRunSpec, run_dqn  # the sb3 extra (torch)
 
@@ -255,7 +259,8 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
         for m, s in payload["runs"]
     ]
     threads = payload.get("threads") or cpu_count()
-    result = run_dqn(specs, dict(payload.get("hyperparameters") or {}), n_threads=int(threads))
+    bootstrap = str(payload.get("bootstrap", "all"))
+    result = run_dqn(specs, dict(payload.get("hyperparameters") or {}), n_threads=int(threads), bootstrap=bootstrap)
     names = [f"{spec.method}_seed{spec.seed}" for spec in specs]
     if payload.get("tensorboard"):
         _tensorboard(result, Path(payload["tensorboard"]))

@@ -37,8 +37,10 @@ def assess_claims(
     gen = generalization_claim(analysis, transfer)
     if gen is not None:
         claims.append(gen)
-    if "dqn" in exact:
-        claims += track_claims(analysis, "dqn", NEW) + missing_claims(analysis, "dqn")
-    for t in [*tabular, *(["dqn"] if "dqn" in analysis.tracks else [])]:
+    dqn = [t for t in analysis.tracks if t.startswith("dqn")]  # dqn, then another learner's dqn[paper]
+    for t in dqn:
+        if t in exact:
+            claims += track_claims(analysis, t, NEW) + missing_claims(analysis, t)
+    for t in [*tabular, *dqn]:
         claims += track_claims(analysis, t, OLD)
     return claims

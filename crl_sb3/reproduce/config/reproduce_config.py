@@ -11,6 +11,7 @@ from pydantic import Field, field_validator, model_validator
 
 from crl_sb3.envs.patient import known_personas
 from crl_sb3.reproduce.config.dqn_section import DQNSection
+from crl_sb3.reproduce.config.learners import LearnerBudget, LearnerName, check_learners, engine_problems
 from crl_sb3.reproduce.config.messages import short
 from crl_sb3.reproduce.config.sections import (
     MAX_RUN_EPOCHS,
@@ -41,6 +42,11 @@ class ReproduceConfig(Section):
     persona: str = "default"
     prior: Literal["learned", "oracle"] = "learned"
     methods: list[MethodName] = ["rl", "dag", "crl_static", "crl_dynamic"]  # noqa: RUF012 (pydantic copies it)
+    #: the tabular and DQN learners, the first the primary series (``corrected``: the forced
+    #: bootstrap; ``paper``: Algorithm 1's max over the robot actions); absent: today's single learner
+    learners: list[LearnerName] | None = None
+    #: the other learners' budgets (``null``: the primary's): ``crl_sb3.reproduce.config.learners``
+    other_learners: LearnerBudget | None = None
     causal: CausalSection
     tabular: TabularSection
     evaluation: EvaluationSection
@@ -89,6 +95,11 @@ class ReproduceConfig(Section):
             raise ValueError("the statistics compare every method with 'rl': list it")
         return value
 
+    @field_validator("learners")
+    @classmethod
+    def _learners(cls, value: list[str] | None) -> list[str] | None:
+        return check_learners(value)
+
     @model_validator(mode="after")
     def _consistent(self) -> ReproduceConfig:
         # a window longer than the tabular curves: the statistics would quietly average fewer
@@ -124,6 +135,9 @@ class ReproduceConfig(Section):
             for k, (n, e) in budgets.items()
             if n * e > MAX_RUN_EPOCHS
         ]
+        if self.other_learners is not None:
+            problems += self.other_learners.problems(self)
+        problems += engine_problems(self)
         if problems:
             raise ValueError("; ".join(problems))
         return self

@@ -6,6 +6,11 @@ seed: 0                 # seeds data collection, discovery, cross-fitting and th
 persona: default        # the calibrated default patient
 prior: learned          # learned: the causal stage's prior; oracle: the exact best immediate-reward action
 methods: [rl, dag, crl_static, crl_dynamic]
+learners: [corrected, paper]  # corrected: the forced bootstrap (primary); paper: Algorithm 1's max (docs/reproduction.md)
+other_learners:         # the paper learner at a reduced budget: both at full size break the 30 minutes
+  tabular_seeds: 20
+  dqn_seeds: 10
+  dqn_epochs: 300
 
 causal:
   steps: 20000          # random-policy transitions with the safety rule on

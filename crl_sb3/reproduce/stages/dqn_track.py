@@ -8,23 +8,44 @@ import numpy as np
 from tqdm import tqdm
 
 from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.config.learners import LEGACY_DQN_BOOTSTRAP, dqn_bootstrap, learners_of, track_name
 from crl_sb3.reproduce.runs import dqn_batch_task, dqn_task, run_seeds, threads_per_task
 from crl_sb3.reproduce.stages.protocol import Context, Results, TrackRuns
 from crl_sb3.reproduce.workspace import Executor, Log, Workspace
 
 
-def dqn_runs(ws: Workspace, prior: np.ndarray, pool: Executor, n_workers: int, progress: bool, log: Log) -> TrackRuns:
-    """Every method's DQN runs, one unit per run (``runs/dqn/``), on the batched engine or through SB3."""
+def dqn_runs(
+    ws: Workspace,
+    prior: np.ndarray,
+    pool: Executor,
+    n_workers: int,
+    progress: bool,
+    log: Log,
+    learner: str | None = None,
+) -> TrackRuns:
+    """Every method's DQN runs, one unit per run (``runs/dqn/``), on the batched engine or through SB3.
+
+    :param learner: a learner of the config's ``learners`` other than the primary (its runs in
+        ``runs/dqn[<learner>]/``, at the ``other_learners`` budget); ``None``: the primary.
+    """
     cfg = ws.config
     assert cfg.dqn is not None
     d = cfg.dqn
     fp = cfg.unit_fingerprints()["dqn"]
+    folder, bootstrap = "dqn", dqn_bootstrap(cfg, learners_of(cfg)[0])
+    if learner is not None:
+        folder, bootstrap = track_name("dqn", learner, cfg), dqn_bootstrap(cfg, learner)
+        other = cfg.other_learners
+        d = d.model_copy(update={"seeds": (other and other.dqn_seeds) or d.seeds,
+                                 "epochs": (other and other.dqn_epochs) or d.epochs})  # fmt: skip
+    if bootstrap != LEGACY_DQN_BOOTSTRAP:  # the legacy target keeps today's fingerprint (resumed folders)
+        fp += f":{bootstrap}:{d.seeds}:{d.epochs}"
     seeds = run_seeds(cfg.seed, d.seeds)
     done: dict[tuple[str, int], dict[str, np.ndarray]] = {}
     todo: list[tuple[str, int]] = []
     for m in cfg.methods:
         for s in seeds:
-            saved = ws.load_unit(ws.path("runs", "dqn", f"{m}_seed{s}.npz"), fp)
+            saved = ws.load_unit(ws.path("runs", folder, f"{m}_seed{s}.npz"), fp)
             if saved is not None:
                 done[(m, s)] = saved
             else:
@@ -37,17 +58,18 @@ def dqn_runs(ws: Workspace, prior: np.ndarray, pool: Executor, n_workers: int, p
         "final_episodes": d.final_episodes,
         "persona": cfg.persona,
         "hyperparameters": d.hyperparameters,
-        "tensorboard": str(ws.path("tensorboard", "dqn")) if cfg.tensorboard else None,
+        "tensorboard": str(ws.path("tensorboard", folder)) if cfg.tensorboard else None,
+        "bootstrap": bootstrap,
     }
     engine = "the batched DQN engine" if d.engine == "batched" else "CRLDQN (SB3)"
     log(
-        f"dqn: {len(cfg.methods)} methods x {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes "
+        f"{folder}: {len(cfg.methods)} methods x {d.seeds} seeds x {d.epochs} epochs x {d.episodes_per_epoch} episodes "
         f"on {engine} ({len(done)} runs done earlier)"
     )
-    bar = tqdm(total=len(todo), disable=not progress, file=sys.stderr, desc="dqn", unit="run")
+    bar = tqdm(total=len(todo), disable=not progress, file=sys.stderr, desc=folder, unit="run")
 
     def save(key: str, result: dict[str, np.ndarray]) -> None:
-        ws.save_unit(ws.path("runs", "dqn", f"{key}.npz"), fp, result)
+        ws.save_unit(ws.path("runs", folder, f"{key}.npz"), fp, result)
         m, s = key.rsplit("_seed", 1)
         done[(m, int(s))] = result
         bar.update(1)

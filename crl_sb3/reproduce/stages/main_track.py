@@ -49,7 +49,9 @@ class StatisticsStage:
         cfg = ctx.cfg
         assert done.causal is not None and done.tabular is not None
         ctx.log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
-        analysis = analyse(cfg, done.tabular, done.dqn or {}, done.sweep.variants if done.sweep else {})
+        analysis = analyse(
+            cfg, done.tabular, done.dqn or {}, done.sweep.variants if done.sweep else {}, learners=done.learners
+        )
         analysis.save(ctx.ws.path("stats"))
         units = done.ablations.units if done.ablations else {}
         transfer = (

@@ -239,6 +239,8 @@ class Results:
     causal: CausalResult | None = None
     tabular: TrackRuns | None = None
     dqn: TrackRuns | None = None
+    #: the other learners' tracks, by track name (``tabular[paper]``, ``dqn[paper]``)
+    learners: dict[str, TrackRuns] | None = None
     sweep: SweepResult | None = None
     ablations: AblationsResult | None = None
     ensemble: EnsembleResult | None = None
