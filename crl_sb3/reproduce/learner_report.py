@@ -15,7 +15,7 @@ from crl_sb3.reproduce.config.learners import LEARNER_BOOTSTRAP, dqn_bootstrap, 
 
 #: what each learner's update is, for the report
 LEARNER_TEXT = {
-    "corrected": "bootstraps with Q(s', GiveChoice) where the GiveChoice rule fires at s' (the agent does not choose there)",
+    "corrected": "bootstraps with Q(s', GiveChoice) where the GiveChoice rule fires at s' (no choice there)",
     "paper": "the paper's Algorithm 1 read literally: the max over the robot actions at every s'",
 }
 
@@ -57,7 +57,7 @@ def learners_section(cfg: ReproduceConfig, primary: list[Claim], other: list[Cla
         "## Both learners: every claim under each",
         "",
         'The paper\'s Algorithm 1 says only "Update Q(s_t, a_t)". Two readings run side by side, '
-        f"the first the primary series of this report: "
+        "the first the primary series of this report: "
         + "; ".join(
             f'**{name}** ({LEARNER_TEXT[name]}; tabular `bootstrap="{LEARNER_BOOTSTRAP[name]}"`, '
             f"DQN target `{dqn_bootstrap(cfg, name)}`)"

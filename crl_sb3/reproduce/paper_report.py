@@ -7,9 +7,9 @@ from pathlib import Path
 from typing import Any
 
 from crl_sb3.reproduce.analysis import Analysis
-from crl_sb3.reproduce.learner_report import learners_section, split_learners
 from crl_sb3.reproduce.claims import CRITERIA, NAMES, NEW, OLD, Claim, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.learner_report import learners_section, split_learners
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
 from crl_sb3.reproduce.stages.planning import report_section
 from crl_sb3.reproduce.stages.protocol import ClaimHolds, Results

@@ -240,7 +240,8 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
     ``payload``: ``runs`` (a list of ``[method, seed]``), ``prior``, ``epochs``,
     ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``persona``,
     ``hyperparameters``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or
-    ``None``) and ``bootstrap`` (the TD target, ``run_dqn``'s; default ``"all"``, SB3's). Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
+    ``None``) and ``bootstrap`` (the TD target, ``run_dqn``'s; default ``"all"``, SB3's).
+    Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
     """
     from crl_sb3.engine.dqn import DQNRunSpec, run_dqn  # the sb3 extra (torch)
 

@@ -11,9 +11,7 @@ target (the max over all seven actions), so old configs and resumed folders are 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated, Literal
-
-from pydantic import Field
+from typing import TYPE_CHECKING, Literal
 
 from crl_sb3.reproduce.config.sections import Epochs, Section, Seeds
 
