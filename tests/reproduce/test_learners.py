@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
@@ -31,7 +32,7 @@ class _Tables(BaseCallback):
 
 
 def test_literal_learner_matches_algorithm1_step_for_step() -> None:
-    env = crl_sb3.make_env() if hasattr(crl_sb3, "make_env") else __import__("gymnasium").make("ReminiscenceTherapy-v0")
+    env = gym.make("ReminiscenceTherapy-v0")
     model = crl_sb3.QLearning("TabularPolicy", env, bootstrap="max", method="rl", seed=3, learning_rate=0.05)
     tables = _Tables()
     model.learn(600, callback=tables)
@@ -39,15 +40,16 @@ def test_literal_learner_matches_algorithm1_step_for_step() -> None:
     n = buf.pos
     assert n == len(tables.tables) == 600
     mine, engine = np.zeros((18, 7)), np.zeros((18, 7))
-    obs = model.policy.obs_to_tensor  # noqa: F841 (the buffer holds the table states directly)
     for t in range(n):
         s, a, r = int(buf.observations[t, 0].reshape(-1)[0]), int(buf.actions[t, 0, 0]), float(buf.rewards[t, 0])
         s1 = int(buf.next_observations[t, 0].reshape(-1)[0])
         terminated = bool(buf.dones[t, 0]) and not bool(buf.timeouts[t, 0])
+        # SB3 calls the callback after env.step, before the step's TD update: tables[t] is Q before update t
+        np.testing.assert_array_equal(mine, tables.tables[t], err_msg=f"QLearning(bootstrap='max') before step {t}")
         algorithm1_update(mine, s, a, r, s1, terminated, 0.05, model.gamma)
         td_update(engine, s, a, r, s1, terminated, False, 0.05, model.gamma, False)
-        np.testing.assert_array_equal(mine, tables.tables[t], err_msg=f"QLearning(bootstrap='max') at step {t}")
         np.testing.assert_array_equal(engine, mine, err_msg=f"the engine's max variant at step {t}")
+    np.testing.assert_array_equal(mine, model.q_table)
     assert np.abs(mine).sum() > 0  # the updates did something
 
 
@@ -87,3 +89,25 @@ def test_sb3_engine_refuses_another_target() -> None:
     doc["dqn"]["engine"] = "sb3"
     with pytest.raises(ConfigError, match="batched engine"):
         parse_config(doc)
+
+
+def test_report_section_sets_learners_side_by_side() -> None:
+    from crl_sb3.reproduce.claims import Claim
+    from crl_sb3.reproduce.learner_report import learner_verdicts, learners_section, split_learners
+
+    cfg = parse_config(_doc(learners=["corrected", "paper"]))
+    claims = [
+        Claim("catch_up", "RL catches up", "", "reproduced", track="tabular"),
+        Claim("catch_up", "RL catches up", "", "not reproduced", track="tabular[paper]"),
+        Claim("limited", "DAG-only limited", "", "partly reproduced", track="dqn"),
+        Claim("limited", "DAG-only limited", "", "partly reproduced", track="dqn[paper]"),
+        Claim("dag", "the DAG", "", "reproduced", track="causal"),
+    ]
+    primary, other = split_learners(claims)
+    assert [c.track for c in primary] == ["tabular", "dqn", "causal"] and len(other) == 2
+    verdicts = learner_verdicts(cfg, primary, other)
+    assert verdicts["new|tabular|catch_up"] == {"corrected": "reproduced", "paper": "not reproduced"}
+    text = "\n".join(learners_section(cfg, primary, other))
+    depends = text.split("### Which claims depend on the learner")[1]
+    assert "1 verdicts change" in depends and "RL catches up" in depends and "DAG-only limited" not in depends
+    assert learners_section(load_config("quick"), primary, []) == []  # one learner: no section
