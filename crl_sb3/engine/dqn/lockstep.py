@@ -138,8 +138,9 @@ class LockstepEnvs:
         flags = np.zeros(shape, dtype=np.int8)
         assert self.forced is not None
         obs, actions, rewards, next_obs, dones = (b.numpy() for b in self.buffers)
+        c_obs, c_act, c_rew, c_next, c_done = columns
         k.sample(self.replay_rng, self.state, self.ints, idx, obs, actions, rewards, next_obs, dones, self.forced,
-                 *columns[:5], flags)  # fmt: skip
+                 c_obs, c_act, c_rew, c_next, c_done, flags)  # fmt: skip
         if forced_rows:
             columns[3] += N_STATES * flags
         return tuple(th.from_numpy(c) for c in columns)
