@@ -27,6 +27,7 @@ from crl_sb3.reproduce.scoreboard import scoreboard
 from crl_sb3.reproduce.stages.ablations import AblationsStage
 from crl_sb3.reproduce.stages.causal_stage import CausalStage
 from crl_sb3.reproduce.stages.dqn_track import DQNStage
+from crl_sb3.reproduce.stages.learners_track import LearnersStage
 from crl_sb3.reproduce.stages.main_track import STATISTICS_INPUTS, FiguresStage, StatisticsStage
 from crl_sb3.reproduce.stages.planning import PlanningStage
 from crl_sb3.reproduce.stages.protocol import Context, Results, Stage
@@ -41,6 +42,7 @@ STAGES: tuple[Stage[object], ...] = (
     CausalStage(),
     TabularStage(),
     DQNStage(),
+    LearnersStage(),
     SweepStage(),
     AblationsStage(),
     EnsembleStage(),

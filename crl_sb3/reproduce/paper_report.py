@@ -9,6 +9,7 @@ from typing import Any
 from crl_sb3.reproduce.analysis import Analysis
 from crl_sb3.reproduce.claims import HEADLINE, NAMES, VERSIONS, Claim, criteria_lines, track_label
 from crl_sb3.reproduce.config import ReproduceConfig
+from crl_sb3.reproduce.learner_report import learners_section, split_learners
 from crl_sb3.reproduce.scoreboard import report_head
 from crl_sb3.reproduce.seed_tests import FLAG_LEGEND, flag
 from crl_sb3.reproduce.stages.ablation_section import ablation_section
@@ -195,6 +196,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
     :param root: the output folder.
     """
     assert results.statistics is not None and results.causal is not None
+    claims, by_learner = split_learners(claims)  # the other learners' claims: their own section, at the end
     analysis, causal = results.statistics.analysis, results.causal.summary
     figures = results.figures or []
     ensemble = results.ensemble.holds if results.ensemble is not None else None
@@ -267,6 +269,7 @@ def write_report(cfg: ReproduceConfig, results: Results, claims: list[Claim], ro
         world = results.world_model.stage
         lines += report_section(world, world.get("figures", []), Path(root), analysis)
         lines += structure_section(world)
+    lines += learners_section(cfg, claims, by_learner)
     for track in analysis.tracks:
         for mode in ("rl_only", "strategy"):
             lines += [f"## Summary table: {track}, {mode.replace('_', '-')} execution", ""]

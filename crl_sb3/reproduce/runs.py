@@ -105,6 +105,7 @@ def tabular_payload(
         "tensorboard": tensorboard,
         "exact": cfg.evaluation.exact,
         "exact_shares": cfg.evaluation.exact_share_seeds,
+        "bootstrap": "forced",
     }
 
 
@@ -116,7 +117,8 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
     ``exploration``, ``persona``, optional ``priors`` (one prior per seed, in place of ``prior``),
     optional ``reward`` (overrides), ``dynamic_start`` /
     ``dynamic_end``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or ``None``),
-    optional ``rule`` (``False``: the GiveChoice rule off), ``exact_shares`` (the number of leading
+    optional ``rule`` (``False``: the GiveChoice rule off), ``bootstrap`` (``"forced"``, the
+    default, or ``"max"``: the learner, ``RunSpec.bootstrap``), ``exact_shares`` (the number of leading
     seeds whose final policies get the exact return shares; default all), ``exact`` (default
     true: the exact evaluation, [`crl_sb3.engine.exact`][]) and ``eval_epochs`` (the Monte-Carlo
     evaluation of the first that many epochs only; default every epoch).
@@ -153,6 +155,8 @@ def tabular_task(payload: dict[str, Any]) -> dict[str, np.ndarray]:
         )
         if payload.get("rule") is False:  # the ablation without the GiveChoice rule
             base = replace(base, rule=None)
+        if payload.get("bootstrap", "forced") != "forced":  # the learner (config key ``learners``)
+            base = replace(base, bootstrap=payload["bootstrap"])
         if payload.get("priors") is not None:  # one prior per seed (the full replications)
             per_seed = [np.asarray(p) for p in payload["priors"]]
             specs.extend(replace(base, seed=s, prior=p) for s, p in zip(seeds, per_seed, strict=True))
@@ -250,8 +254,9 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
 
     ``payload``: ``runs`` (a list of ``[method, seed]``), ``prior``, ``epochs``,
     ``episodes_per_epoch``, ``eval_episodes``, ``final_episodes``, ``persona``,
-    ``hyperparameters``, ``threads`` (``None``: all cores) and ``tensorboard`` (a folder or
-    ``None``). Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
+    ``hyperparameters``, ``threads`` (``None``: all cores), ``tensorboard`` (a folder or
+    ``None``) and ``bootstrap`` (the TD target, ``run_dqn``'s; default ``"all"``, SB3's).
+    Returns ``{"<method>_seed<seed>": arrays}`` with the keys of [`dqn_task`][].
     """
     from crl_sb3.engine.dqn import DQNRunSpec, run_dqn  # the sb3 extra (torch)
 
@@ -270,7 +275,8 @@ def dqn_batch_task(payload: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
         for m, s in payload["runs"]
     ]
     threads = payload.get("threads") or cpu_count()
-    result = run_dqn(specs, dict(payload.get("hyperparameters") or {}), n_threads=int(threads))
+    bootstrap = str(payload.get("bootstrap", "all"))
+    result = run_dqn(specs, dict(payload.get("hyperparameters") or {}), n_threads=int(threads), bootstrap=bootstrap)
     names = [f"{spec.method}_seed{spec.seed}" for spec in specs]
     if payload.get("tensorboard"):
         _tensorboard(result, Path(payload["tensorboard"]))

@@ -28,7 +28,7 @@ def assess_claims(
     judged on tracks with an exact evaluation only; v1 judges the curve claims on every track.
     """
     tabular = [t for t in analysis.tracks if t.startswith("tabular")]
-    dqn = ["dqn"] if "dqn" in analysis.tracks else []
+    dqn = [t for t in analysis.tracks if t.startswith("dqn")]  # dqn, then another learner's dqn[paper]
     exact = {t for t, track in analysis.tracks.items() if track.exact}
     claims: list[Claim] = []
     for crit in VERSIONS:

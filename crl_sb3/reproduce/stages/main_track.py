@@ -69,7 +69,12 @@ class StatisticsStage:
         def compute() -> tuple[Analysis, dict[str, dict[str, np.ndarray]]]:
             ctx.log("statistics: IQM and stratified-bootstrap intervals over seeds ...")
             analysis = analyse(
-                cfg, tabular, done.dqn or {}, done.sweep.variants if done.sweep else {}, replicated=replicated
+                cfg,
+                tabular,
+                done.dqn or {},
+                done.sweep.variants if done.sweep else {},
+                replicated=replicated,
+                learners=done.learners,
             )
             transfer = transfer_returns(cfg, units, prior, tabular, ctx.log) if cfg.evaluation.exact else {}
             computed.append(True)
