@@ -106,7 +106,7 @@ def test_report_section_sets_learners_side_by_side() -> None:
     primary, other = split_learners(claims)
     assert [c.track for c in primary] == ["tabular", "dqn", "causal"] and len(other) == 2
     verdicts = learner_verdicts(cfg, primary, other)
-    assert verdicts["new|tabular|catch_up"] == {"corrected": "reproduced", "paper": "not reproduced"}
+    assert verdicts[f"{claims[0].criteria}|tabular|catch_up"] == {"corrected": "reproduced", "paper": "not reproduced"}
     text = "\n".join(learners_section(cfg, primary, other))
     depends = text.split("### Which claims depend on the learner")[1]
     assert "1 verdicts change" in depends and "RL catches up" in depends and "DAG-only limited" not in depends
